@@ -1,0 +1,216 @@
+"""The ``gpd`` command. Thin: parses arguments, calls the API, prints a short summary.
+
+Bad input (unreadable file, invalid option) prints one line ``gpd: error: ...`` and exits with
+status 2, writing no output file.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import math
+import os
+import sys
+import time
+
+from .errors import GpdInputError
+
+
+def _add_cloud_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE", help="YAML config (see `gpd config`)")
+    p.add_argument("--camera", nargs=3, type=float, action="append", metavar=("X", "Y", "Z"),
+                   help="camera position in metres; once per cloud file (default: the file's own, else the origin)")
+    p.add_argument("--workspace", nargs=6, type=float, metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
+                   help="crop box in metres, cloud frame")
+    p.add_argument("--samples", type=int, help="number of sample points")
+    p.add_argument("--voxel-size", type=float, help="voxel grid edge in metres (0: off)")
+    p.add_argument("--table-plane", action="store_true", help="fit a table plane and sample only above it")
+    p.add_argument("--approach", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                   help="keep hands whose approach is within --approach-max-angle-deg of this direction")
+    p.add_argument("--approach-max-angle-deg", type=float, help="cone half-angle in degrees (default 90)")
+    p.add_argument("--roi-box", nargs=6, type=float, metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX"),
+                   help="sample only inside this box (metres)")
+    p.add_argument("--intrinsics", metavar="JSON", help="intrinsics for a depth image: fx fy cx cy or K, [depth_scale]")
+    p.add_argument("--fx", type=float)
+    p.add_argument("--fy", type=float)
+    p.add_argument("--cx", type=float)
+    p.add_argument("--cy", type=float)
+    p.add_argument("--depth-scale", type=float,
+                   help="metres per depth unit (default 0.001 for PNG, 1 for NPY/NPZ)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("-o", "--output", metavar="FILE", help="write the grasp JSON here")
+
+
+def _finite(name, values):
+    if values is not None and not all(math.isfinite(v) for v in values):
+        raise GpdInputError(f"{name}: values must be finite, got {list(values)}")
+
+
+def _config_from_args(args):
+    from .config import Config, load_yaml
+
+    cfg = load_yaml(args.config) if args.config else Config()
+    _finite("--workspace", args.workspace)
+    _finite("--approach", args.approach)
+    pre, search, table = cfg.preprocess, cfg.search, cfg.table_plane
+
+    if args.workspace is not None:
+        pre = dataclasses.replace(pre, workspace=tuple(args.workspace))
+    if args.voxel_size is not None:
+        if not args.voxel_size >= 0:
+            raise GpdInputError(f"--voxel-size: must be >= 0 metres, got {args.voxel_size}")
+        pre = dataclasses.replace(pre, voxel_size=args.voxel_size)
+    if args.samples is not None:
+        if args.samples < 0:
+            raise GpdInputError(f"--samples: must be >= 0, got {args.samples}")
+        search = dataclasses.replace(search, num_samples=args.samples)
+    if args.approach is not None:
+        search = dataclasses.replace(search, approach_direction=tuple(args.approach))
+    if args.approach_max_angle_deg is not None:
+        search = dataclasses.replace(search, approach_max_angle_deg=args.approach_max_angle_deg)
+    if args.table_plane:
+        table = dataclasses.replace(table, enabled=True)
+    return cfg.replace(preprocess=pre, search=search, table_plane=table)
+
+
+def _intrinsics_from_args(args, paths):
+    from .io.clouds import Intrinsics
+
+    png = any(p.lower().endswith(".png") for p in paths)
+    default_scale = 0.001 if png else 1.0
+    scale = args.depth_scale if args.depth_scale is not None else default_scale
+    if args.intrinsics:
+        intr = Intrinsics.from_json(args.intrinsics, default_depth_scale=scale)
+        if args.depth_scale is not None:
+            intr = Intrinsics(intr.fx, intr.fy, intr.cx, intr.cy, args.depth_scale)
+        return intr
+    flags = (args.fx, args.fy, args.cx, args.cy)
+    if any(f is not None for f in flags):
+        if any(f is None for f in flags):
+            raise GpdInputError("--fx/--fy/--cx/--cy: give all four")
+        return Intrinsics(args.fx, args.fy, args.cx, args.cy, scale)
+    return None
+
+
+def _print_summary(result, out=sys.stdout, top: int = 10):
+    g = result.grasps
+    print(f"{len(g)} candidates from {len(result.sample_indices)} samples on {len(result.cloud)} points "
+          f"({', '.join(f'{k} {v:.3f} s' for k, v in result.timing_s.items())})", file=out)
+    if result.message:
+        print(f"no candidates: {result.message}", file=out)
+    names = {-1: "?", 0: "none", 1: "half", 2: "full"}
+    for m in range(min(top, len(g))):
+        p, a = g.position[m], g.approach[m]
+        print(f"  {m:3d}  pos [{p[0]:+.3f} {p[1]:+.3f} {p[2]:+.3f}]  approach [{a[0]:+.2f} {a[1]:+.2f} {a[2]:+.2f}]  "
+              f"width {g.width[m] * 1000:5.1f} mm  antipodal {names[int(g.antipodal[m])]}", file=out)
+
+
+def _write_result(path, result, cfg, extra=None):
+    from .io.grasps import grasps_to_dict, write_json_atomic
+
+    write_json_atomic(path, grasps_to_dict(result.grasps, result.timing_s, cfg.to_dict(),
+                                           {"message": result.message, **(extra or {})}))
+
+
+def cmd_candidates(args) -> int:
+    import numpy as np
+
+    from .io.clouds import load_clouds
+    from .pipeline import find_candidates
+    from .roi import RegionOfInterest
+
+    if args.output:
+        out_dir = os.path.dirname(os.path.abspath(args.output))
+        if not os.path.isdir(out_dir):
+            raise GpdInputError(f"-o {args.output}: directory {out_dir} does not exist")
+    cfg = _config_from_args(args)
+    if args.camera:
+        for cam in args.camera:
+            _finite("--camera", cam)
+    t = time.perf_counter()
+    cloud = load_clouds(args.clouds, args.camera, _intrinsics_from_args(args, args.clouds))
+    load_s = time.perf_counter() - t
+    if len(cloud) == 0:
+        raise GpdInputError(f"{args.clouds[0]}: no finite points in the cloud")
+    roi = RegionOfInterest.from_box(args.roi_box) if args.roi_box else None
+    result = find_candidates(cloud, cfg, np.random.default_rng(args.seed), roi=roi)
+    result = _with_timing(result, load_s)
+    _print_summary(result)
+    if args.output:
+        _write_result(args.output, result, cfg, {"clouds": list(args.clouds), "seed": args.seed})
+        print(f"wrote {args.output}")
+    return 0
+
+
+def _with_timing(result, load_s):
+    return dataclasses.replace(result, timing_s={"load": load_s, **result.timing_s})
+
+
+def cmd_demo(args) -> int:
+    import numpy as np
+
+    from .config import Config, PreprocessConfig, TablePlaneConfig
+    from .pipeline import find_candidates
+    from .synthetic import DEMO_WORKSPACE, demo_scene
+
+    rng = np.random.default_rng(args.seed)
+    t = time.perf_counter()
+    cloud, meshes = demo_scene(rng)
+    render_s = time.perf_counter() - t
+    cfg = Config(preprocess=PreprocessConfig(workspace=DEMO_WORKSPACE), table_plane=TablePlaneConfig(enabled=True))
+    print(f"synthetic scene: {', '.join(k for k in meshes if k != 'table')} on a table; "
+          f"{len(cloud)} points from a camera at {cloud.camera_positions[0].round(3).tolist()}")
+    result = _with_timing(find_candidates(cloud, cfg, rng), render_s)
+    _print_summary(result)
+    out = args.output
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    _write_result(out, result, cfg, {"scene": "synthetic demo", "seed": args.seed})
+    full = int(np.count_nonzero(result.grasps.antipodal == 2))
+    print(f"{full} of {len(result.grasps)} candidates pass the full antipodal test; wrote {out}")
+    return 0
+
+
+def cmd_config(args) -> int:
+    import yaml
+
+    from .config import Config
+
+    sys.stdout.write("# gpd configuration: lengths in metres, angles in degrees where named *_deg\n")
+    sys.stdout.write(yaml.safe_dump(Config().to_dict(), sort_keys=False))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="gpd", description="Grasp Pose Detection in point clouds")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log each stage")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("candidates", help="search hand candidates in a cloud (steps 1-3 of Algorithm 1)")
+    p.add_argument("clouds", nargs="+", metavar="CLOUD",
+                   help="cloud file(s): .pcd .ply .npy .npz .png (depth); several are merged, one camera each")
+    _add_cloud_options(p)
+    p.set_defaults(func=cmd_candidates)
+    p = sub.add_parser("demo", help="run the candidate search on the built-in synthetic scene")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-o", "--output", default=os.path.join("data", "demo", "candidates.json"))
+    p.set_defaults(func=cmd_demo)
+    p = sub.add_parser("config", help="print the default configuration as YAML")
+    p.set_defaults(func=cmd_config)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except GpdInputError as e:
+        print(f"gpd: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("gpd: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
