@@ -26,16 +26,16 @@ def hand_bounding_radius(hand: HandGeometry) -> float:
 
 
 def points_in_hand(T_cloud_hand: np.ndarray, points: np.ndarray, hand: HandGeometry,
-                   tree: cKDTree | None = None) -> np.ndarray:
+                   tree: cKDTree | None = None, margin: float = 0.0) -> np.ndarray:
     """(M,) bool: whether any of ``points`` (N, 3, cloud frame, metres) lies inside a finger or the
-    palm of each hand ``T_cloud_hand`` (M, 4, 4)."""
+    palm of each hand ``T_cloud_hand`` (M, 4, 4), the boxes grown by ``margin`` metres."""
     T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
     out = np.zeros(len(T), dtype=bool)
     if len(T) == 0 or len(points) == 0:
         return out
     tree = tree or cKDTree(points)
-    radius = hand_bounding_radius(hand) + 1e-9
-    boxes = list(hand.boxes().values())
+    radius = hand_bounding_radius(hand) + 2 * margin + 1e-9
+    boxes = [(lo - margin, hi + margin) for lo, hi in hand.boxes().values()]
     near = tree.query_ball_point(T[:, :3, 3], radius, workers=-1)
     T_hand_cloud = invert(T)
     for m, idx in enumerate(near):
@@ -76,6 +76,7 @@ class FclHandChecker:
             centre = (lo + hi) / 2
             self._box_shapes.append((fcl.Box(*(hi - lo)), centre))
         self._managers = []
+        self._objects = []  # the managers do not own their objects: keep them alive here
         if points is not None and len(points):
             sphere = fcl.Sphere(point_radius)
             objs = [fcl.CollisionObject(sphere, fcl.Transform(np.asarray(p, dtype=np.float64)))
@@ -94,7 +95,7 @@ class FclHandChecker:
         manager = self._fcl.DynamicAABBTreeCollisionManager()
         manager.registerObjects(objs)
         manager.setup()
-        manager._keep = objs  # the manager does not own its objects
+        self._objects.append(objs)
         return manager
 
     def in_collision(self, T_cloud_hand: np.ndarray) -> np.ndarray:

@@ -5,7 +5,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 
-def local_frames(tree: cKDTree, normals: np.ndarray, samples: np.ndarray, nn_radius: float = 0.01) -> np.ndarray:
+def local_frames(tree: cKDTree, normals: np.ndarray, samples: np.ndarray, nn_radius: float = 0.01,
+                 view_points: np.ndarray | None = None) -> np.ndarray:
     """The local frame at each sample, from the cloud normals within ``nn_radius``.
 
     ``M = sum_i n_i n_i^T`` over the neighbours; its largest eigenvector is the surface normal
@@ -16,6 +17,11 @@ def local_frames(tree: cKDTree, normals: np.ndarray, samples: np.ndarray, nn_rad
         tree: KD-tree over the cloud points (N, 3), metres.
         normals: (N, 3) unit normals of those points.
         samples: (S, 3) sample positions, metres.
+        view_points: (S, 3) a camera that saw each sample, metres. The eigenvectors' signs are
+            arbitrary; the curvature axis is signed to point towards this camera (or, when it is
+            perpendicular to the view, so that the binormal does), which makes the frames, and so
+            the candidates, move with the cloud under rigid transforms. The original leaves the
+            sign to the eigen-solver.
     Returns:
         (S, 3, 3) float64 rotations with columns [normal, binormal, curvature_axis], det +1.
     """
@@ -37,5 +43,11 @@ def local_frames(tree: cKDTree, normals: np.ndarray, samples: np.ndarray, nn_rad
     curv = vecs[:, :, 0]
     flip = np.einsum("ij,ij->i", normal, mean_n) < 0
     normal[flip] *= -1
+    if view_points is not None:
+        v = np.asarray(view_points, dtype=np.float64) - samples
+        along = np.einsum("ij,ij->i", curv, v)
+        side = np.einsum("ij,ij->i", np.cross(curv, normal), v)
+        tiny = np.abs(along) <= 1e-9 * np.linalg.norm(v, axis=1)
+        curv[np.where(tiny, side < 0, along < 0)] *= -1
     binormal = np.cross(curv, normal)
     return np.stack([normal, binormal, curv], axis=2)

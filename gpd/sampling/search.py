@@ -35,6 +35,7 @@ from ..types import ANTIPODAL_UNKNOWN, Cloud, Grasps, HandGeometry
 from .frames import local_frames
 
 _EPS = 1e-12
+_TOUCH = 1e-9  # metres: a point this close to the hand body counts as touching it (rounding-proof)
 
 
 def hand_rotations(hand_axes=(2,), num_orientations: int = 8) -> np.ndarray:
@@ -120,20 +121,23 @@ def _choose_placements(g, x, y, G, centres, t0, hand):
     c0, dc = centres[0], centres[1] - centres[0]
     half, fw, d, pd = hand.outer_diameter / 2, hand.finger_width, hand.depth, hand.palm_depth
     inner = half - fw
-    at_fingers = (x >= t0 - d) & (x <= t0)
-    at_palm = (x >= t0 - d - pd) & (x < t0 - d)
+    e = _TOUCH
+    at_fingers = (x >= t0 - d - e) & (x <= t0 + e)
+    at_palm = (x >= t0 - d - pd - e) & (x <= t0 - d + e)
     gf, yf = g[at_fingers], y[at_fingers]
     gp, yp = g[at_palm], y[at_palm]
     # centre c puts the point in the right finger when y - c in [half - fw, half], left when in [-half, -half + fw]
-    ranges = [(gf, *_index_range(yf - half, yf - inner, c0, dc, J)),
-              (gf, *_index_range(yf + inner, yf + half, c0, dc, J)),
-              (gp, *_index_range(yp - half, yp + half, c0, dc, J))]
+    ranges = [(gf, *_index_range(yf - half - e, yf - inner + e, c0, dc, J)),
+              (gf, *_index_range(yf + inner - e, yf + half + e, c0, dc, J)),
+              (gp, *_index_range(yp - half - e, yp + half + e, c0, dc, J))]
     blocked = np.zeros((G, J), dtype=bool)
     for slot, lo, hi in ranges:
         blocked |= _mark_ranges(slot, lo, hi, G, J)
     # closing region: |y - c| < inner, open at both ends
-    lo, hi = _index_range(yf - inner, yf + inner, c0, dc, J, open_lo=True, open_hi=True)
-    filled = _mark_ranges(gf, lo, hi, G, J)
+    inside = (x >= t0 - d) & (x <= t0)
+    gc, yc = g[inside], y[inside]
+    lo, hi = _index_range(yc - inner, yc + inner, c0, dc, J, open_lo=True, open_hi=True)
+    filled = _mark_ranges(gc, lo, hi, G, J)
     free = filled & ~blocked
     nfree = free.sum(axis=1)
     rank = np.cumsum(free, axis=1)
@@ -146,14 +150,15 @@ def _push(g, x, dy, G, bites, hand):
     """Step 3c for every slot at once: index (G,) of the deepest fingertip position reached before
     the first step that would put a point in a finger or the palm. A point at (x, dy) is hit by a
     finger for fingertip positions t in [x, x + d] (by the palm up to x + d + palm_depth); a point
-    between the fingers only by the palm, for t in (x + d, x + d + palm_depth]."""
+    between the fingers only by the palm, for t in [x + d, x + d + palm_depth]."""
     half, fw, d, pd = hand.outer_diameter / 2, hand.finger_width, hand.depth, hand.palm_depth
     K, t0, step = len(bites), bites[0], (bites[1] - bites[0]) if len(bites) > 1 else 1.0
+    e = _TOUCH
     ady = np.abs(dy)
-    finger_lat = (ady >= half - fw) & (ady <= half)
-    between = ady < half - fw
-    lo_f, hi_f = _index_range(x + 0.0, x + d + pd, t0, step, K)
-    lo_p, hi_p = _index_range(x + d, x + d + pd, t0, step, K, open_lo=True)
+    finger_lat = (ady >= half - fw - e) & (ady <= half + e)
+    between = ady < half - fw - e
+    lo_f, hi_f = _index_range(x - e, x + d + pd + e, t0, step, K)
+    lo_p, hi_p = _index_range(x + d - e, x + d + pd + e, t0, step, K)
     lo = np.where(finger_lat, lo_f, np.where(between, lo_p, K))
     hi = np.where(finger_lat, hi_f, np.where(between, hi_p, -1))
     first = np.maximum(lo, 1)  # the initial bite is free by construction
@@ -189,7 +194,8 @@ def search_hands(cloud: Cloud, sample_indices: np.ndarray, hand: HandGeometry = 
     radius = search_radius(hand, centres, bites)
     slab_shared = bool(np.allclose(L[:, :, 2], L[0, :, 2]))
     samples_all = points[sample_indices]
-    frames_all = local_frames(tree, cloud.normals, samples_all, cfg.nn_radius)
+    seen_by = cloud.camera_positions[np.argmax(cloud.seen_by[sample_indices], axis=1)]
+    frames_all = local_frames(tree, cloud.normals, samples_all, cfg.nn_radius, view_points=seen_by)
     sq_norms = np.einsum("ij,ij->i", points, points)
     out_T, out_w, out_s = [], [], []
     n_rot = n_free = 0

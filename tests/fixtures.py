@@ -1,0 +1,31 @@
+"""Analytic scenes shared by the geometry tests (made here, no external data)."""
+import numpy as np
+
+from gpd.types import Cloud
+
+
+def plate_cloud(thickness=0.04, size=0.2, step=0.004):
+    """Both faces (x = +/- thickness/2) of a square plate, sampled on a grid, with exact outward
+    normals, each face seen by a camera 0.5 m in front of it. Camera 0 sees x > 0."""
+    u = np.arange(-size / 2, size / 2 + 1e-12, step)
+    yy, zz = np.meshgrid(u, u, indexing="ij")
+    face = np.stack([np.zeros(yy.size), yy.ravel(), zz.ravel()], axis=1)
+    pos, neg = face + [thickness / 2, 0, 0], face + [-thickness / 2, 0, 0]
+    a = Cloud.from_points(pos, camera_position=(0.5, 0, 0), normals=np.tile([1.0, 0, 0], (len(pos), 1)))
+    b = Cloud.from_points(neg, camera_position=(-0.5, 0, 0), normals=np.tile([-1.0, 0, 0], (len(neg), 1)))
+    return Cloud.merge([a, b])
+
+
+def cylinder_cloud(radius=0.03, height=0.16, n_around=120, n_along=60, axis=(0, 0, 1)):
+    """Points on a cylinder's side about ``axis`` through the origin, exact outward normals, seen
+    by a camera on the +x side (all points marked as seen)."""
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    e1 = np.cross(axis, [1.0, 0, 0]) if abs(axis[0]) < 0.9 else np.cross(axis, [0, 1.0, 0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    phi = np.linspace(0, 2 * np.pi, n_around, endpoint=False)
+    h = np.linspace(-height / 2, height / 2, n_along)
+    P, H = np.meshgrid(phi, h, indexing="ij")
+    radial = np.cos(P.ravel())[:, None] * e1 + np.sin(P.ravel())[:, None] * e2
+    pts = radius * radial + H.ravel()[:, None] * axis
+    return Cloud.from_points(pts, camera_position=(0.5, 0, 0), normals=radial), axis
