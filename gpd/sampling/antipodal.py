@@ -13,66 +13,76 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..config import AntipodalConfig
-from ..transforms import invert
 from ..types import ANTIPODAL_FULL, ANTIPODAL_HALF, ANTIPODAL_NONE, Cloud, Grasps, HandGeometry
 
 
-def closing_region_points(grasps: Grasps, points: np.ndarray, hand: HandGeometry,
-                          tree: cKDTree | None = None) -> list[np.ndarray]:
-    """For each hand, the indices (into ``points`` (N, 3), cloud frame) of the points inside its
-    closing region ``x in [0, depth]``, ``|y| < OD/2 - fw``, ``|z| <= height/2`` (hand frame)."""
+def closing_region_pairs(grasps: Grasps, points: np.ndarray, hand: HandGeometry, tree: cKDTree | None = None):
+    """The cloud points inside each hand's closing region ``x in [0, depth]``, ``|y| < OD/2 - fw``,
+    ``|z| <= height/2`` (hand frame), for all hands at once.
+
+    Returns ``(owner, index, p_hand)``: (P,) hand of each pair, (P,) index into ``points``, and
+    (P, 3) the point in that hand's frame, metres; pairs sorted by hand, then point index.
+    """
     if len(grasps) == 0:
-        return []
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3))
     tree = tree or cKDTree(points)
     inner = hand.outer_diameter / 2 - hand.finger_width
-    centre_local = np.array([hand.depth / 2, 0.0, 0.0])
-    centres = grasps.position + grasps.T_cloud_hand[:, :3, :3] @ centre_local
+    centres = grasps.position + grasps.T_cloud_hand[:, :3, :3] @ np.array([hand.depth / 2, 0.0, 0.0])
     radius = float(np.linalg.norm([hand.depth / 2, inner, hand.height / 2])) + 1e-9
-    near = tree.query_ball_point(centres, radius, workers=-1)
-    T_hand_cloud = invert(grasps.T_cloud_hand)
-    out = []
-    for m, idx in enumerate(near):
-        idx = np.asarray(idx, dtype=np.int64)
-        p = points[idx] @ T_hand_cloud[m, :3, :3].T + T_hand_cloud[m, :3, 3]
-        ok = (p[:, 0] >= 0) & (p[:, 0] <= hand.depth) & (np.abs(p[:, 1]) < inner) & (np.abs(p[:, 2]) <= hand.height / 2)
-        out.append(np.sort(idx[ok]))
-    return out
+    near = tree.query_ball_point(centres, radius, workers=-1, return_sorted=True)  # sorted: reproducible order
+    counts = np.fromiter((len(x) for x in near), dtype=np.int64, count=len(near))
+    index = np.concatenate([np.asarray(x, dtype=np.int64) for x in near])
+    owner = np.repeat(np.arange(len(grasps)), counts)
+    d = points[index] - grasps.position[owner]
+    z = np.einsum("ij,ij->i", d, grasps.axis[owner])  # crop the finger slab first: it is thin
+    ok = np.abs(z) <= hand.height / 2
+    owner, index, d, z = owner[ok], index[ok], d[ok], z[ok]
+    x = np.einsum("ij,ij->i", d, grasps.approach[owner])
+    y = np.einsum("ij,ij->i", d, grasps.binormal[owner])
+    ok = (x >= 0) & (x <= hand.depth) & (np.abs(y) < inner)
+    return owner[ok], index[ok], np.stack([x[ok], y[ok], z[ok]], axis=1)
+
+
+def _labels(owner: np.ndarray, p: np.ndarray, n: np.ndarray, m: int, cfg: AntipodalConfig) -> np.ndarray:
+    """(m,) labels from closing-region pairs: hand ``owner`` (P,), points ``p`` and unit normals
+    ``n`` (P, 3) in that hand's frame."""
+    cos_cone = np.cos(cfg.friction_cone_half_angle)
+    y = p[:, 1]
+    ymin, ymax = np.full(m, np.inf), np.full(m, -np.inf)
+    np.minimum.at(ymin, owner, y)
+    np.maximum.at(ymax, owner, y)
+    left = (-n[:, 1] > cos_cone) & (y < ymin[owner] + cfg.extremal_distance)
+    right = (n[:, 1] > cos_cone) & (y > ymax[owner] - cfg.extremal_distance)
+    n_left = np.bincount(owner[left], minlength=m)
+    n_right = np.bincount(owner[right], minlength=m)
+    labels = np.where((n_left > 0) | (n_right > 0), ANTIPODAL_HALF, ANTIPODAL_NONE).astype(np.int8)
+    # overlap of the two sides' extents along the approach (x) and the hand axis (z)
+    lo, hi = np.full((m, 2), -np.inf), np.full((m, 2), np.inf)
+    for side in (left, right):
+        smin, smax = np.full((m, 2), np.inf), np.full((m, 2), -np.inf)
+        np.minimum.at(smin, owner[side], p[side][:, [0, 2]])
+        np.maximum.at(smax, owner[side], p[side][:, [0, 2]])
+        lo, hi = np.maximum(lo, smin), np.minimum(hi, smax)
+    in_overlap = np.all((p[:, [0, 2]] >= lo[owner]) & (p[:, [0, 2]] <= hi[owner]), axis=1)
+    ok_left = np.bincount(owner[left & in_overlap], minlength=m) >= cfg.min_viable
+    ok_right = np.bincount(owner[right & in_overlap], minlength=m) >= cfg.min_viable
+    labels[(n_left > 0) & (n_right > 0) & ok_left & ok_right] = ANTIPODAL_FULL
+    return labels
 
 
 def antipodal_label(p_hand: np.ndarray, n_hand: np.ndarray, cfg: AntipodalConfig = AntipodalConfig()) -> int:
-    """NONE / HALF / FULL for closing-region points (P, 3) and their unit normals (P, 3), hand frame."""
-    if len(p_hand) == 0:
-        return ANTIPODAL_NONE
-    cos_cone = np.cos(cfg.friction_cone_half_angle)
-    y = p_hand[:, 1]
-    left = (-n_hand[:, 1] > cos_cone) & (y < y.min() + cfg.extremal_distance)
-    right = (n_hand[:, 1] > cos_cone) & (y > y.max() - cfg.extremal_distance)
-    if not left.any() and not right.any():
-        return ANTIPODAL_NONE
-    if not (left.any() and right.any()):
-        return ANTIPODAL_HALF
-    pl, pr = p_hand[left], p_hand[right]
-    lo = np.maximum(pl.min(axis=0), pr.min(axis=0))
-    hi = np.minimum(pl.max(axis=0), pr.max(axis=0))
-
-    def in_overlap(p):
-        return np.count_nonzero((p[:, 0] >= lo[0]) & (p[:, 0] <= hi[0]) & (p[:, 2] >= lo[2]) & (p[:, 2] <= hi[2]))
-
-    if in_overlap(pl) >= cfg.min_viable and in_overlap(pr) >= cfg.min_viable:
-        return ANTIPODAL_FULL
-    return ANTIPODAL_HALF
+    """NONE / HALF / FULL for one hand's closing-region points (P, 3) and unit normals (P, 3),
+    hand frame."""
+    p_hand = np.asarray(p_hand, dtype=np.float64).reshape(-1, 3)
+    return int(_labels(np.zeros(len(p_hand), np.int64), p_hand, np.asarray(n_hand).reshape(-1, 3), 1, cfg)[0])
 
 
 def label_antipodal(grasps: Grasps, cloud: Cloud, hand: HandGeometry = HandGeometry(),
                     cfg: AntipodalConfig = AntipodalConfig(), tree: cKDTree | None = None) -> np.ndarray:
-    """(M,) int8 antipodal label of each hand on ``cloud`` (which needs normals)."""
+    """(M,) int8 antipodal label of each hand on ``cloud`` (which needs normals), all hands at once."""
     if cloud.normals is None:
         raise ValueError("the antipodal test needs a cloud with normals")
-    regions = closing_region_points(grasps, cloud.points, hand, tree)
-    T_hand_cloud = invert(grasps.T_cloud_hand) if len(grasps) else np.zeros((0, 4, 4))
-    labels = np.empty(len(grasps), dtype=np.int8)
-    for m, idx in enumerate(regions):
-        R = T_hand_cloud[m, :3, :3]
-        p = cloud.points[idx] @ R.T + T_hand_cloud[m, :3, 3]
-        labels[m] = antipodal_label(p, cloud.normals[idx] @ R.T, cfg)
-    return labels
+    owner, index, p = closing_region_pairs(grasps, cloud.points, hand, tree)
+    R_hand_cloud = np.swapaxes(grasps.T_cloud_hand[:, :3, :3], 1, 2)
+    n = np.einsum("pij,pj->pi", R_hand_cloud[owner], cloud.normals[index])
+    return _labels(owner, p, n, len(grasps), cfg)

@@ -1,0 +1,55 @@
+"""End to end: `gpd demo` on the built-in synthetic scene and `gpd candidates` on a real cloud."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "clouds"
+
+
+def _gpd(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "gpd.cli", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_demo_writes_candidates_reproducibly(tmp_path):
+    outs = []
+    for name in ("a.json", "b.json"):
+        r = _gpd("demo", "-o", str(tmp_path / name), cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        outs.append(json.loads((tmp_path / name).read_text()))
+    a, b = outs
+    assert len(a["grasps"]) > 100
+    assert [g["pose"] for g in a["grasps"]] == [g["pose"] for g in b["grasps"]]  # same seed, same grasps
+    for g in a["grasps"][:50]:
+        R = np.array(g["pose"])[:3, :3]
+        assert np.allclose(R.T @ R, np.eye(3), atol=1e-9)
+        assert np.allclose(R[:, 0], g["approach"]) and 0 <= g["width"] <= 0.085
+    # the demo samples only above the table plane (z = 0 in the scene frame)
+    assert min(g["sample"][2] for g in a["grasps"]) > 0.005
+    assert "candidates" in r.stdout
+
+
+def test_demo_scene_is_deterministic():
+    from gpd.synthetic import demo_scene
+
+    a, _ = demo_scene(np.random.default_rng(4))
+    b, _ = demo_scene(np.random.default_rng(4))
+    assert a.points.tobytes() == b.points.tobytes() and len(a) > 10000
+
+
+def test_candidates_on_a_real_cloud(tmp_path):
+    cloud = SHARED / "gpd" / "krylon.pcd"
+    if not cloud.exists():
+        pytest.skip(f"shared data missing: {cloud}")
+    out = tmp_path / "krylon.json"
+    r = _gpd("candidates", str(cloud), "--samples", "40", "--seed", "2", "-o", str(out), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    data = json.loads(out.read_text())
+    assert data["frame"] == "cloud" and data["convention"].startswith("gpd")
+    assert len(data["grasps"]) > 20
+    assert {"preprocess", "search"} <= set(data["timing_s"])
+    assert data["config"]["search"]["num_samples"] == 40
