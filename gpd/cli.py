@@ -41,23 +41,57 @@ def _add_cloud_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", metavar="FILE", help="write the grasp JSON here")
 
 
+def _one_line(text: str) -> str:
+    return " ".join(line.strip() for line in text.splitlines() if line.strip())
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse's errors as one line (no usage block), status 2, like every other bad input."""
+
+    def error(self, message):
+        self.exit(2, f"gpd: error: {_one_line(message)} (see '{self.prog} --help')\n")
+
+
 def _finite(name, values):
     if values is not None and not all(math.isfinite(v) for v in values):
         raise GpdInputError(f"{name}: values must be finite, got {list(values)}")
 
 
-def _config_from_args(args):
-    from .config import Config, load_yaml
+def _box(name, values):
+    """A finite ``xmin xmax ymin ymax zmin zmax`` box with each min below its max."""
+    if values is None:
+        return None
+    _finite(name, values)
+    if not all(values[i] < values[i + 1] for i in (0, 2, 4)):
+        raise GpdInputError(f"{name}: each min must be below its max, got {list(values)}")
+    return tuple(values)
 
-    cfg = load_yaml(args.config) if args.config else Config()
-    _finite("--workspace", args.workspace)
+
+def _load_config(path):
+    from .config import load_yaml
+
+    try:
+        return load_yaml(path)
+    except GpdInputError:
+        raise
+    except (TypeError, ValueError, AttributeError) as e:  # a value of the wrong type in the YAML
+        raise GpdInputError(f"{path}: invalid config ({_one_line(str(e))})") from None
+    except OSError as e:
+        raise GpdInputError(f"{path}: cannot read ({e.strerror or e})") from None
+
+
+def _config_from_args(args):
+    from .config import Config
+
+    cfg = _load_config(args.config) if args.config else Config()
+    workspace = _box("--workspace", args.workspace)
     _finite("--approach", args.approach)
     pre, search, table = cfg.preprocess, cfg.search, cfg.table_plane
 
-    if args.workspace is not None:
-        pre = dataclasses.replace(pre, workspace=tuple(args.workspace))
+    if workspace is not None:
+        pre = dataclasses.replace(pre, workspace=workspace)
     if args.voxel_size is not None:
-        if not args.voxel_size >= 0:
+        if not (args.voxel_size >= 0 and math.isfinite(args.voxel_size)):
             raise GpdInputError(f"--voxel-size: must be >= 0 metres, got {args.voxel_size}")
         pre = dataclasses.replace(pre, voxel_size=args.voxel_size)
     if args.samples is not None:
@@ -65,30 +99,38 @@ def _config_from_args(args):
             raise GpdInputError(f"--samples: must be >= 0, got {args.samples}")
         search = dataclasses.replace(search, num_samples=args.samples)
     if args.approach is not None:
+        if not any(args.approach):
+            raise GpdInputError(f"--approach: must be a non-zero direction, got {list(args.approach)}")
         search = dataclasses.replace(search, approach_direction=tuple(args.approach))
     if args.approach_max_angle_deg is not None:
+        if not 0 <= args.approach_max_angle_deg <= 180:
+            raise GpdInputError(f"--approach-max-angle-deg: must be within [0, 180] degrees, "
+                                f"got {args.approach_max_angle_deg}")
         search = dataclasses.replace(search, approach_max_angle_deg=args.approach_max_angle_deg)
     if args.table_plane:
         table = dataclasses.replace(table, enabled=True)
     return cfg.replace(preprocess=pre, search=search, table_plane=table)
 
 
-def _intrinsics_from_args(args, paths):
+def _intrinsics_from_args(args):
+    """Intrinsics from --intrinsics or --fx/--fy/--cx/--cy; a depth_scale of None (no
+    --depth-scale, none in the JSON) lets each depth file use its own default (PNG: mm, NPY: m)."""
     from .io.clouds import Intrinsics
 
-    png = any(p.lower().endswith(".png") for p in paths)
-    default_scale = 0.001 if png else 1.0
-    scale = args.depth_scale if args.depth_scale is not None else default_scale
+    scale = args.depth_scale
+    if scale is not None and not (math.isfinite(scale) and scale > 0):
+        raise GpdInputError(f"--depth-scale: must be positive metres per unit, got {scale}")
     if args.intrinsics:
-        intr = Intrinsics.from_json(args.intrinsics, default_depth_scale=scale)
-        if args.depth_scale is not None:
-            intr = Intrinsics(intr.fx, intr.fy, intr.cx, intr.cy, args.depth_scale)
-        return intr
+        intr = Intrinsics.from_json(args.intrinsics)
+        return intr if scale is None else intr.with_depth_scale(scale)
     flags = (args.fx, args.fy, args.cx, args.cy)
     if any(f is not None for f in flags):
         if any(f is None for f in flags):
             raise GpdInputError("--fx/--fy/--cx/--cy: give all four")
-        return Intrinsics(args.fx, args.fy, args.cx, args.cy, scale)
+        try:
+            return Intrinsics(args.fx, args.fy, args.cx, args.cy, scale)
+        except GpdInputError as e:
+            raise GpdInputError(f"--fx/--fy/--cx/--cy: {e}") from None
     return None
 
 
@@ -123,16 +165,20 @@ def cmd_candidates(args) -> int:
         out_dir = os.path.dirname(os.path.abspath(args.output))
         if not os.path.isdir(out_dir):
             raise GpdInputError(f"-o {args.output}: directory {out_dir} does not exist")
+        if os.path.isdir(args.output):
+            raise GpdInputError(f"-o {args.output}: is a directory")
     cfg = _config_from_args(args)
     if args.camera:
         for cam in args.camera:
             _finite("--camera", cam)
+    roi_box = _box("--roi-box", args.roi_box)
+    intrinsics = _intrinsics_from_args(args)
     t = time.perf_counter()
-    cloud = load_clouds(args.clouds, args.camera, _intrinsics_from_args(args, args.clouds))
+    cloud = load_clouds(args.clouds, args.camera, intrinsics)
     load_s = time.perf_counter() - t
     if len(cloud) == 0:
-        raise GpdInputError(f"{args.clouds[0]}: no finite points in the cloud")
-    roi = RegionOfInterest.from_box(args.roi_box) if args.roi_box else None
+        raise GpdInputError(f"{', '.join(args.clouds)}: no finite points in the cloud")
+    roi = RegionOfInterest.from_box(roi_box) if roi_box else None
     result = find_candidates(cloud, cfg, np.random.default_rng(args.seed), roi=roi)
     result = _with_timing(result, load_s)
     _print_summary(result)
@@ -181,7 +227,7 @@ def cmd_config(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="gpd", description="Grasp Pose Detection in point clouds")
+    parser = _Parser(prog="gpd", description="Grasp Pose Detection in point clouds")
     parser.add_argument("-v", "--verbose", action="store_true", help="log each stage")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("candidates", help="search hand candidates in a cloud (steps 1-3 of Algorithm 1)")
@@ -205,7 +251,7 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except GpdInputError as e:
-        print(f"gpd: error: {e}", file=sys.stderr)
+        print(f"gpd: error: {_one_line(str(e))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("gpd: interrupted", file=sys.stderr)

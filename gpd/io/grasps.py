@@ -51,12 +51,19 @@ def write_json_atomic(path: str, data: dict) -> None:
     directory = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(directory):
         raise GpdInputError(f"{path}: directory {directory} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=directory)
+    if os.path.isdir(path):
+        raise GpdInputError(f"{path}: is a directory")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=directory)
+    except OSError as e:
+        raise GpdInputError(f"{path}: cannot write in {directory} ({e.strerror or e})") from None
     try:
         with os.fdopen(fd, "w") as f:
             json.dump(data, f, indent=1)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(e, OSError):
+            raise GpdInputError(f"{path}: cannot write ({e.strerror or e})") from None
         raise
