@@ -38,6 +38,8 @@ def _add_cloud_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--depth-scale", type=float,
                    help="metres per depth unit (default 0.001 for PNG, 1 for NPY/NPZ)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--obstacle", action="append", metavar="MESH",
+                   help="mesh file (obj, stl, ply, off; metres, cloud frame) the hand must not touch, e.g. a bin; repeatable")
     p.add_argument("-o", "--output", metavar="FILE", help="write the grasp JSON here")
 
 
@@ -67,23 +69,10 @@ def _box(name, values):
     return tuple(values)
 
 
-def _load_config(path):
-    from .config import load_yaml
-
-    try:
-        return load_yaml(path)
-    except GpdInputError:
-        raise
-    except (TypeError, ValueError, AttributeError) as e:  # a value of the wrong type in the YAML
-        raise GpdInputError(f"{path}: invalid config ({_one_line(str(e))})") from None
-    except OSError as e:
-        raise GpdInputError(f"{path}: cannot read ({e.strerror or e})") from None
-
-
 def _config_from_args(args):
-    from .config import Config
+    from .config import Config, load_yaml
 
-    cfg = _load_config(args.config) if args.config else Config()
+    cfg = load_yaml(args.config) if args.config else Config()
     workspace = _box("--workspace", args.workspace)
     _finite("--approach", args.approach)
     pre, search, table = cfg.preprocess, cfg.search, cfg.table_plane
@@ -179,13 +168,28 @@ def cmd_candidates(args) -> int:
     if len(cloud) == 0:
         raise GpdInputError(f"{', '.join(args.clouds)}: no finite points in the cloud")
     roi = RegionOfInterest.from_box(roi_box) if roi_box else None
-    result = find_candidates(cloud, cfg, np.random.default_rng(args.seed), roi=roi)
+    obstacles = [_load_mesh(path) for path in args.obstacle or ()]
+    result = find_candidates(cloud, cfg, np.random.default_rng(args.seed), roi=roi, obstacles=obstacles)
     result = _with_timing(result, load_s)
     _print_summary(result)
     if args.output:
         _write_result(args.output, result, cfg, {"clouds": list(args.clouds), "seed": args.seed})
         print(f"wrote {args.output}")
     return 0
+
+
+def _load_mesh(path):
+    import trimesh
+
+    if not os.path.isfile(path):
+        raise GpdInputError(f"--obstacle {path}: no such file")
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as e:  # trimesh raises many types for unreadable files
+        raise GpdInputError(f"--obstacle {path}: cannot read mesh ({' '.join(str(e).split())[:120]})") from None
+    if len(getattr(mesh, "faces", ())) == 0:
+        raise GpdInputError(f"--obstacle {path}: mesh has no faces")
+    return mesh
 
 
 def _with_timing(result, load_s):
@@ -256,6 +260,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("gpd: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # output piped into e.g. `head`: stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":

@@ -183,8 +183,8 @@ class Config:
                 conv = {k: (tuple(v) if isinstance(v, list) else v) for k, v in sub.items()}
                 try:
                     kwargs[f.name] = sub_cls(**conv)
-                except ValueError as e:
-                    raise GpdInputError(f"{source}: {e}") from None
+                except (TypeError, ValueError, AttributeError) as e:  # includes wrongly typed values
+                    raise GpdInputError(f"{source}: invalid '{f.name}' ({' '.join(str(e).split())})") from None
         if data:
             raise GpdInputError(f"{source}: unknown section(s) {sorted(data)}")
         return cls(**kwargs)
@@ -209,6 +209,8 @@ def load_yaml(path: str) -> Config:
             data = yaml.safe_load(f)
     except FileNotFoundError:
         raise GpdInputError(f"{path}: no such file") from None
+    except OSError as e:
+        raise GpdInputError(f"{path}: cannot read ({e.strerror or e})") from None
     except yaml.YAMLError as e:
         raise GpdInputError(f"{path}: not valid YAML ({str(e).splitlines()[0]})") from None
     if data is not None and not isinstance(data, dict):

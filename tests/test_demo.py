@@ -53,3 +53,42 @@ def test_candidates_on_a_real_cloud(tmp_path):
     assert len(data["grasps"]) > 20
     assert {"preprocess", "search"} <= set(data["timing_s"])
     assert data["config"]["search"]["num_samples"] == 40
+
+
+def test_config_yaml_round_trip(tmp_path):
+    from gpd.config import Config, load_yaml
+
+    r = _gpd("config", cwd=tmp_path)
+    assert r.returncode == 0
+    path = tmp_path / "c.yaml"
+    path.write_text(r.stdout)
+    assert load_yaml(str(path)) == Config()
+    path.write_text("search:\n  num_samples: abc\n")
+    r = _gpd("candidates", "x.pcd", "--config", str(path), cwd=tmp_path)
+    assert r.returncode == 2 and str(path) in r.stderr and "Traceback" not in r.stderr
+
+
+def test_obstacle_mesh_removes_hands_through_it(tmp_path):
+    """A wall mesh placed across the plate's open side: no returned hand may touch it."""
+    import trimesh
+
+    from fixtures import plate_cloud
+    from gpd.sampling.collision import FclHandChecker
+    from gpd.types import HandGeometry
+
+    cloud = plate_cloud()
+    np.savez(tmp_path / "plate.npz", points=cloud.points, normals=cloud.normals,
+             camera_positions=cloud.camera_positions, seen_by=cloud.seen_by)
+    wall = trimesh.creation.box((0.3, 0.3, 0.01))
+    wall.apply_translation((0, 0, 0.12))  # a lid 2 cm above the plate's top edge
+    wall.export(tmp_path / "wall.stl")
+    outs = {}
+    for name, extra in (("free", []), ("walled", ["--obstacle", str(tmp_path / "wall.stl")])):
+        r = _gpd("candidates", str(tmp_path / "plate.npz"), "--samples", "60", "--voxel-size", "0",
+                 "-o", str(tmp_path / f"{name}.json"), *extra, cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        outs[name] = np.array([g["pose"] for g in json.loads((tmp_path / f"{name}.json").read_text())["grasps"]])
+    checker = FclHandChecker(HandGeometry(), meshes=[wall])
+    assert checker.in_collision(outs["free"]).any()  # without the obstacle some hands go through the lid
+    assert not checker.in_collision(outs["walled"]).any()
+    assert 0 < len(outs["walled"]) < len(outs["free"])
