@@ -212,7 +212,7 @@ def search_hands(cloud: Cloud, sample_indices: np.ndarray, hand: HandGeometry = 
         if slab_shared:
             axis = frames @ L[0, :, 2]  # (S, 3) the hand axis in the cloud frame
             z = pts @ axis.T - np.einsum("ij,ij->i", samples, axis)
-            near &= np.abs(z) <= hand.height / 2
+            near &= np.abs(z) <= hand.height / 2 + _TOUCH
         owner, pid = np.nonzero(near.T)
         pid = box[pid]
         q = np.einsum("pi,pij->pj", points[pid] - samples[owner], frames[owner])  # local coords
@@ -220,9 +220,9 @@ def search_hands(cloud: Cloud, sample_indices: np.ndarray, hand: HandGeometry = 
         g_list, x_list, y_list = [], [], []
         for r in range(R):
             h = q @ L[r]
-            ok = (h[:, 0] >= t0 - hand.depth - hand.palm_depth) & (h[:, 0] <= bites[-1])
+            ok = (h[:, 0] >= t0 - hand.depth - hand.palm_depth - _TOUCH) & (h[:, 0] <= bites[-1] + _TOUCH)
             if not slab_shared:
-                ok &= np.abs(h[:, 2]) <= hand.height / 2
+                ok &= np.abs(h[:, 2]) <= hand.height / 2 + _TOUCH
             g_list.append(owner[ok] * R + r)
             x_list.append(h[ok, 0])
             y_list.append(h[ok, 1])
@@ -258,9 +258,9 @@ def search_hands(cloud: Cloud, sample_indices: np.ndarray, hand: HandGeometry = 
         out_w.append(ymax[gv] - ymin[gv])
         out_s.append(samples[s_idx])
     if out_T:
-        grasps = Grasps(np.concatenate(out_T), np.concatenate(out_w), np.full(sum(len(t) for t in out_T), np.nan),
-                        np.concatenate(out_s), np.full(sum(len(t) for t in out_T), ANTIPODAL_UNKNOWN, np.int8),
-                        cloud.frame)
+        m = sum(len(t) for t in out_T)
+        grasps = Grasps(np.concatenate(out_T), np.concatenate(out_w), np.full(m, np.nan),
+                        np.concatenate(out_s), np.full(m, ANTIPODAL_UNKNOWN, np.int8), cloud.frame)
     else:
         grasps = Grasps.empty(cloud.frame)
     n_pushed = len(grasps)
