@@ -13,6 +13,8 @@ import os
 import sys
 import time
 
+import numpy as np
+
 from .errors import GpdInputError
 
 
@@ -144,7 +146,6 @@ def _write_result(path, result, cfg, extra=None):
 
 
 def cmd_candidates(args) -> int:
-    import numpy as np
 
     from .io.clouds import load_clouds
     from .pipeline import find_candidates
@@ -197,26 +198,146 @@ def _with_timing(result, load_s):
 
 
 def cmd_demo(args) -> int:
-    import numpy as np
-
     from .config import Config, PreprocessConfig, TablePlaneConfig
-    from .pipeline import find_candidates
+    from .pipeline import run_detection
     from .synthetic import DEMO_WORKSPACE, demo_scene
 
+    os.makedirs(args.out_dir, exist_ok=True)
+    args.output = os.path.join(args.out_dir, "grasps.json")
+    args.html = os.path.join(args.out_dir, "view.html")
+    args.png = None
+    args.scorer, args.model, args.threads = None, None, None
     rng = np.random.default_rng(args.seed)
     t = time.perf_counter()
     cloud, meshes = demo_scene(rng)
     render_s = time.perf_counter() - t
     cfg = Config(preprocess=PreprocessConfig(workspace=DEMO_WORKSPACE), table_plane=TablePlaneConfig(enabled=True))
+    scorer, cfg, scorer_name = _scorer_from_args(args, cfg)
     print(f"synthetic scene: {', '.join(k for k in meshes if k != 'table')} on a table; "
           f"{len(cloud)} points from a camera at {cloud.camera_positions[0].round(3).tolist()}")
-    result = _with_timing(find_candidates(cloud, cfg, rng), render_s)
-    _print_summary(result)
-    out = args.output
-    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    _write_result(out, result, cfg, {"scene": "synthetic demo", "seed": args.seed})
-    full = int(np.count_nonzero(result.grasps.antipodal == 2))
-    print(f"{full} of {len(result.grasps)} candidates pass the full antipodal test; wrote {out}")
+    det = run_detection(cloud, cfg, scorer, rng)
+    det = dataclasses.replace(det, timing_s={"render": render_s, **det.timing_s})
+    _print_detection(det, scorer_name)
+    _write_detection(args, det, cfg, {"scene": "synthetic demo", "seed": args.seed, "scorer": scorer_name,
+                                      "title": "gpd demo"})
+    return 0
+
+
+def _check_output_path(flag, path):
+    """Fail before any work when an output could not be written."""
+    if path:
+        out_dir = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(out_dir):
+            raise GpdInputError(f"{flag} {path}: directory {out_dir} does not exist")
+        if os.path.isdir(path):
+            raise GpdInputError(f"{flag} {path}: is a directory")
+
+
+def shipped_model_path() -> str:
+    """Where the default model lives: ``models/gpd_lenet_15.pt`` beside the package."""
+    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models", "gpd_lenet_15.pt")
+
+
+def _scorer_from_args(args, cfg):
+    """The scorer and the config it needs: a model adopts its own image settings unless the
+    config chose other ones (then they must match, or the model is refused)."""
+    from .config import ImageConfig
+    from .scoring.scorers import AntipodalScorer, LeNetScorer
+
+    if args.scorer == "antipodal":
+        if args.model:
+            raise GpdInputError("--model and --scorer antipodal: choose one")
+        return AntipodalScorer(), cfg, "antipodal test"
+    path = args.model
+    if path is None:
+        path = shipped_model_path()
+        if not os.path.isfile(path):
+            if args.scorer == "lenet":
+                raise GpdInputError(f"--scorer lenet: no model given and none shipped at {path}")
+            print("note: no model is shipped in models/ yet; scoring with the antipodal test "
+                  "(give --model PATH to use a network)", file=sys.stderr)
+            return AntipodalScorer(), cfg, "antipodal test"
+    scorer = LeNetScorer.from_path(path, threads=args.threads)
+    if cfg.image == ImageConfig():
+        cfg = cfg.replace(image=scorer.image_config)
+    scorer.check_compatible(cfg.image, cfg.hand)
+    return scorer, cfg, f"model {path}"
+
+
+def _selection_from_args(args, cfg):
+    sel = cfg.selection
+    if args.top is not None:
+        if args.top < 1:
+            raise GpdInputError(f"--top: must be >= 1, got {args.top}")
+        sel = dataclasses.replace(sel, top_k=args.top)
+    return cfg.replace(selection=sel)
+
+
+def _print_detection(det, scorer_name, out=sys.stdout):
+    c = det.candidates
+    timing = ", ".join(f"{k} {v:.3f} s" for k, v in det.timing_s.items())
+    print(f"{len(det.scored)} candidates from {len(c.sample_indices)} samples on {len(c.cloud)} points, "
+          f"scored by the {scorer_name} ({timing})", file=out)
+    if det.message:
+        print(f"no grasps: {det.message}", file=out)
+        return
+    g, sel = det.grasps, det.selection
+    print(f"{'rank':>4}  {'score':>6}  {'position (m)':^26}  {'approach':^20}  width", file=out)
+    for m in range(len(g)):
+        p, a = g.position[m], g.approach[m]
+        print(f"{m + 1:4d}  {g.score[m]:6.3f}  [{p[0]:+.3f} {p[1]:+.3f} {p[2]:+.3f}]  "
+              f"[{a[0]:+.2f} {a[1]:+.2f} {a[2]:+.2f}]  {g.width[m] * 1000:5.1f} mm", file=out)
+
+
+def _write_detection(args, det, cfg, extra):
+    from .io.grasps import grasps_to_dict, write_json_atomic
+
+    sel = det.selection
+    if args.output:
+        data = grasps_to_dict(det.grasps, det.timing_s, cfg.to_dict(), {"message": det.message, **extra},
+                              per_grasp={"rank": np.arange(1, len(det.grasps) + 1), "utility": sel.utility,
+                                         "cluster_size": sel.cluster_size})
+        data["selection_counts"] = dict(sel.counts)
+        write_json_atomic(args.output, data)
+        print(f"wrote {args.output}")
+    if args.html or args.png:
+        from . import viz
+
+        pts = det.candidates.cloud.points
+        if args.html:
+            viz.write_html(args.html, pts, det.grasps, cfg.hand, title=extra.get("title", "gpd detect"))
+            print(f"wrote {args.html}")
+        if args.png:
+            viz.write_png(args.png, pts, det.grasps, cfg.hand)
+            print(f"wrote {args.png}")
+
+
+def cmd_detect(args) -> int:
+    from .io.clouds import load_clouds
+    from .pipeline import run_detection
+    from .roi import RegionOfInterest
+
+    for flag, path in (("-o", args.output), ("--html", args.html), ("--png", args.png)):
+        _check_output_path(flag, path)
+    if args.threads is not None and args.threads < 1:
+        raise GpdInputError(f"--threads: must be >= 1, got {args.threads}")
+    cfg = _selection_from_args(args, _config_from_args(args))
+    for cam in args.camera or ():
+        _finite("--camera", cam)
+    roi_box = _box("--roi-box", args.roi_box)
+    intrinsics = _intrinsics_from_args(args)
+    scorer, cfg, scorer_name = _scorer_from_args(args, cfg)
+    obstacles = [_load_mesh(path) for path in args.obstacle or ()]
+    t = time.perf_counter()
+    cloud = load_clouds(args.clouds, args.camera, intrinsics)
+    load_s = time.perf_counter() - t
+    if len(cloud) == 0:
+        raise GpdInputError(f"{', '.join(args.clouds)}: no finite points in the cloud")
+    roi = RegionOfInterest.from_box(roi_box) if roi_box else None
+    det = run_detection(cloud, cfg, scorer, np.random.default_rng(args.seed), roi=roi, obstacles=obstacles)
+    det = dataclasses.replace(det, timing_s={"load": load_s, **det.timing_s})
+    _print_detection(det, scorer_name)
+    _write_detection(args, det, cfg, {"clouds": list(args.clouds), "seed": args.seed, "scorer": scorer_name})
     return 0
 
 
@@ -239,9 +360,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="cloud file(s): .pcd .ply .npy .npz .png (depth); several are merged, one camera each")
     _add_cloud_options(p)
     p.set_defaults(func=cmd_candidates)
-    p = sub.add_parser("demo", help="run the candidate search on the built-in synthetic scene")
+    p = sub.add_parser("detect", help="detect grasps in a cloud (Algorithm 1, steps 1-6)")
+    p.add_argument("clouds", nargs="+", metavar="CLOUD",
+                   help="cloud file(s): .pcd .ply .npy .npz .png (depth); several are merged, one camera each")
+    _add_cloud_options(p)
+    p.add_argument("--model", metavar="PATH", help="LeNet checkpoint (default: the model shipped in models/)")
+    p.add_argument("--scorer", choices=("lenet", "antipodal"),
+                   help="antipodal: score by the geometric test alone, no network")
+    p.add_argument("--top", type=int, help="grasps to keep (default 10)")
+    p.add_argument("--threads", type=int, help="CPU threads for the network (default: all)")
+    p.add_argument("--html", metavar="FILE", help="write an interactive 3-D view (self-contained HTML)")
+    p.add_argument("--png", metavar="FILE", help="write a static picture of the same view")
+    p.set_defaults(func=cmd_detect)
+    p = sub.add_parser("demo", help="detect grasps in the built-in synthetic scene; writes grasps.json and view.html")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("-o", "--output", default=os.path.join("data", "demo", "candidates.json"))
+    p.add_argument("--out-dir", default=os.path.join("data", "demo"), help="where to write (default data/demo)")
     p.set_defaults(func=cmd_demo)
     p = sub.add_parser("config", help="print the default configuration as YAML")
     p.set_defaults(func=cmd_config)

@@ -153,6 +153,142 @@ class AntipodalConfig:
 
 
 @dataclass(frozen=True)
+class ImageConfig:
+    """Step 4 of Algorithm 1: the grasp image of each candidate's closing region.
+
+    channels: 15, 12, 3 or 1 (layouts in :data:`gpd.encoding.layout.CHANNEL_LAYOUTS`).
+    size: image edge in pixels.
+    depth / width / height: the imaged volume in the hand frame, metres: approach in
+        ``[0, depth]`` from the hand base, closing in ``[-width/2, width/2]``, hand axis in
+        ``[-height/2, height/2]`` (the original crops ``[-height, height]``, a 4 cm slab: see the
+        encoder's notes).
+    unobserved_length: how far each observed point is extended away from the cameras that saw it
+        to make the unobserved volume, metres.
+    unobserved_voxel: the voxel edge of the unobserved volume, metres.
+    dilate: 3x3 grey dilation of every channel (as the original), filling the gaps between points.
+    """
+
+    channels: int = 15
+    size: int = 60
+    depth: float = 0.06
+    width: float = 0.10
+    height: float = 0.02
+    unobserved_length: float = 0.10
+    unobserved_voxel: float = 0.003
+    dilate: bool = True
+
+    def __post_init__(self):
+        from .encoding.layout import CHANNEL_LAYOUTS
+
+        if self.channels not in CHANNEL_LAYOUTS:
+            raise GpdInputError(f"image.channels: must be one of {sorted(CHANNEL_LAYOUTS)}, got {self.channels}")
+        if not (isinstance(self.size, int) and 8 <= self.size <= 512):
+            raise GpdInputError(f"image.size: must be an integer number of pixels in [8, 512], got {self.size}")
+        for name in ("depth", "width", "height", "unobserved_length", "unobserved_voxel"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise GpdInputError(f"image.{name}: must be positive metres, got {v}")
+
+
+@dataclass(frozen=True)
+class SelectionConfig:
+    """Step 6 of Algorithm 1: prune, rank and keep the best grasps (paper section V.D).
+
+    Pruning:
+        min_width / max_width: allowed object width between the fingers, metres (the paper's
+            Baxter: 0.03-0.07); max_width None means the hand's maximum opening.
+        collision_margin: when > 0, hands whose boxes grown by this many metres touch the cloud
+            are dropped (the candidate search already keeps hands off the cloud itself).
+        approach_direction: (3,) direction in the frame ``T_cloud_frame`` (default the cloud
+            frame) that approaches must lie within ``approach_max_angle_deg`` of; None: no cone.
+        T_cloud_frame: 16 numbers, row-major 4x4 pose of that frame in the cloud frame (e.g. the
+            robot base seen from the camera), or None.
+        min_score: hands scoring below it are dropped (the original has no threshold).
+    Ranking, utility = score_weight * score + height_weight * height + top_weight * top
+    - distance_weight * distance, each term scaled to [0, 1] over the remaining grasps:
+        height: of the sample point along ``up`` (top of the pile first);
+        top: (1 + cos(angle between approach and -up)) / 2 (top grasps over side grasps);
+        distance: from ``current_position`` (metres, cloud frame; the hand's current place).
+        up_direction: (3,) cloud frame; None: the table plane's normal when one was fitted,
+            else the direction from the cloud's centroid towards the cameras.
+    Clustering (the original's, optional): hands whose axes are within
+        ``cluster_axis_angle_deg``, base centres within ``cluster_distance`` metres and whose
+        offset orthogonal to the axis is below ``cluster_orthogonal_distance`` metres form a
+        cluster (greedy, best score first); its best hand stands for it with, as score, the
+        lower confidence bound ``mean - z sqrt(mean (1 - mean) / n)`` of its members' scores;
+        clusters under ``min_inliers`` hands are dropped.
+    top_k: how many grasps to keep.
+    """
+
+    min_width: float = 0.0
+    max_width: float | None = None
+    collision_margin: float = 0.0
+    approach_direction: tuple[float, float, float] | None = None
+    approach_max_angle_deg: float = 90.0
+    T_cloud_frame: tuple[float, ...] | None = None
+    min_score: float = 0.0
+    score_weight: float = 1.0
+    height_weight: float = 0.0
+    top_weight: float = 0.0
+    distance_weight: float = 0.0
+    up_direction: tuple[float, float, float] | None = None
+    current_position: tuple[float, float, float] | None = None
+    cluster: bool = False
+    cluster_axis_angle_deg: float = 12.0
+    cluster_distance: float = 0.05
+    cluster_orthogonal_distance: float = 0.005
+    cluster_confidence_z: float = 1.645
+    min_inliers: int = 1
+    top_k: int = 10
+
+    def __post_init__(self):
+        def finite(name, value):
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise GpdInputError(f"selection.{name}: must be a finite number, got {value!r}")
+
+        for name in ("min_width", "collision_margin", "min_score", "score_weight", "height_weight",
+                     "top_weight", "distance_weight", "cluster_distance", "cluster_orthogonal_distance",
+                     "cluster_confidence_z", "approach_max_angle_deg", "cluster_axis_angle_deg"):
+            finite(name, getattr(self, name))
+        if self.max_width is not None:
+            finite("max_width", self.max_width)
+            if self.max_width <= self.min_width:
+                raise GpdInputError(f"selection.max_width: must exceed min_width ({self.min_width} m), got {self.max_width}")
+        if self.min_width < 0 or self.collision_margin < 0:
+            raise GpdInputError("selection.min_width and collision_margin: must be >= 0 metres")
+        if not 0 <= self.approach_max_angle_deg <= 180:
+            raise GpdInputError(f"selection.approach_max_angle_deg: must be within [0, 180], got {self.approach_max_angle_deg}")
+        if min(self.score_weight, self.height_weight, self.top_weight, self.distance_weight) < 0:
+            raise GpdInputError("selection weights: must be >= 0")
+        if not (isinstance(self.top_k, int) and self.top_k >= 1):
+            raise GpdInputError(f"selection.top_k: must be an integer >= 1, got {self.top_k!r}")
+        if not (isinstance(self.min_inliers, int) and self.min_inliers >= 1):
+            raise GpdInputError(f"selection.min_inliers: must be an integer >= 1, got {self.min_inliers!r}")
+        for name in ("approach_direction", "up_direction", "current_position"):
+            v = getattr(self, name)
+            if v is not None:
+                v = tuple(float(x) for x in v)
+                if len(v) != 3 or not all(math.isfinite(x) for x in v):
+                    raise GpdInputError(f"selection.{name}: needs 3 finite numbers")
+                if name != "current_position" and not any(v):
+                    raise GpdInputError(f"selection.{name}: must be a non-zero direction")
+                object.__setattr__(self, name, v)
+        if self.T_cloud_frame is not None:
+            T = tuple(float(x) for x in self.T_cloud_frame)
+            if len(T) != 16 or not all(math.isfinite(x) for x in T) or T[12:] != (0.0, 0.0, 0.0, 1.0):
+                raise GpdInputError("selection.T_cloud_frame: needs 16 finite numbers, a row-major 4x4 pose ending 0 0 0 1")
+            object.__setattr__(self, "T_cloud_frame", T)
+
+    @property
+    def approach_max_angle(self) -> float:
+        return math.radians(self.approach_max_angle_deg)
+
+    @property
+    def cluster_axis_angle(self) -> float:
+        return math.radians(self.cluster_axis_angle_deg)
+
+
+@dataclass(frozen=True)
 class Config:
     """Every parameter of the candidate pipeline."""
 
@@ -161,6 +297,8 @@ class Config:
     table_plane: TablePlaneConfig = field(default_factory=TablePlaneConfig)
     search: SearchConfig = field(default_factory=SearchConfig)
     antipodal: AntipodalConfig = field(default_factory=AntipodalConfig)
+    image: ImageConfig = field(default_factory=ImageConfig)
+    selection: SelectionConfig = field(default_factory=SelectionConfig)
 
     def to_dict(self) -> dict[str, Any]:
         return _to_plain(dataclasses.asdict(self))

@@ -1,9 +1,19 @@
-"""Algorithm 1, steps 1-3: only chains the stages (each lives in its own module)."""
+"""Algorithm 1: only chains the stages, each of which lives in its own module.
+
+1-3. :func:`find_candidates`: preprocess (:mod:`gpd.preprocess`), region of interest
+     (:mod:`gpd.roi`), hand search (:mod:`gpd.sampling`);
+4.   grasp images (:mod:`gpd.encoding`);
+5.   scores (:mod:`gpd.scoring`);
+6.   selection (:mod:`gpd.selection`).
+
+:func:`detect` runs them all and returns the chosen grasps; :func:`run_detection` also returns
+what each stage made and how long it took.
+"""
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -14,6 +24,9 @@ from .roi import RegionOfInterest
 from .sampling.antipodal import label_antipodal
 from .sampling.search import SearchStats, search_hands
 from .types import Cloud, Grasps
+
+if TYPE_CHECKING:
+    from .selection import Selection
 
 
 @dataclass(frozen=True)
@@ -105,3 +118,83 @@ def find_candidates(cloud: Cloud, config: Config = Config(), rng: np.random.Gene
         timing["antipodal"] = time.perf_counter() - t
     message = "" if len(grasps) else _why_empty(report, len(candidates_idx), stats)
     return CandidateResult(grasps, pre, sample_idx, report, stats, plane, timing, message)
+
+
+@dataclass(frozen=True)
+class Detection:
+    """What :func:`run_detection` made.
+
+    grasps: the selected grasps, best first (``selection.grasps``).
+    candidates: steps 1-3 (all candidates, before scoring).
+    scored: every candidate with its score.
+    images: (M, C, S, S) uint8 grasp images of ``scored`` (None when the scorer needs none).
+    selection: step 6's result (utility, cluster sizes, pruning counts).
+    timing_s: seconds per stage.
+    """
+
+    grasps: Grasps
+    candidates: CandidateResult
+    scored: Grasps
+    images: np.ndarray | None
+    selection: "Selection"
+    timing_s: dict
+
+    @property
+    def message(self) -> str:
+        if self.candidates.message:
+            return self.candidates.message
+        if len(self.grasps) == 0:
+            c = self.selection.counts
+            return "no candidate survived selection (" + ", ".join(f"{k} {v}" for k, v in c.items()) + ")"
+        return ""
+
+
+def default_scorer():
+    """The antipodal scorer (the paper's "no classification" contingency)."""
+    from .scoring.scorers import AntipodalScorer
+
+    return AntipodalScorer()
+
+
+def run_detection(cloud: Cloud, config: Config = Config(), scorer=None, rng: np.random.Generator | None = None,
+                  roi: RegionOfInterest | None = None, obstacles: Sequence = ()) -> Detection:
+    """Algorithm 1 on a viewpoint cloud; see :func:`detect`."""
+    from .encoding.images import encode_images
+    from .selection import select_grasps
+
+    scorer = scorer if scorer is not None else default_scorer()
+    if scorer.needs_images and hasattr(scorer, "check_compatible"):
+        scorer.check_compatible(config.image, config.hand)
+    wants_labels = not scorer.needs_images
+    cand = find_candidates(cloud, config, rng, roi=roi, label=wants_labels)
+    timing = dict(cand.timing_s)
+    images = None
+    if scorer.needs_images:
+        t = time.perf_counter()
+        images = encode_images(cand.grasps, cand.cloud, config.image)
+        timing["images"] = time.perf_counter() - t
+    t = time.perf_counter()
+    scored = scorer.score(cand.grasps, images) if len(cand.grasps) else cand.grasps.with_scores(np.zeros(0))
+    timing["score"] = time.perf_counter() - t
+    t = time.perf_counter()
+    selection = select_grasps(scored, cand.cloud, config.hand, config.selection, cand.table_plane, obstacles)
+    timing["select"] = time.perf_counter() - t
+    return Detection(selection.grasps, cand, scored, images, selection, timing)
+
+
+def detect(cloud: Cloud, config: Config = Config(), scorer=None, rng: np.random.Generator | None = None,
+           roi: RegionOfInterest | None = None, obstacles: Sequence = ()) -> Grasps:
+    """Grasps in a viewpoint cloud, best first (Algorithm 1, steps 1-6).
+
+    Args:
+        cloud: points, cameras and which camera saw each point; any frame.
+        config: every parameter (:class:`gpd.config.Config`).
+        scorer: a :class:`gpd.scoring.scorers.LeNetScorer` (grasp images) or
+            :class:`~gpd.scoring.scorers.AntipodalScorer` (the geometric test alone, the default).
+        rng: the table-plane RANSAC and sample draw; default seed 0. Same seed, same grasps.
+        roi: where to sample; obstacles: meshes the hand must not touch (python-fcl).
+
+    Returns:
+        At most ``config.selection.top_k`` grasps in the cloud's frame, best first.
+    """
+    return run_detection(cloud, config, scorer, rng, roi, obstacles).grasps

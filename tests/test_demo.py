@@ -15,22 +15,28 @@ def _gpd(*args, cwd):
                           timeout=300)
 
 
-def test_demo_writes_candidates_reproducibly(tmp_path):
+def test_demo_detects_grasps_reproducibly(tmp_path):
     outs = []
-    for name in ("a.json", "b.json"):
-        r = _gpd("demo", "-o", str(tmp_path / name), cwd=tmp_path)
+    for name in ("a", "b"):
+        r = _gpd("demo", "--out-dir", str(tmp_path / name), cwd=tmp_path)
         assert r.returncode == 0, r.stderr
-        outs.append(json.loads((tmp_path / name).read_text()))
+        outs.append(json.loads((tmp_path / name / "grasps.json").read_text()))
+        html = (tmp_path / name / "view.html").read_text()
+        assert "<canvas" in html and "http://" not in html and "https://" not in html
     a, b = outs
-    assert len(a["grasps"]) > 100
+    assert len(a["grasps"]) == 10  # the default top 10
     assert [g["pose"] for g in a["grasps"]] == [g["pose"] for g in b["grasps"]]  # same seed, same grasps
-    for g in a["grasps"][:50]:
+    assert [g["rank"] for g in a["grasps"]] == list(range(1, 11))
+    utilities = [g["utility"] for g in a["grasps"]]
+    assert utilities == sorted(utilities, reverse=True)
+    for g in a["grasps"]:
         R = np.array(g["pose"])[:3, :3]
         assert np.allclose(R.T @ R, np.eye(3), atol=1e-9)
-        assert np.allclose(R[:, 0], g["approach"]) and 0 <= g["width"] <= 0.085
+        assert np.allclose(R[:, 0], g["approach"]) and 0 <= g["width"] <= 0.1
+        assert 0.0 <= g["score"] <= 1.0
     # the demo samples only above the table plane (z = 0 in the scene frame)
     assert min(g["sample"][2] for g in a["grasps"]) > 0.005
-    assert "candidates" in r.stdout
+    assert "rank" in r.stdout and "candidates" in r.stdout
 
 
 def test_demo_scene_is_deterministic():

@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 
-from ..errors import GpdInputError
+import numpy as np
+
+from .atomic import write_atomic
 from ..types import Grasps
 
 CONVENTION = "gpd: rotation columns [approach, binormal (closing), axis]; position = hand base centre"
@@ -24,7 +24,10 @@ _ANTIPODAL_NAMES = {-1: "unknown", 0: "none", 1: "half", 2: "full"}
 
 
 def grasps_to_dict(grasps: Grasps, timing_s: dict | None = None, config: dict | None = None,
-                   extra: dict | None = None) -> dict:
+                   extra: dict | None = None, per_grasp: dict | None = None) -> dict:
+    """The JSON-ready dict of ``grasps`` (in their order); ``per_grasp`` maps extra field names to
+    (M,) arrays written into each grasp's entry (e.g. ``rank``, ``utility``)."""
+    per_grasp = {k: np.asarray(v) for k, v in (per_grasp or {}).items()}
     items = []
     for m in range(len(grasps)):
         T = grasps.T_cloud_hand[m]
@@ -39,6 +42,7 @@ def grasps_to_dict(grasps: Grasps, timing_s: dict | None = None, config: dict | 
             "score": None if math.isnan(score) else score,
             "antipodal": _ANTIPODAL_NAMES[int(grasps.antipodal[m])],
             "sample": grasps.sample[m].tolist(),
+            **{k: v[m].item() for k, v in per_grasp.items()},
         })
     out = {"frame": grasps.frame, "convention": CONVENTION, "units": "metres", "grasps": items,
            "timing_s": dict(timing_s or {}), "config": config or {}}
@@ -47,23 +51,5 @@ def grasps_to_dict(grasps: Grasps, timing_s: dict | None = None, config: dict | 
 
 
 def write_json_atomic(path: str, data: dict) -> None:
-    """Write ``data`` to a temporary file beside ``path`` and rename it into place."""
-    directory = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(directory):
-        raise GpdInputError(f"{path}: directory {directory} does not exist")
-    if os.path.isdir(path):
-        raise GpdInputError(f"{path}: is a directory")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=directory)
-    except OSError as e:
-        raise GpdInputError(f"{path}: cannot write in {directory} ({e.strerror or e})") from None
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=1)
-        os.replace(tmp, path)
-    except BaseException as e:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        if isinstance(e, OSError):
-            raise GpdInputError(f"{path}: cannot write ({e.strerror or e})") from None
-        raise
+    """Write ``data`` as JSON to ``path``, complete or not at all (:func:`gpd.io.atomic.write_atomic`)."""
+    write_atomic(path, lambda f: json.dump(data, f, indent=1), binary=False)

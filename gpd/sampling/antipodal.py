@@ -13,6 +13,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..config import AntipodalConfig
+from ..neighbours import points_in_hand_box
 from ..types import ANTIPODAL_FULL, ANTIPODAL_HALF, ANTIPODAL_NONE, Cloud, Grasps, HandGeometry
 
 
@@ -23,24 +24,8 @@ def closing_region_pairs(grasps: Grasps, points: np.ndarray, hand: HandGeometry,
     Returns ``(owner, index, p_hand)``: (P,) hand of each pair, (P,) index into ``points``, and
     (P, 3) the point in that hand's frame, metres; pairs sorted by hand, then point index.
     """
-    if len(grasps) == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3))
-    tree = tree or cKDTree(points)
-    inner = hand.outer_diameter / 2 - hand.finger_width
-    centres = grasps.position + grasps.T_cloud_hand[:, :3, :3] @ np.array([hand.depth / 2, 0.0, 0.0])
-    radius = float(np.linalg.norm([hand.depth / 2, inner, hand.height / 2])) + 1e-9
-    near = tree.query_ball_point(centres, radius, workers=-1, return_sorted=True)  # sorted: reproducible order
-    counts = np.fromiter((len(x) for x in near), dtype=np.int64, count=len(near))
-    index = np.concatenate([np.asarray(x, dtype=np.int64) for x in near])
-    owner = np.repeat(np.arange(len(grasps)), counts)
-    d = points[index] - grasps.position[owner]
-    z = np.einsum("ij,ij->i", d, grasps.axis[owner])  # crop the finger slab first: it is thin
-    ok = np.abs(z) <= hand.height / 2
-    owner, index, d, z = owner[ok], index[ok], d[ok], z[ok]
-    x = np.einsum("ij,ij->i", d, grasps.approach[owner])
-    y = np.einsum("ij,ij->i", d, grasps.binormal[owner])
-    ok = (x >= 0) & (x <= hand.depth) & (np.abs(y) < inner)
-    return owner[ok], index[ok], np.stack([x[ok], y[ok], z[ok]], axis=1)
+    lo, hi = hand.closing_region()
+    return points_in_hand_box(grasps.T_cloud_hand, points, lo, hi, tree, open_y=True)
 
 
 def _labels(owner: np.ndarray, p: np.ndarray, n: np.ndarray, m: int, cfg: AntipodalConfig) -> np.ndarray:

@@ -1,0 +1,183 @@
+"""Step 4 of Algorithm 1: encode each candidate as a multi-view image of its closing region.
+
+The steps follow the paper (section IV.B) and the original's ``image_15_channels_strategy``:
+
+1. take the cloud points inside the imaged volume of each hand, in the hand frame (all hands at
+   once: one ball query per hand, then vectorised crops);
+2. normalise them to the unit cube of the volume;
+3. for each projection (see :mod:`gpd.encoding.layout`), bin them into ``size x size`` cells and
+   average, per cell, the absolute normal components and the heightmap value;
+4. for the 15-channel image, sample the volume on a lattice with the unobserved voxel's spacing,
+   look each lattice point up in the unobserved volume (built once for all hands) and average the
+   unobserved points' heightmap the same way;
+5. dilate every channel 3x3 (grey dilation) and store it as uint8.
+
+Decisions where the original has quirks (``../shared/docs/gpd-reference.md``):
+
+* the volume along the hand axis is ``[-height/2, height/2]``, the fingers' extent; the original
+  crops ``[-height, height]``, twice what the hand can close on;
+* values have fixed scales instead of a per-image min-max stretch, so the same surface gives the
+  same pixel whatever else is in the image: normals ``round(255 * mean |n|)``; heightmaps
+  ``1 + round(254 * mean value)`` with 0 reserved for empty cells (the original's stretch makes an
+  empty cell and the farthest point both 0);
+* normal components are in each projection's own axes (rows, columns, view), so every projection
+  reads alike;
+* the unobserved channel is deterministic (the original jitters the shadow points, unseeded).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..config import ImageConfig
+from ..neighbours import points_in_hand_box
+from ..types import Cloud, Grasps
+from .layout import PROJECTION_AXES, VIEW_FROM_POSITIVE, channel_names
+from .unobserved import UnobservedVolume, unobserved_volume
+
+
+def image_volume(cfg: ImageConfig = ImageConfig()) -> tuple[np.ndarray, np.ndarray]:
+    """The imaged box in the hand frame, ``(lo (3,), hi (3,))`` metres."""
+    return (np.array([0.0, -cfg.width / 2, -cfg.height / 2]),
+            np.array([cfg.depth, cfg.width / 2, cfg.height / 2]))
+
+
+def lattice_shape(cfg: ImageConfig = ImageConfig()) -> np.ndarray:
+    """(3,) int cells per axis of the lattice that samples the imaged volume at about
+    ``unobserved_voxel`` spacing (cell centres are looked up in the unobserved volume)."""
+    lo, hi = image_volume(cfg)
+    return np.maximum(np.round((hi - lo) / cfg.unobserved_voxel).astype(np.int64), 1)
+
+
+def _cells(u: np.ndarray, projection: str, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flat cell index (row * size + col) and heightmap value in [0, 1] of unit-cube points (P, 3)."""
+    a_u, a_v, a_w = PROJECTION_AXES[projection]
+    rows = np.minimum((u[:, a_u] * size).astype(np.int64), size - 1)
+    cols = np.minimum((u[:, a_v] * size).astype(np.int64), size - 1)
+    value = u[:, a_w] if VIEW_FROM_POSITIVE[projection] else 1.0 - u[:, a_w]
+    return rows * size + cols, value
+
+
+def _heightmap_uint8(total: np.ndarray, count: np.ndarray) -> np.ndarray:
+    mean = np.divide(total, count, out=np.zeros_like(total), where=count > 0)
+    return np.where(count > 0, 1.0 + np.round(254.0 * mean), 0.0).astype(np.uint8)
+
+
+def _mean_uint8(total: np.ndarray, count: np.ndarray) -> np.ndarray:
+    mean = np.divide(total, count, out=np.zeros_like(total), where=count > 0)
+    return np.round(255.0 * mean).astype(np.uint8)
+
+
+def _dilate3(images: np.ndarray, chunk: int = 32) -> np.ndarray:
+    """3x3 grey dilation (max filter, edges replicated) over the last two axes of a uint8 array
+    (M, C, H, W); in chunks of images that stay in cache."""
+    out = np.empty_like(images)
+    for c0 in range(0, len(images), chunk):
+        src = images[c0:c0 + chunk]
+        rows = src.copy()
+        np.maximum(rows[..., 1:, :], src[..., :-1, :], out=rows[..., 1:, :])
+        np.maximum(rows[..., :-1, :], src[..., 1:, :], out=rows[..., :-1, :])
+        dst = out[c0:c0 + chunk]
+        dst[...] = rows
+        np.maximum(dst[..., :, 1:], rows[..., :, :-1], out=dst[..., :, 1:])
+        np.maximum(dst[..., :, :-1], rows[..., :, 1:], out=dst[..., :, :-1])
+    return out
+
+
+def unobserved_for(grasps: Grasps, cloud: Cloud, cfg: ImageConfig = ImageConfig()) -> UnobservedVolume:
+    """The unobserved volume over the region the imaged volumes of ``grasps`` cover."""
+    lo, hi = image_volume(cfg)
+    r = float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))
+    pos = grasps.position if len(grasps) else np.zeros((1, 3))
+    return unobserved_volume(cloud, pos.min(axis=0) - r, pos.max(axis=0) + r,
+                             cfg.unobserved_length, cfg.unobserved_voxel)
+
+
+def encode_images(grasps: Grasps, cloud: Cloud, cfg: ImageConfig = ImageConfig(), tree: cKDTree | None = None,
+                  unobserved: UnobservedVolume | None = None, chunk: int = 512) -> np.ndarray:
+    """The grasp images of all hands.
+
+    Args:
+        grasps: M hands, poses in the frame of ``cloud``.
+        cloud: the preprocessed cloud, with normals, cameras and ``seen_by``.
+        cfg: channels, size and imaged volume.
+        tree: a cKDTree of ``cloud.points`` to reuse.
+        unobserved: a prebuilt unobserved volume (15 channels only); built when None.
+        chunk: hands per batch of the unobserved lookup (bounds memory).
+
+    Returns:
+        (M, C, size, size) uint8 images, channels in the order of
+        ``CHANNEL_LAYOUTS[cfg.channels]``.
+    """
+    if cloud.normals is None:
+        raise ValueError("grasp images need a cloud with normals")
+    names = channel_names(cfg.channels)
+    m, s = len(grasps), cfg.size
+    out = np.zeros((m, len(names), s, s), dtype=np.uint8)
+    if m == 0:
+        return out
+    lo, hi = image_volume(cfg)
+    extent = hi - lo
+    wanted = {p for p in ("p0", "p1", "p2") if any(n.startswith(p) for n in names)}
+    column = {name: c for c, name in enumerate(names)}
+    # Steps 1-2: points of each hand's volume, normalised to the unit cube.
+    owner, index, p_hand = points_in_hand_box(grasps.T_cloud_hand, cloud.points, lo, hi, tree)
+    u = np.clip((p_hand - lo) / extent, 0.0, np.nextafter(1.0, 0.0))
+    R_hand_cloud = np.swapaxes(grasps.T_cloud_hand[:, :3, :3], 1, 2)
+    n_abs = np.abs(np.einsum("pij,pj->pi", R_hand_cloud[owner], cloud.normals[index]))
+    # Step 3: per projection, per cell averages (over occupied cells only).
+    c_total, cells_per_image = len(names), s * s
+    flat_out = out.reshape(-1)
+    for proj in sorted(wanted):
+        cell, value = _cells(u, proj, s)
+        flat = owner * cells_per_image + cell
+        occupied, compact, count = np.unique(flat, return_inverse=True, return_counts=True)
+        base = (occupied // cells_per_image) * (c_total * cells_per_image) + occupied % cells_per_image
+
+        def cell_mean(weights):
+            return np.bincount(compact, weights=weights, minlength=len(occupied)) / count
+
+        if f"{proj}_occupied" in column:
+            flat_out[base + column[f"{proj}_occupied"] * cells_per_image] = (
+                1.0 + np.round(254.0 * cell_mean(value))).astype(np.uint8)
+        for k, comp in enumerate(("n_u", "n_v", "n_w")):
+            if f"{proj}_{comp}" in column:
+                flat_out[base + column[f"{proj}_{comp}"] * cells_per_image] = np.round(
+                    255.0 * cell_mean(n_abs[:, PROJECTION_AXES[proj][k]])).astype(np.uint8)
+    # Step 4: the unobserved heightmaps: a lattice over the volume looked up in the unobserved
+    # volume; each projection sums the lattice along its view axis and each pixel takes the value
+    # of the lattice cell under its centre.
+    shadow = [p for p in ("p0", "p1", "p2") if f"{p}_unobserved" in column]
+    if shadow:
+        unobserved = unobserved if unobserved is not None else unobserved_for(grasps, cloud, cfg)
+        n = lattice_shape(cfg)
+        centres = [(np.arange(k) + 0.5) / k for k in n]  # unit-cube coordinates per axis
+        step = extent / n
+        for c0 in range(0, m, chunk):
+            T = grasps.T_cloud_hand[c0:c0 + chunk]
+            R, t = T[:, :3, :3], T[:, :3, 3]
+            # voxel coordinates of lattice cell (i, j, k): base + i a_x + j a_y + k a_z, per component
+            base = ((t + R @ (lo + 0.5 * step) - unobserved.origin) / unobserved.voxel).astype(np.float32)
+            a = (R * (step / unobserved.voxel)[None, None, :]).astype(np.float32)  # (m', 3 comp, 3 axes)
+            ii, jj, kk = (np.arange(k, dtype=np.float32) for k in n)
+            comps = []
+            for c in range(3):
+                g = (base[:, c, None, None, None] + ii[None, :, None, None] * a[:, c, 0, None, None, None]
+                     + jj[None, None, :, None] * a[:, c, 1, None, None, None]
+                     + kk[None, None, None, :] * a[:, c, 2, None, None, None])
+                comps.append(np.floor(g, out=g))
+            flags = unobserved.contains_voxel_components(*comps).astype(np.float32)  # (m', nx, ny, nz)
+            for proj in shadow:
+                a_u, a_v, a_w = PROJECTION_AXES[proj]
+                w = centres[a_w] if VIEW_FROM_POSITIVE[proj] else 1.0 - centres[a_w]
+                total = np.moveaxis(np.tensordot(flags, w.astype(np.float32), axes=([1 + a_w], [0])), 0, 0)
+                count = flags.sum(axis=1 + a_w)
+                # remaining axes are in increasing order; put rows (a_u) before columns (a_v)
+                if a_u > a_v:
+                    total, count = np.swapaxes(total, 1, 2), np.swapaxes(count, 1, 2)
+                small = _heightmap_uint8(total.astype(np.float64), count.astype(np.float64))
+                rows = np.minimum(((np.arange(s) + 0.5) / s * n[a_u]).astype(np.int64), n[a_u] - 1)
+                cols = np.minimum(((np.arange(s) + 0.5) / s * n[a_v]).astype(np.int64), n[a_v] - 1)
+                out[c0:c0 + chunk, column[f"{proj}_unobserved"]] = small[:, rows][:, :, cols]
+    # Step 5: dilation.
+    return _dilate3(out) if cfg.dilate else out

@@ -1,0 +1,51 @@
+"""Write a file so that it is either complete or absent: a temporary name beside it, then rename."""
+from __future__ import annotations
+
+import os
+import tempfile
+from typing import Callable
+
+from ..errors import GpdInputError
+
+
+def check_destination(path) -> str:
+    """``path`` as a string; GpdInputError when its directory is missing or it is a directory."""
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise GpdInputError(f"{path}: directory {directory} does not exist")
+    if os.path.isdir(path):
+        raise GpdInputError(f"{path}: is a directory")
+    return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def write_atomic(path, write: Callable, binary: bool = True) -> None:
+    """Call ``write(file)`` on a temporary file beside ``path``, then rename it to ``path``.
+
+    The file gets the usual permissions (0666 less the umask; ``mkstemp`` alone would give 0600).
+    On any failure the temporary file is removed and an OSError becomes a one-line GpdInputError
+    naming ``path``.
+    """
+    path = check_destination(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1], dir=directory)
+    except OSError as e:
+        raise GpdInputError(f"{path}: cannot write in {directory} ({e.strerror or e})") from None
+    try:
+        with os.fdopen(fd, "wb" if binary else "w") as f:
+            write(f)
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException as e:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        if isinstance(e, OSError):
+            raise GpdInputError(f"{path}: cannot write ({e.strerror or e})") from None
+        raise

@@ -1,0 +1,775 @@
+"""Pictures of a cloud and its grasps: a self-contained interactive HTML viewer and a static PNG.
+
+Nothing in the pipeline imports this module, and importing it does no work. It needs numpy and
+the standard library only: the HTML file carries its own small canvas-2-D renderer (no network
+reference of any kind), and the PNG is rasterised in numpy and encoded by :func:`encode_png`.
+
+Both pictures share one scene description (:func:`_prepare_scene`): the same point subsample, the
+same colours and the same initial :class:`View`, so a screenshot of the HTML page right after load
+and the PNG of the same size show the same picture (up to anti-aliasing and text).
+
+Conventions
+-----------
+* Points and hand poses are in the cloud frame, metres; the frame's z axis is taken as "up" (for
+  the height colouring and the initial viewpoint).
+* Grasps are drawn as the wireframes of the boxes of :meth:`gpd.types.HandGeometry.boxes` (two
+  fingers and the palm) mapped by ``T_cloud_hand``, coloured by score: red for the lowest score of
+  the batch, yellow in the middle, green for the highest, grey for unscored (NaN) hands. The top
+  :data:`RANK_LABELS` scored hands carry their rank number (1 = best).
+* Camera: orthographic, looking at the points and the hands from azimuth
+  :data:`INITIAL_AZIMUTH_DEG` and elevation :data:`INITIAL_ELEVATION_DEG`, centred and scaled so
+  their projected bounding rectangle fills :data:`FILL` of the picture (:func:`initial_view`).
+"""
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import os
+import struct
+import zlib
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .errors import GpdInputError
+from .io.atomic import check_destination, write_atomic
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .types import Grasps, HandGeometry
+
+INITIAL_AZIMUTH_DEG = -60.0
+INITIAL_ELEVATION_DEG = 35.0
+FILL = 0.85
+RANK_LABELS = 10
+BACKGROUND = (22, 24, 29)
+NAN_COLOR = (150, 150, 150)
+# Score colormap stops (t in [0, 1] over the batch's score range): red, yellow, green.
+SCORE_STOPS = ((0.0, (220, 40, 40)), (0.5, (240, 210, 40)), (1.0, (40, 200, 70)))
+# Height colormap stops (t in [0, 1] over the 2nd..98th percentile of z): deep blue to pale cyan,
+# kept well away from the score colours so the hands stand out.
+HEIGHT_STOPS = ((0.0, (30, 60, 150)), (0.5, (70, 150, 210)), (1.0, (190, 230, 250)))
+_UNIT = 1e-4  # metres per integer in the HTML's JSON: coordinates are rounded to 0.1 mm
+
+# Legend layout, in pixels from the bottom-left corner (shared by the HTML and the PNG).
+_LEGEND_X, _LEGEND_BOTTOM, _LEGEND_W, _LEGEND_H = 16, 36, 14, 120
+
+
+# ---------------------------------------------------------------------------------------------
+# Colour maps
+# ---------------------------------------------------------------------------------------------
+
+def _ramp(t: np.ndarray, stops) -> np.ndarray:
+    """Piecewise-linear colormap: t (K,) in [0, 1] -> (K, 3) uint8 RGB."""
+    t = np.clip(np.asarray(t, dtype=np.float64), 0.0, 1.0)
+    xs = np.array([s[0] for s in stops])
+    cs = np.array([s[1] for s in stops], dtype=np.float64)
+    out = np.stack([np.interp(t, xs, cs[:, k]) for k in range(3)], axis=-1)
+    return np.rint(out).astype(np.uint8)
+
+
+def score_range(score: np.ndarray) -> tuple[float, float] | None:
+    """(min, max) of the finite scores (M,), or None when none is finite."""
+    s = np.asarray(score, dtype=np.float64)
+    s = s[np.isfinite(s)]
+    if s.size == 0:
+        return None
+    return float(s.min()), float(s.max())
+
+
+def score_colors(score: np.ndarray) -> np.ndarray:
+    """Colours (M, 3) uint8 for scores (M,): red (lowest) -> yellow -> green (highest) over the
+    batch's finite score range; grey :data:`NAN_COLOR` for NaN. A single distinct score is green."""
+    s = np.asarray(score, dtype=np.float64).reshape(-1)
+    out = np.tile(np.array(NAN_COLOR, np.uint8), (s.size, 1))
+    rng = score_range(s)
+    if rng is None:
+        return out
+    lo, hi = rng
+    ok = np.isfinite(s)
+    t = (s[ok] - lo) / (hi - lo) if hi > lo else np.ones(int(ok.sum()))
+    out[ok] = _ramp(t, SCORE_STOPS)
+    return out
+
+
+def height_colors(points: np.ndarray) -> np.ndarray:
+    """Colours (N, 3) uint8 for points (N, 3) by their z (the frame's up axis)."""
+    z = np.asarray(points, dtype=np.float64).reshape(-1, 3)[:, 2]
+    if z.size == 0:
+        return np.zeros((0, 3), np.uint8)
+    lo, hi = np.percentile(z, [2.0, 98.0])
+    t = (z - lo) / (hi - lo) if hi > lo else np.full(z.shape, 0.5)
+    return _ramp(t, HEIGHT_STOPS)
+
+
+def _hex(rgb) -> str:
+    return "#%02x%02x%02x" % tuple(int(v) for v in rgb)
+
+
+# ---------------------------------------------------------------------------------------------
+# Camera
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class View:
+    """An orthographic view of the cloud frame.
+
+    Attributes:
+        center: (3,) metres, cloud frame: the point shown at the picture's centre.
+        azimuth: radians, about the cloud frame's z axis; the viewer sits in direction
+            ``(cos el cos az, cos el sin az, sin el)`` from ``center``.
+        elevation: radians above the xy plane.
+        half_width, half_height: metres: half extents, along the camera's right and up axes, of
+            what must fit in the picture (the projected bounding rectangle).
+        fill: fraction of the picture the fitted extents take.
+
+    The HTML viewer's JavaScript implements the same projection with these same numbers.
+    """
+
+    center: tuple
+    azimuth: float
+    elevation: float
+    half_width: float
+    half_height: float
+    fill: float = FILL
+
+    def basis(self) -> np.ndarray:
+        """(3, 3) rows: camera right, up and back (towards the viewer), in the cloud frame."""
+        ca, sa = math.cos(self.azimuth), math.sin(self.azimuth)
+        ce, se = math.cos(self.elevation), math.sin(self.elevation)
+        return np.array([[-sa, ca, 0.0], [-se * ca, -se * sa, ce], [ce * ca, ce * sa, se]])
+
+    def pixel_scale(self, width: int, height: int) -> float:
+        """Pixels per metre for a ``width`` x ``height`` picture."""
+        return self.fill * min(width / (2 * self.half_width), height / (2 * self.half_height))
+
+    def project(self, xyz: np.ndarray, width: int, height: int) -> np.ndarray:
+        """Cloud-frame points (..., 3), metres -> (..., 3): pixel column, pixel row (origin at the
+        top-left corner, continuous: pixel (i, j) covers [i, i+1) x [j, j+1)) and depth in metres
+        (larger is nearer the viewer)."""
+        xyz = np.asarray(xyz, dtype=np.float64)
+        cam = (xyz - np.asarray(self.center)) @ self.basis().T
+        s = self.pixel_scale(width, height)
+        return np.stack([width / 2 + s * cam[..., 0], height / 2 - s * cam[..., 1], cam[..., 2]], axis=-1)
+
+    def to_json(self) -> dict:
+        return {"center": [round(float(c), 6) for c in self.center], "az": self.azimuth,
+                "el": self.elevation, "hx": self.half_width, "hy": self.half_height, "fill": self.fill}
+
+
+def initial_view(xyz: np.ndarray) -> View:
+    """The view both pictures start from, framing ``xyz`` (K, 3), metres, cloud frame (the points
+    and the hands' box corners; non-finite rows are ignored).
+
+    The viewing direction is fixed (:data:`INITIAL_AZIMUTH_DEG`, :data:`INITIAL_ELEVATION_DEG`);
+    the centre is the point of the bounding box's central depth whose projection is the centre of
+    the projected bounding rectangle of ``xyz``, and the half extents are that rectangle's.
+    """
+    xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
+    xyz = xyz[np.all(np.isfinite(xyz), axis=1)]
+    if xyz.shape[0] == 0:
+        xyz = np.array([[-0.05, -0.05, -0.05], [0.05, 0.05, 0.05]])
+    box_center = (xyz.min(axis=0) + xyz.max(axis=0)) / 2
+    basis = View((0.0, 0.0, 0.0), math.radians(INITIAL_AZIMUTH_DEG),
+                 math.radians(INITIAL_ELEVATION_DEG), 1.0, 1.0).basis()
+    cam = (xyz - box_center) @ basis.T
+    lo, hi = cam.min(axis=0), cam.max(axis=0)
+    mid = (lo + hi) / 2
+    center = box_center + mid[0] * basis[0] + mid[1] * basis[1]
+    hx = max(float(hi[0] - lo[0]) / 2, 1e-3)
+    hy = max(float(hi[1] - lo[1]) / 2, 1e-3)
+    return View(tuple(float(c) for c in center), math.radians(INITIAL_AZIMUTH_DEG),
+                math.radians(INITIAL_ELEVATION_DEG), hx, hy)
+
+
+# ---------------------------------------------------------------------------------------------
+# The scene both writers draw
+# ---------------------------------------------------------------------------------------------
+
+# The 12 edges of a box whose 8 corners are indexed by bits (1: x max, 2: y max, 4: z max).
+_EDGES_ONE_BOX = [(i, i | b) for i in range(8) for b in (1, 2, 4) if not i & b]
+_BOX_NAMES = ("left_finger", "right_finger", "palm")
+GRIPPER_EDGES = np.array([(i + 8 * k, j + 8 * k) for k in range(3) for i, j in _EDGES_ONE_BOX])
+"""(36, 2) indices into the 24 corners of :func:`gripper_corners`: the wireframe's edges."""
+
+
+def gripper_corners(T_cloud_hand: np.ndarray, hand: "HandGeometry") -> np.ndarray:
+    """The corners of the left finger, right finger and palm boxes of each hand: (M, 24, 3),
+    metres, cloud frame, for poses ``T_cloud_hand`` (M, 4, 4) (8 corners per box, box order
+    left finger, right finger, palm)."""
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    boxes = hand.boxes()
+    local = []
+    for name in _BOX_NAMES:
+        lo, hi = boxes[name]
+        for i in range(8):
+            local.append([(hi if i & 1 else lo)[0], (hi if i & 2 else lo)[1], (hi if i & 4 else lo)[2]])
+    local = np.array(local)  # (24, 3) hand frame
+    return np.einsum("mij,kj->mki", T[:, :3, :3], local) + T[:, None, :3, 3]
+
+
+@dataclass(frozen=True)
+class _Scene:
+    points: np.ndarray        # (N, 3) float64 metres, finite, subsampled
+    point_colors: np.ndarray  # (N, 3) uint8
+    corners: np.ndarray       # (M, 24, 3) float64 metres
+    grasp_colors: np.ndarray  # (M, 3) uint8
+    score: np.ndarray         # (M,) float64
+    rank: np.ndarray          # (M,) int: 1..RANK_LABELS for the top scored hands, else 0
+    draw_order: np.ndarray    # (M,) hand indices, worst first (so the best is drawn last on ties)
+    view: View
+
+
+def _prepare_scene(points, grasps, hand, point_colors, max_points, rng) -> _Scene:
+    pts = np.asarray(getattr(points, "points", points), dtype=np.float64).reshape(-1, 3)
+    if point_colors is not None:
+        cols = np.asarray(point_colors)
+        if cols.shape != pts.shape:
+            raise GpdInputError(f"point_colors has shape {cols.shape}, expected {pts.shape}")
+        if cols.dtype.kind == "f":
+            cols = np.clip(cols * 255.0 if cols.size and cols.max() <= 1.0 else cols, 0, 255)
+            cols = np.rint(cols)
+        cols = cols.astype(np.uint8)
+    ok = np.all(np.isfinite(pts), axis=1)
+    pts = pts[ok]
+    if point_colors is not None:
+        cols = cols[ok]
+    max_points = int(max_points)
+    if max_points >= 0 and pts.shape[0] > max_points:
+        rng = np.random.default_rng(0) if rng is None else rng
+        keep = np.sort(rng.choice(pts.shape[0], size=max_points, replace=False))
+        pts = pts[keep]
+        if point_colors is not None:
+            cols = cols[keep]
+    if point_colors is None:
+        cols = height_colors(pts)
+
+    if grasps is None or len(grasps) == 0:
+        corners = np.zeros((0, 24, 3))
+        score = np.zeros(0)
+    else:
+        if hand is None:
+            raise GpdInputError("drawing grasps needs the hand geometry")
+        corners = gripper_corners(grasps.T_cloud_hand, hand)
+        score = np.asarray(grasps.score, dtype=np.float64)
+        good = np.all(np.isfinite(corners.reshape(len(score), -1)), axis=1)
+        corners, score = corners[good], score[good]
+    m = score.size
+    key = np.where(np.isnan(score), -np.inf, score)
+    best_first = np.argsort(-key, kind="stable")
+    rank = np.zeros(m, np.int64)
+    scored = [i for i in best_first if np.isfinite(score[i])][:RANK_LABELS]
+    rank[scored] = np.arange(1, len(scored) + 1)
+    view = initial_view(np.concatenate([pts, corners.reshape(-1, 3)]))
+    return _Scene(pts, cols, corners, score_colors(score), score, rank, best_first[::-1].copy(), view)
+
+
+def _format_score(v: float) -> str:
+    return f"{v:.3g}"
+
+
+# ---------------------------------------------------------------------------------------------
+# Atomic writes
+# ---------------------------------------------------------------------------------------------
+
+def _write_bytes_atomic(path, data: bytes, suffix: str = "") -> None:
+    """Write ``data`` to ``path``, complete or not at all (:func:`gpd.io.atomic.write_atomic`)."""
+    write_atomic(path, lambda f: f.write(data))
+
+
+# ---------------------------------------------------------------------------------------------
+# HTML
+# ---------------------------------------------------------------------------------------------
+
+def write_html(path, points, grasps, hand, *, point_colors=None, title: str = "gpd grasps",
+               max_points: int = 40000, rng: np.random.Generator | None = None) -> None:
+    """Write one self-contained HTML file with an interactive 3-D view of a cloud and grasps.
+
+    Args:
+        path: the .html file to write (atomically: temporary file beside it, then rename).
+        points: (N, 3) metres, cloud frame (or a :class:`gpd.types.Cloud`); non-finite rows dropped.
+        grasps: :class:`gpd.types.Grasps` in the same frame (or None): drawn as gripper wireframes
+            coloured by score, the top :data:`RANK_LABELS` labelled with their rank.
+        hand: :class:`gpd.types.HandGeometry` giving the boxes drawn for each hand.
+        point_colors: (N, 3) RGB, uint8 or floats in [0, 1]; None colours by height (z).
+        title: shown in the page title and the top-left corner.
+        max_points: above this many points, draw a subsample of this size, chosen with ``rng``
+            (default ``np.random.default_rng(0)``, so the same input gives the same file).
+
+    The page draws synchronously on load (a headless screenshot right after load shows the
+    scene); drag rotates, shift-drag or right-drag pans, the wheel zooms, and the "reset view"
+    button, a double click or the R key return to the initial view. Coordinates are embedded as
+    JSON integers of 0.1 mm. The file refers to nothing outside itself.
+
+    Raises:
+        GpdInputError: the directory does not exist or the file cannot be written.
+    """
+    path = check_destination(path)
+    sc = _prepare_scene(points, grasps, hand, point_colors, max_points, rng)
+    rs = score_range(sc.score)
+    data = {
+        "title": str(title),
+        "unit": _UNIT,
+        "background": _hex(BACKGROUND),
+        "view": sc.view.to_json(),
+        "points": np.rint(sc.points / _UNIT).astype(np.int64).ravel().tolist(),
+        "colors": base64.b64encode(np.ascontiguousarray(sc.point_colors).tobytes()).decode("ascii"),
+        "grasps": {
+            "corners": np.rint(sc.corners[sc.draw_order] / _UNIT).astype(np.int64).ravel().tolist(),
+            "edges": GRIPPER_EDGES.ravel().tolist(),
+            "colors": [_hex(c) for c in sc.grasp_colors[sc.draw_order]],
+            "score": [None if not np.isfinite(s) else round(float(s), 4) for s in sc.score[sc.draw_order]],
+            "rank": sc.rank[sc.draw_order].tolist(),
+        },
+        "legend": {
+            "min": None if rs is None else _format_score(rs[0]),
+            "max": None if rs is None else _format_score(rs[1]),
+            "stops": [[t, _hex(c)] for t, c in SCORE_STOPS],
+            "nan": bool(np.isnan(sc.score).any()),
+            "nan_color": _hex(NAN_COLOR),
+            "x": _LEGEND_X, "bottom": _LEGEND_BOTTOM, "w": _LEGEND_W, "h": _LEGEND_H,
+        },
+    }
+    blob = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
+    page = (_HTML_TEMPLATE.replace("@TITLE@", html.escape(str(title)))
+            .replace("@BG@", _hex(BACKGROUND)).replace("@DATA@", blob).replace("@JS@", _VIEWER_JS))
+    _write_bytes_atomic(path, page.encode("utf-8"), ".html")
+
+
+_HTML_TEMPLATE = """<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>@TITLE@</title>
+<style>
+html, body { margin: 0; height: 100%; overflow: hidden; background: @BG@; color: #e6e6e6;
+  font: 12px sans-serif; }
+canvas { display: block; width: 100vw; height: 100vh; cursor: grab; touch-action: none; }
+#ui { position: fixed; top: 8px; right: 8px; text-align: right; }
+#ui button { font: 12px sans-serif; background: #2c3038; color: #e6e6e6; border: 1px solid #555;
+  border-radius: 3px; padding: 3px 8px; cursor: pointer; }
+#ui div { margin-top: 4px; opacity: 0.6; }
+</style>
+</head>
+<body>
+<canvas id="view"></canvas>
+<div id="ui"><button id="reset" type="button">reset view</button>
+<div>drag: rotate &middot; shift/right-drag: pan &middot; wheel: zoom &middot; R / double-click: reset</div></div>
+<script id="gpd-data" type="application/json">@DATA@</script>
+<script>
+@JS@
+</script>
+</body>
+</html>
+"""
+
+# The projection below is View.project: keep the two in step.
+_VIEWER_JS = r"""
+(function () {
+  "use strict";
+  var D = JSON.parse(document.getElementById("gpd-data").textContent);
+  var U = D.unit, V0 = D.view, L = D.legend, G = D.grasps;
+  var N = D.points.length / 3, pts = new Float64Array(D.points.length);
+  for (var i = 0; i < pts.length; i++) pts[i] = D.points[i] * U;
+  var raw = atob(D.colors), pstyle = new Array(N);
+  for (i = 0; i < N; i++) {
+    pstyle[i] = "rgb(" + raw.charCodeAt(3 * i) + "," + raw.charCodeAt(3 * i + 1) + "," +
+      raw.charCodeAt(3 * i + 2) + ")";
+  }
+  var M = G.colors.length, K = 24, E = G.edges, NE = E.length / 2;
+  var cor = new Float64Array(G.corners.length);
+  for (i = 0; i < cor.length; i++) cor[i] = G.corners[i] * U;
+  var canvas = document.getElementById("view"), ctx = canvas.getContext("2d");
+  var W = 0, H = 0, st;
+  function resetView() { st = {az: V0.az, el: V0.el, zoom: 1, panx: 0, pany: 0}; }
+  function resize() {
+    var dpr = window.devicePixelRatio || 1;
+    W = window.innerWidth; H = window.innerHeight;
+    canvas.width = Math.round(W * dpr); canvas.height = Math.round(H * dpr);
+    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+  }
+  function camera() {
+    var ca = Math.cos(st.az), sa = Math.sin(st.az), ce = Math.cos(st.el), se = Math.sin(st.el);
+    var s = V0.fill * Math.min(W / (2 * V0.hx), H / (2 * V0.hy)) * st.zoom;
+    return {r: [-sa, ca, 0], u: [-se * ca, -se * sa, ce], b: [ce * ca, ce * sa, se], s: s,
+            ox: W / 2 + st.panx, oy: H / 2 + st.pany, c: V0.center};
+  }
+  function project(cam, a, k, out, o) {
+    var x = a[k] - cam.c[0], y = a[k + 1] - cam.c[1], z = a[k + 2] - cam.c[2];
+    out[o] = cam.ox + cam.s * (cam.r[0] * x + cam.r[1] * y);
+    out[o + 1] = cam.oy - cam.s * (cam.u[0] * x + cam.u[1] * y + cam.u[2] * z);
+    out[o + 2] = cam.b[0] * x + cam.b[1] * y + cam.b[2] * z;
+  }
+  function legend() {
+    var x = L.x, y1 = H - L.bottom, y0 = y1 - L.h;
+    ctx.font = "12px sans-serif"; ctx.textBaseline = "middle"; ctx.fillStyle = "#e6e6e6";
+    if (L.min !== null) {
+      var g = ctx.createLinearGradient(0, y1, 0, y0);
+      for (var i = 0; i < L.stops.length; i++) g.addColorStop(L.stops[i][0], L.stops[i][1]);
+      ctx.fillStyle = g; ctx.fillRect(x, y0, L.w, L.h);
+      ctx.fillStyle = "#e6e6e6";
+      ctx.fillText("score", x, y0 - 12);
+      ctx.fillText(L.max, x + L.w + 6, y0 + 4);
+      ctx.fillText(L.min, x + L.w + 6, y1 - 4);
+    }
+    if (L.nan) {
+      ctx.fillStyle = L.nan_color; ctx.fillRect(x, y1 + 8, L.w, 10);
+      ctx.fillStyle = "#e6e6e6"; ctx.fillText("unscored", x + L.w + 6, y1 + 13);
+    }
+  }
+  function draw() {
+    ctx.fillStyle = D.background; ctx.fillRect(0, 0, W, H);
+    var cam = camera(), n, i;
+    var P = new Float64Array(3 * N), C = new Float64Array(3 * M * K);
+    for (i = 0; i < N; i++) project(cam, pts, 3 * i, P, 3 * i);
+    for (i = 0; i < M * K; i++) project(cam, cor, 3 * i, C, 3 * i);
+    var total = N + M * NE, depth = new Float64Array(total), order = new Uint32Array(total);
+    for (i = 0; i < N; i++) depth[i] = P[3 * i + 2];
+    for (var m = 0; m < M; m++) {
+      for (var e = 0; e < NE; e++) {
+        n = N + m * NE + e;
+        depth[n] = 0.5 * (C[3 * (m * K + E[2 * e]) + 2] + C[3 * (m * K + E[2 * e + 1]) + 2]);
+      }
+    }
+    for (i = 0; i < total; i++) order[i] = i;
+    order.sort(function (a, b) { return depth[a] - depth[b] || a - b; });
+    ctx.lineWidth = 2; ctx.lineCap = "round";
+    for (var j = 0; j < total; j++) {
+      n = order[j];
+      if (n < N) {
+        ctx.fillStyle = pstyle[n];
+        ctx.fillRect(Math.floor(P[3 * n]), Math.floor(P[3 * n + 1]), 2, 2);
+      } else {
+        var q = n - N, g = Math.floor(q / NE), ed = q - g * NE;
+        var a = 3 * (g * K + E[2 * ed]), b = 3 * (g * K + E[2 * ed + 1]);
+        ctx.strokeStyle = G.colors[g];
+        ctx.beginPath(); ctx.moveTo(C[a], C[a + 1]); ctx.lineTo(C[b], C[b + 1]); ctx.stroke();
+      }
+    }
+    ctx.font = "bold 13px sans-serif"; ctx.textAlign = "center"; ctx.textBaseline = "bottom";
+    for (m = 0; m < M; m++) {
+      if (!G.rank[m]) continue;
+      var top = 0;
+      for (i = 1; i < K; i++) if (C[3 * (m * K + i) + 1] < C[3 * (m * K + top) + 1]) top = i;
+      var tx = C[3 * (m * K + top)], ty = C[3 * (m * K + top) + 1] - 4;
+      ctx.lineWidth = 3; ctx.strokeStyle = D.background; ctx.strokeText(String(G.rank[m]), tx, ty);
+      ctx.fillStyle = "#ffffff"; ctx.fillText(String(G.rank[m]), tx, ty);
+    }
+    ctx.textAlign = "left";
+    legend();
+    ctx.font = "13px sans-serif"; ctx.textBaseline = "top"; ctx.fillStyle = "#e6e6e6";
+    ctx.fillText(D.title + "  (" + N + " points, " + M + " grasps)", 10, 10);
+  }
+  var drag = null;
+  canvas.addEventListener("contextmenu", function (ev) { ev.preventDefault(); });
+  canvas.addEventListener("pointerdown", function (ev) {
+    drag = {x: ev.clientX, y: ev.clientY, pan: ev.shiftKey || ev.button === 2};
+    canvas.setPointerCapture(ev.pointerId); canvas.style.cursor = "grabbing";
+  });
+  canvas.addEventListener("pointermove", function (ev) {
+    if (!drag) return;
+    var dx = ev.clientX - drag.x, dy = ev.clientY - drag.y;
+    drag.x = ev.clientX; drag.y = ev.clientY;
+    if (drag.pan) { st.panx += dx; st.pany += dy; } else {
+      st.az -= dx * 0.01;
+      st.el = Math.max(-Math.PI / 2 + 1e-3, Math.min(Math.PI / 2 - 1e-3, st.el + dy * 0.01));
+    }
+    draw();
+  });
+  function endDrag() { drag = null; canvas.style.cursor = "grab"; }
+  canvas.addEventListener("pointerup", endDrag);
+  canvas.addEventListener("pointercancel", endDrag);
+  canvas.addEventListener("wheel", function (ev) {
+    ev.preventDefault();
+    st.zoom = Math.max(0.05, Math.min(200, st.zoom * Math.exp(-ev.deltaY * 0.0015)));
+    draw();
+  }, {passive: false});
+  canvas.addEventListener("dblclick", function () { resetView(); draw(); });
+  document.getElementById("reset").addEventListener("click", function () { resetView(); draw(); });
+  window.addEventListener("keydown", function (ev) {
+    if (ev.key === "r" || ev.key === "R") { resetView(); draw(); }
+  });
+  window.addEventListener("resize", function () { resize(); draw(); });
+  resetView(); resize(); draw();
+})();
+"""
+
+
+# ---------------------------------------------------------------------------------------------
+# Static image
+# ---------------------------------------------------------------------------------------------
+
+# A 3x5 bitmap font for the PNG's numbers (rank labels, legend).
+_GLYPHS = {
+    "0": ("111", "101", "101", "101", "111"), "1": ("010", "110", "010", "010", "111"),
+    "2": ("111", "001", "111", "100", "111"), "3": ("111", "001", "111", "001", "111"),
+    "4": ("101", "101", "111", "001", "001"), "5": ("111", "100", "111", "001", "111"),
+    "6": ("111", "100", "111", "101", "111"), "7": ("111", "001", "001", "001", "001"),
+    "8": ("111", "101", "111", "101", "111"), "9": ("111", "101", "111", "001", "111"),
+    ".": ("000", "000", "000", "000", "010"), "-": ("000", "000", "111", "000", "000"),
+    "+": ("000", "010", "111", "010", "000"), "e": ("000", "111", "111", "100", "111"),
+    " ": ("000", "000", "000", "000", "000"),
+}
+
+
+def _text(img: np.ndarray, s: str, x: int, y: int, color, scale: int = 2) -> None:
+    """Draw ``s`` with its top-left corner at pixel (x, y); characters without a glyph are skipped."""
+    h, w = img.shape[:2]
+    for ch in s:
+        rows = _GLYPHS.get(ch)
+        if rows is None:
+            continue
+        for r, bits in enumerate(rows):
+            for c, bit in enumerate(bits):
+                if bit == "1":
+                    y0, x0 = y + r * scale, x + c * scale
+                    ys, xs = slice(max(y0, 0), min(y0 + scale, h)), slice(max(x0, 0), min(x0 + scale, w))
+                    img[ys, xs] = color
+        x += 4 * scale
+
+
+def _text_width(s: str, scale: int = 2) -> int:
+    return max(4 * scale * len(s) - scale, 0)
+
+
+def _splat(img: np.ndarray, zbuf: np.ndarray, sx: np.ndarray, sy: np.ndarray, depth: np.ndarray,
+           colors: np.ndarray) -> None:
+    """Z-buffered 2x2 splats at continuous pixel positions; the nearest fragment wins per pixel."""
+    h, w = zbuf.shape
+    px = np.floor(sx).astype(np.int64)
+    py = np.floor(sy).astype(np.int64)
+    fx = np.concatenate([px, px + 1, px, px + 1])
+    fy = np.concatenate([py, py, py + 1, py + 1])
+    fz = np.tile(depth, 4)
+    fc = np.tile(colors, (4, 1))
+    inside = (fx >= 0) & (fx < w) & (fy >= 0) & (fy < h)
+    fx, fy, fz, fc = fx[inside], fy[inside], fz[inside], fc[inside]
+    if fx.size == 0:
+        return
+    pid = fy * w + fx
+    order = np.lexsort((fz, pid))  # by pixel, then by depth ascending: the nearest is last
+    pid, fz, fc = pid[order], fz[order], fc[order]
+    last = np.ones(pid.size, bool)
+    last[:-1] = pid[1:] != pid[:-1]
+    pid, fz, fc = pid[last], fz[last], fc[last]
+    flat_z, flat_img = zbuf.reshape(-1), img.reshape(-1, 3)
+    nearer = fz > flat_z[pid]
+    flat_z[pid[nearer]] = fz[nearer]
+    flat_img[pid[nearer]] = fc[nearer]
+
+
+def render_image(points, grasps, hand, *, width: int = 960, height: int = 720, point_colors=None,
+                 max_points: int = 40000, rng: np.random.Generator | None = None) -> np.ndarray:
+    """The static picture of :func:`write_png` as an array (height, width, 3) uint8 RGB.
+
+    Same arguments as :func:`write_html` (points (N, 3) metres, cloud frame) plus the picture size
+    in pixels. Points are 2x2 z-buffered splats; each hand's box edges are sampled every pixel and
+    splatted 2x2 into the same z-buffer; rank numbers and the score legend are drawn on top.
+    """
+    width, height = int(width), int(height)
+    if width < 1 or height < 1:
+        raise GpdInputError(f"picture size {width}x{height} is not positive")
+    sc = _prepare_scene(points, grasps, hand, point_colors, max_points, rng)
+    img = np.empty((height, width, 3), np.uint8)
+    img[:] = BACKGROUND
+    zbuf = np.full((height, width), -np.inf)
+    view = sc.view
+    if sc.points.shape[0]:
+        p = view.project(sc.points, width, height)
+        _splat(img, zbuf, p[:, 0], p[:, 1], p[:, 2], sc.point_colors)
+    m = sc.corners.shape[0]
+    if m:
+        c = view.project(sc.corners, width, height)             # (M, 24, 3)
+        a, b = c[:, GRIPPER_EDGES[:, 0]], c[:, GRIPPER_EDGES[:, 1]]  # (M, 36, 3)
+        a, b = a.reshape(-1, 3), b.reshape(-1, 3)
+        seg_color = np.repeat(sc.grasp_colors, len(GRIPPER_EDGES), axis=0)
+        length = np.hypot(b[:, 0] - a[:, 0], b[:, 1] - a[:, 1])
+        n = np.minimum(np.ceil(length).astype(np.int64) + 1, 4 * (width + height))
+        seg = np.repeat(np.arange(a.shape[0]), n)
+        start = np.cumsum(n) - n
+        t = (np.arange(seg.size) - start[seg]) / np.maximum(n[seg] - 1, 1)
+        q = a[seg] + t[:, None] * (b[seg] - a[seg])
+        # Hands are drawn after the points with a tiny depth bias so their outline wins ties.
+        _splat(img, zbuf, q[:, 0], q[:, 1], q[:, 2] + 1e-6, seg_color[seg])
+        white, shadow = (255, 255, 255), BACKGROUND
+        for g in np.flatnonzero(sc.rank):
+            top = int(np.argmin(c[g, :, 1]))
+            label = str(int(sc.rank[g]))
+            x = int(round(c[g, top, 0])) - _text_width(label) // 2
+            y = int(round(c[g, top, 1])) - 4 - 10
+            _text(img, label, x + 1, y + 1, shadow)
+            _text(img, label, x, y, white)
+    _draw_legend(img, sc)
+    return img
+
+
+def _draw_legend(img: np.ndarray, sc: _Scene) -> None:
+    h = img.shape[0]
+    x, y1 = _LEGEND_X, h - _LEGEND_BOTTOM
+    y0 = y1 - _LEGEND_H
+    rs = score_range(sc.score)
+    if rs is not None and y0 >= 0:
+        t = 1.0 - (np.arange(_LEGEND_H) + 0.5) / _LEGEND_H  # top row is the highest score
+        img[y0:y1, x:x + _LEGEND_W] = _ramp(t, SCORE_STOPS)[:, None, :]
+        _text(img, _format_score(rs[1]), x + _LEGEND_W + 6, y0, (230, 230, 230))
+        _text(img, _format_score(rs[0]), x + _LEGEND_W + 6, y1 - 10, (230, 230, 230))
+    if np.isnan(sc.score).any() and y1 + 18 <= h:
+        img[y1 + 8:y1 + 18, x:x + _LEGEND_W] = NAN_COLOR
+
+
+def write_png(path, points, grasps, hand, *, width: int = 960, height: int = 720, point_colors=None,
+              max_points: int = 40000, rng: np.random.Generator | None = None) -> None:
+    """Write a static PNG (``width`` x ``height`` pixels, 8-bit RGB) of the scene seen from the
+    HTML viewer's initial viewpoint; see :func:`render_image` for the arguments (points (N, 3),
+    metres, cloud frame). Written atomically; GpdInputError when the path cannot be written."""
+    path = check_destination(path)
+    img = render_image(points, grasps, hand, width=width, height=height, point_colors=point_colors,
+                       max_points=max_points, rng=rng)
+    _write_bytes_atomic(path, encode_png(img), ".png")
+
+
+# ---------------------------------------------------------------------------------------------
+# PNG codec
+# ---------------------------------------------------------------------------------------------
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_CHANNELS = {0: 1, 2: 3, 4: 2, 6: 4}  # colour type -> samples per pixel (8-bit only)
+
+
+def _chunk(kind: bytes, payload: bytes) -> bytes:
+    return struct.pack(">I", len(payload)) + kind + payload + struct.pack(">I", zlib.crc32(kind + payload))
+
+
+def _paeth(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    p = a + b - c
+    pa, pb, pc = np.abs(p - a), np.abs(p - b), np.abs(p - c)
+    return np.where((pa <= pb) & (pa <= pc), a, np.where(pb <= pc, b, c))
+
+
+def encode_png(image: np.ndarray, filter_type: int | None = None) -> bytes:
+    """PNG bytes for an (H, W, 3) uint8 RGB image (8-bit, non-interlaced).
+
+    ``filter_type`` 0..4 (None, Sub, Up, Average, Paeth) filters every row the same way; None picks
+    per row the filter with the smallest sum of absolute signed residuals (the usual heuristic).
+    """
+    img = np.asarray(image)
+    if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3 or img.shape[0] < 1 or img.shape[1] < 1:
+        raise ValueError(f"encode_png needs an (H, W, 3) uint8 image, got {img.shape} {img.dtype}")
+    h, w, bpp = img.shape[0], img.shape[1], 3
+    x = img.reshape(h, w * bpp).astype(np.int16)
+    a = np.zeros_like(x)
+    a[:, bpp:] = x[:, :-bpp]
+    b = np.zeros_like(x)
+    b[1:] = x[:-1]
+    c = np.zeros_like(x)
+    c[1:, bpp:] = x[:-1, :-bpp]
+    candidates = np.stack([x, x - a, x - b, x - (a + b) // 2, x - _paeth(a, b, c)]) % 256  # (5, H, S)
+    if filter_type is None:
+        signed = np.where(candidates > 127, 256 - candidates, candidates)
+        choice = np.argmin(signed.sum(axis=2), axis=0)
+    else:
+        if filter_type not in (0, 1, 2, 3, 4):
+            raise ValueError(f"PNG filter type {filter_type} is not 0..4")
+        choice = np.full(h, filter_type)
+    rows = candidates[choice, np.arange(h)].astype(np.uint8)
+    raw = np.concatenate([choice.astype(np.uint8)[:, None], rows], axis=1).tobytes()
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
+    return (_PNG_SIGNATURE + _chunk(b"IHDR", ihdr) + _chunk(b"IDAT", zlib.compress(raw, 6))
+            + _chunk(b"IEND", b""))
+
+
+def _unfilter_sequential(kind: int, f: bytes, prev: bytes, bpp: int) -> bytearray:
+    """Average (3) or Paeth (4) reconstruction of one row; these depend on the reconstructed left
+    neighbour, so they run byte by byte."""
+    out = bytearray(len(f))
+    if kind == 3:
+        for i in range(len(f)):
+            left = out[i - bpp] if i >= bpp else 0
+            out[i] = (f[i] + ((left + prev[i]) >> 1)) & 0xFF
+    else:
+        for i in range(len(f)):
+            if i >= bpp:
+                left, up, ul = out[i - bpp], prev[i], prev[i - bpp]
+            else:
+                left, up, ul = 0, prev[i], 0
+            p = left + up - ul
+            pa, pb, pc = abs(p - left), abs(p - up), abs(p - ul)
+            pred = left if pa <= pb and pa <= pc else (up if pb <= pc else ul)
+            out[i] = (f[i] + pred) & 0xFF
+    return out
+
+
+def decode_png(data: bytes, name: str = "<png>") -> np.ndarray:
+    """Decode PNG bytes (8-bit greyscale, grey+alpha, RGB or RGBA, non-interlaced, any of the five
+    filter types) to an (H, W, 3) uint8 RGB array; alpha is dropped, grey is replicated.
+    GpdInputError naming ``name`` for anything else."""
+    if data[:8] != _PNG_SIGNATURE:
+        raise GpdInputError(f"{name}: not a PNG file")
+    pos, ihdr, idat = 8, None, []
+    while pos + 12 <= len(data):
+        (length,) = struct.unpack(">I", data[pos:pos + 4])
+        kind = data[pos + 4:pos + 8]
+        payload = data[pos + 8:pos + 8 + length]
+        (crc,) = struct.unpack(">I", data[pos + 8 + length:pos + 12 + length] or b"\0\0\0\0")
+        if len(payload) != length or zlib.crc32(kind + payload) != crc:
+            raise GpdInputError(f"{name}: corrupt PNG chunk {kind!r}")
+        pos += 12 + length
+        if kind == b"IHDR":
+            ihdr = struct.unpack(">IIBBBBB", payload)
+        elif kind == b"IDAT":
+            idat.append(payload)
+        elif kind == b"IEND":
+            break
+    if ihdr is None or not idat:
+        raise GpdInputError(f"{name}: PNG without IHDR or IDAT")
+    w, h, depth, ctype, comp, filt, interlace = ihdr
+    if depth != 8 or ctype not in _CHANNELS or comp != 0 or filt != 0 or interlace != 0:
+        raise GpdInputError(f"{name}: unsupported PNG (bit depth {depth}, colour type {ctype}, "
+                            f"interlace {interlace}); need 8-bit grey/RGB/RGBA, non-interlaced")
+    bpp = _CHANNELS[ctype]
+    stride = w * bpp
+    try:
+        raw = zlib.decompress(b"".join(idat))
+    except zlib.error as e:
+        raise GpdInputError(f"{name}: corrupt PNG data ({e})") from None
+    if len(raw) < h * (stride + 1):
+        raise GpdInputError(f"{name}: PNG data too short")
+    rows = np.frombuffer(raw, np.uint8, count=h * (stride + 1)).reshape(h, stride + 1)
+    out = np.empty((h, stride), np.uint8)
+    prev = np.zeros(stride, np.uint8)
+    for y in range(h):
+        kind, f = int(rows[y, 0]), rows[y, 1:]
+        if kind == 0:
+            cur = f
+        elif kind == 1:
+            cur = np.cumsum(f.reshape(w, bpp), axis=0, dtype=np.uint8).reshape(stride)
+        elif kind == 2:
+            cur = f + prev  # uint8 arithmetic wraps modulo 256
+        elif kind in (3, 4):
+            cur = np.frombuffer(_unfilter_sequential(kind, f.tobytes(), prev.tobytes(), bpp), np.uint8)
+        else:
+            raise GpdInputError(f"{name}: bad PNG filter type {kind} in row {y}")
+        out[y] = cur
+        prev = out[y]
+    px = out.reshape(h, w, bpp)
+    if bpp in (1, 2):
+        return np.repeat(px[:, :, :1], 3, axis=2)
+    return np.ascontiguousarray(px[:, :, :3])
+
+
+def read_png(path) -> np.ndarray:
+    """Read an 8-bit RGB/RGBA (or grey) non-interlaced PNG file as (H, W, 3) uint8 RGB."""
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+    except OSError as e:
+        raise GpdInputError(f"{path}: cannot read ({e.strerror or e})") from None
+    return decode_png(data, path)
+
+
+__all__ = ["write_html", "write_png", "render_image", "read_png", "encode_png", "decode_png",
+           "View", "initial_view", "gripper_corners", "score_colors", "height_colors", "score_range",
+           "GRIPPER_EDGES"]
