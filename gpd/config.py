@@ -205,10 +205,13 @@ class SelectionConfig:
             robot base seen from the camera), or None.
         min_score: hands scoring below it are dropped (the original has no threshold).
     Ranking, utility = score_weight * score + height_weight * height + top_weight * top
-    - distance_weight * distance, each term scaled to [0, 1] over the remaining grasps:
-        height: of the sample point along ``up`` (top of the pile first);
+    - distance_weight * distance, each term in [0, 1]:
+        score: the scorer's probability (or the cluster's bound), as it is;
+        height: of the sample point along ``up``, min-max scaled over the remaining grasps (top
+            of the pile first);
         top: (1 + cos(angle between approach and -up)) / 2 (top grasps over side grasps);
-        distance: from ``current_position`` (metres, cloud frame; the hand's current place).
+        distance: of the hand base from ``current_position`` (metres, cloud frame; the hand's
+            current place), divided by the largest such distance among the remaining grasps.
         up_direction: (3,) cloud frame; None: the table plane's normal when one was fitted,
             else the direction from the cloud's centroid towards the cameras.
     Clustering (the original's, optional): hands whose axes are within
@@ -260,6 +263,8 @@ class SelectionConfig:
             raise GpdInputError(f"selection.approach_max_angle_deg: must be within [0, 180], got {self.approach_max_angle_deg}")
         if min(self.score_weight, self.height_weight, self.top_weight, self.distance_weight) < 0:
             raise GpdInputError("selection weights: must be >= 0")
+        if self.distance_weight > 0 and self.current_position is None:
+            raise GpdInputError("selection.distance_weight: needs current_position (the hand's place, metres)")
         if not (isinstance(self.top_k, int) and self.top_k >= 1):
             raise GpdInputError(f"selection.top_k: must be an integer >= 1, got {self.top_k!r}")
         if not (isinstance(self.min_inliers, int) and self.min_inliers >= 1):

@@ -35,9 +35,9 @@ class Selection:
 
 def width_ok(grasps: Grasps, hand: HandGeometry, min_width: float = 0.0, max_width: float | None = None) -> np.ndarray:
     """(M,) bool: the object's width between the fingers lies in ``[min_width, max_width]`` metres
-    (``max_width`` None: the hand's maximum opening)."""
+    (``max_width`` None: the hand's maximum opening), limits inclusive to 1 pm."""
     hi = hand.max_opening if max_width is None else max_width
-    return (grasps.width >= min_width) & (grasps.width <= hi)
+    return (grasps.width >= min_width - 1e-12) & (grasps.width <= hi + 1e-12)  # limits inclusive
 
 
 def collision_free(grasps: Grasps, hand: HandGeometry, points: np.ndarray | None = None, margin: float = 0.0,
@@ -78,7 +78,7 @@ def up_direction(cloud: Cloud, table_plane: np.ndarray | None = None, up=None) -
         u = np.asarray(up, dtype=np.float64)
     elif table_plane is not None:
         u = np.asarray(table_plane[:3], dtype=np.float64)
-        if u @ (cams - centre) < 0:
+        if u @ cams + float(table_plane[3]) < 0:  # the cameras are on the table's upper side
             u = -u
     else:
         u = cams - centre
@@ -156,10 +156,11 @@ def select_grasps(grasps: Grasps, cloud: Cloud, hand: HandGeometry = HandGeometr
     g = g[g.score >= cfg.min_score]
     counts["score"] = len(g)
     size = np.ones(len(g), dtype=np.int64)
-    if cfg.cluster and len(g):
-        reps, size, bound = cluster(g, cfg)
-        keep = size >= cfg.min_inliers
-        g, size = g[reps[keep]].with_scores(bound[keep]), size[keep]
+    if cfg.cluster:
+        if len(g):
+            reps, size, bound = cluster(g, cfg)
+            keep = size >= cfg.min_inliers
+            g, size = g[reps[keep]].with_scores(bound[keep]), size[keep]
         counts["clusters"] = len(g)
     up = up_direction(cloud, table_plane, cfg.up_direction)
     u = utility(g, up, cfg) if len(g) else np.zeros(0)

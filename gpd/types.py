@@ -204,6 +204,8 @@ class HandGeometry:
 
 
 def _as_index(index, m: int) -> np.ndarray:
+    if isinstance(index, slice):
+        return np.arange(m)[index]
     index = np.asarray(index)
     if index.dtype == bool:
         if index.shape != (m,):

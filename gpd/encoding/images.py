@@ -36,6 +36,10 @@ from .layout import PROJECTION_AXES, VIEW_FROM_POSITIVE, channel_names
 from .unobserved import UnobservedVolume, unobserved_volume
 
 
+_TOUCH = 1e-9  # metres
+_BORDER_BIAS = 1e-6  # pixels
+
+
 def image_volume(cfg: ImageConfig = ImageConfig()) -> tuple[np.ndarray, np.ndarray]:
     """The imaged box in the hand frame, ``(lo (3,), hi (3,))`` metres."""
     return (np.array([0.0, -cfg.width / 2, -cfg.height / 2]),
@@ -52,8 +56,11 @@ def lattice_shape(cfg: ImageConfig = ImageConfig()) -> np.ndarray:
 def _cells(u: np.ndarray, projection: str, size: int) -> tuple[np.ndarray, np.ndarray]:
     """Flat cell index (row * size + col) and heightmap value in [0, 1] of unit-cube points (P, 3)."""
     a_u, a_v, a_w = PROJECTION_AXES[projection]
-    rows = np.minimum((u[:, a_u] * size).astype(np.int64), size - 1)
-    cols = np.minimum((u[:, a_v] * size).astype(np.int64), size - 1)
+    # The hand is built at its sample point, so that point sits exactly on a cell border (the
+    # centre line, and the push steps' multiples of 5 mm): a bias of a millionth of a pixel sends
+    # such points to the same cell whatever the frame's rounding.
+    rows = np.minimum((u[:, a_u] * size + _BORDER_BIAS).astype(np.int64), size - 1)
+    cols = np.minimum((u[:, a_v] * size + _BORDER_BIAS).astype(np.int64), size - 1)
     value = u[:, a_w] if VIEW_FROM_POSITIVE[projection] else 1.0 - u[:, a_w]
     return rows * size + cols, value
 
@@ -121,7 +128,9 @@ def encode_images(grasps: Grasps, cloud: Cloud, cfg: ImageConfig = ImageConfig()
     wanted = {p for p in ("p0", "p1", "p2") if any(n.startswith(p) for n in names)}
     column = {name: c for c, name in enumerate(names)}
     # Steps 1-2: points of each hand's volume, normalised to the unit cube.
-    owner, index, p_hand = points_in_hand_box(grasps.T_cloud_hand, cloud.points, lo, hi, tree)
+    # Points the search left touching a finger lie exactly on the volume's border: include what
+    # lies within 1 nm of it, so that rounding in another frame cannot drop them.
+    owner, index, p_hand = points_in_hand_box(grasps.T_cloud_hand, cloud.points, lo - _TOUCH, hi + _TOUCH, tree)
     u = np.clip((p_hand - lo) / extent, 0.0, np.nextafter(1.0, 0.0))
     R_hand_cloud = np.swapaxes(grasps.T_cloud_hand[:, :3, :3], 1, 2)
     n_abs = np.abs(np.einsum("pij,pj->pi", R_hand_cloud[owner], cloud.normals[index]))

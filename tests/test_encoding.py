@@ -1,0 +1,179 @@
+"""Step 4: grasp images. Analytic channel meanings, invariance, variants, a golden file."""
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fixtures import cylinder_cloud, plate_cloud
+from gpd.config import Config, ImageConfig, PreprocessConfig
+from gpd.encoding.images import encode_images, image_volume
+from gpd.encoding.layout import CHANNEL_LAYOUTS, channel_names
+from gpd.encoding.unobserved import unobserved_volume
+from gpd.pipeline import find_candidates
+from gpd.transforms import random_rigid
+from gpd.types import Cloud, Grasps
+
+GOLDEN = Path(__file__).parent / "golden" / "images_cylinder.npz"
+C15 = {name: c for c, name in enumerate(CHANNEL_LAYOUTS[15])}
+
+
+def _hands(T):
+    T = np.asarray(T, dtype=np.float64).reshape(-1, 4, 4)
+    m = len(T)
+    return Grasps(T, np.full(m, 0.03), np.full(m, np.nan), T[:, :3, 3], np.full(m, -1, np.int8))
+
+
+def _top_face(depth=0.0455):
+    """A box's top face (z = 0, 12 x 3 cm, 1 x 0.25 mm grid, normals +z) seen by a camera 0.5 m
+    above, and a hand approaching straight down whose base is ``depth`` metres above the face:
+    approach -z, closing +x, hand axis -y."""
+    x = (np.arange(-60, 60) + 0.5) * 0.001  # symmetric about 0, no point on a border
+    y = (np.arange(-60, 60) + 0.5) * 0.00025
+    xx, yy = np.meshgrid(x, y, indexing="ij")
+    pts = np.stack([xx.ravel(), yy.ravel(), np.zeros(xx.size)], axis=1)
+    cloud = Cloud.from_points(pts, camera_position=(0, 0, 0.5), normals=np.tile([0.0, 0, 1], (len(pts), 1)))
+    T = np.eye(4)
+    T[:3, :3] = np.array([[0, 0, -1], [1, 0, 0], [0, -1, 0]], dtype=float).T  # columns approach, closing, axis
+    T[:3, 3] = (0, 0, depth)
+    return cloud, _hands(T)
+
+
+def test_channel_layout_constant():
+    assert len(CHANNEL_LAYOUTS[15]) == 15 and CHANNEL_LAYOUTS[15][:5] == (
+        "p0_n_u", "p0_n_v", "p0_n_w", "p0_occupied", "p0_unobserved")
+    assert CHANNEL_LAYOUTS[12] == tuple(n for n in CHANNEL_LAYOUTS[15] if not n.endswith("unobserved"))
+    assert CHANNEL_LAYOUTS[3] == CHANNEL_LAYOUTS[15][:3] and CHANNEL_LAYOUTS[1] == ("p0_occupied",)
+    with pytest.raises(ValueError):
+        channel_names(7)
+
+
+def test_face_seen_from_above_has_the_analytic_channels():
+    cloud, hands = _top_face()
+    img = encode_images(hands, cloud, ImageConfig(dilate=False))[0]
+    assert img.shape == (15, 60, 60) and img.dtype == np.uint8
+    u = 0.0455 / 0.06  # the face's depth along the approach in the unit volume -> row/column 45
+    # p1 looks along the approach: every cell sees the face, at one flat depth, normal along the view
+    assert np.all(img[C15["p1_occupied"]] == 1 + round(254 * (1 - u)))
+    assert np.all(img[C15["p1_n_w"]] == 255)
+    assert np.all(img[C15["p1_n_u"]] == 0) and np.all(img[C15["p1_n_v"]] == 0)
+    # p0 (along the hand axis) and p2 (along the closing direction) see the face edge-on: one line
+    for proj, line in (("p0", np.s_[45, :]), ("p2", np.s_[:, 45])):
+        occ = img[C15[f"{proj}_occupied"]]
+        assert np.all(occ[line] == 128)  # mean height of a face centred in the volume: 0.5
+        mask = np.zeros((60, 60), bool)
+        mask[line] = True
+        assert np.all(occ[~mask] == 0)
+    assert np.all(img[C15["p0_n_u"]][45] == 255)  # p0 rows run along the approach: the normal's axis
+    assert np.all(img[C15["p2_n_v"]][:, 45] == 255)  # p2 columns run along the approach
+    # the unobserved volume lies behind the face, as seen from the camera: beyond 4.55 cm of approach
+    for proj, along_rows in (("p0", True), ("p2", False)):
+        sh = img[C15[f"{proj}_unobserved"]]
+        before = sh[:45] if along_rows else sh[:, :45]
+        behind = sh[52:] if along_rows else sh[:, 52:]
+        assert np.all(before == 0) and np.all(behind > 0)
+    assert np.all(img[C15["p1_unobserved"]] > 0)
+    # nearer the viewer is brighter: p1 looks from the palm, so the face (far) is dimmer than a
+    # face nearer the palm
+    near = encode_images(_top_face(0.0155)[1], cloud, ImageConfig(dilate=False))[0]
+    assert near[C15["p1_occupied"]].min() > img[C15["p1_occupied"]].max()
+
+
+def test_dilation_spreads_one_pixel():
+    cloud, hands = _top_face()
+    img = encode_images(hands, cloud, ImageConfig(channels=1))[0, 0]
+    assert np.all(img[44:47] == 128) and np.all(img[:44] == 0) and np.all(img[47:] == 0)
+
+
+def test_unobserved_volume_is_the_intersection_over_cameras():
+    p = np.array([[0.0, 0.0, 1.0]])
+    one = Cloud.from_points(p, camera_position=(0, 0, 0))
+    vol = unobserved_volume(one, (-0.2, -0.2, 0.8), (0.2, 0.2, 1.2), length=0.1, voxel=0.003)
+    assert vol.contains(np.array([[0.0, 0.0, 1.05], [0, 0, 1.098]])).all()  # behind the point
+    assert not vol.contains(np.array([[0.0, 0.0, 0.95], [0, 0, 1.11], [0.02, 0, 1.05]])).any()
+    # a second camera at the side also saw the point: the two shadows cross only at the point
+    two = Cloud(p, np.array([[0.0, 0, 0], [1.0, 0, 1.0]]), np.ones((1, 2), bool))
+    vol2 = unobserved_volume(two, (-0.2, -0.2, 0.8), (0.2, 0.2, 1.2), length=0.1, voxel=0.003)
+    assert not vol2.contains(np.array([[0.0, 0.0, 1.05]])).any() and vol2.count < 5
+    # a camera that saw nothing near the box says nothing about it: left out of the intersection
+    far = Cloud(np.array([[0.0, 0, 1.0], [5.0, 5.0, 5.0]]), np.array([[0.0, 0, 0], [1.0, 0, 1.0]]),
+                np.array([[True, False], [False, True]]))
+    vol3 = unobserved_volume(far, (-0.2, -0.2, 0.8), (0.2, 0.2, 1.2), length=0.1, voxel=0.003)
+    assert vol3.contains(np.array([[0.0, 0.0, 1.05]])).all()
+    # the sparse store answers like the dense grid
+    import gpd.encoding.unobserved as U
+
+    q = np.random.default_rng(0).uniform((-0.01, -0.01, 0.9), (0.01, 0.01, 1.15), size=(5000, 3))
+    limit = U._MAX_DENSE_CELLS
+    try:
+        U._MAX_DENSE_CELLS = 10
+        sparse = unobserved_volume(one, (-0.2, -0.2, 0.8), (0.2, 0.2, 1.2), length=0.1, voxel=0.003)
+    finally:
+        U._MAX_DENSE_CELLS = limit
+    assert sparse.dense is None and np.array_equal(sparse.contains(q), vol.contains(q))
+
+
+def _cylinder_candidates(n=40):
+    cloud, _ = cylinder_cloud(n_around=240, n_along=120)
+    cfg = Config(preprocess=PreprocessConfig(workspace=None, voxel_size=0.0, remove_outliers=False))
+    cfg = cfg.replace(search=cfg.search.__class__(num_samples=n))
+    res = find_candidates(cloud, cfg, np.random.default_rng(3), label=False)
+    assert len(res.grasps) > 20
+    return res.cloud, res.grasps
+
+
+def test_variants_are_subsets_of_the_15_channels():
+    cloud, grasps = _cylinder_candidates()
+    full = encode_images(grasps, cloud, ImageConfig())
+    for c in (12, 3, 1):
+        part = encode_images(grasps, cloud, ImageConfig(channels=c))
+        assert np.array_equal(part, full[:, [C15[n] for n in CHANNEL_LAYOUTS[c]]])
+    assert full[:, C15["p1_occupied"]].any(axis=(1, 2)).all()  # every hand sees the surface
+
+
+def test_images_are_unchanged_by_a_rigid_motion_of_everything():
+    """Cloud, cameras and hands moved together. Observed channels: the same cells are occupied and
+    values differ by at most one grey level (a mean rounding the other way) on at most 0.1% of
+    pixels (measured: 0.012%). Unobserved channels, made on a voxel grid fixed to the cloud
+    frame: at least 95% of pixels agree on occupancy (measured: 98.3%) and, where both are
+    occupied, values differ by at most 8 grey levels on average (measured: 2.6)."""
+    cloud, grasps = _cylinder_candidates()
+    rng = np.random.default_rng(11)
+    base = encode_images(grasps, cloud)
+    obs = [c for n, c in C15.items() if not n.endswith("unobserved")]
+    sh = [c for n, c in C15.items() if n.endswith("unobserved")]
+    for _ in range(3):
+        T = random_rigid(rng)
+        moved = encode_images(grasps.transformed(T), cloud.transformed(T))
+        assert np.array_equal(moved[:, obs] > 0, base[:, obs] > 0)
+        assert np.abs(moved[:, obs].astype(int) - base[:, obs]).max() <= 1
+        assert np.mean(moved[:, obs] != base[:, obs]) <= 1e-3
+        a, b = base[:, sh] > 0, moved[:, sh] > 0
+        assert np.mean(a == b) >= 0.95
+        both = a & b
+        assert np.mean(np.abs(base[:, sh].astype(int) - moved[:, sh])[both]) <= 8
+
+
+def test_same_input_same_bytes_and_inputs_untouched():
+    cloud, grasps = _cylinder_candidates()
+    before = grasps.T_cloud_hand.copy()
+    a = encode_images(grasps, cloud)
+    assert np.array_equal(a, encode_images(grasps, cloud, chunk=7))  # chunking changes nothing
+    assert np.array_equal(before, grasps.T_cloud_hand)
+    assert encode_images(grasps[[]], cloud).shape == (0, 15, 60, 60)
+    with pytest.raises(ValueError):
+        encode_images(grasps, cloud.with_normals(None))
+
+
+def test_golden_images():
+    """Guards the encoder against unintended change. After an intended change, rewrite the file
+    with ``GPD_WRITE_GOLDEN=1 pytest tests/test_encoding.py`` and say why in the commit."""
+    cloud, grasps = _cylinder_candidates()
+    images = encode_images(grasps[:12], cloud)
+    if os.environ.get("GPD_WRITE_GOLDEN"):
+        np.savez_compressed(GOLDEN, images=images, T_cloud_hand=grasps.T_cloud_hand[:12])
+    gold = np.load(GOLDEN)
+    assert np.allclose(gold["T_cloud_hand"], grasps.T_cloud_hand[:12], atol=1e-12)
+    # exact on the machine that wrote it; elsewhere a mean may round the other way (1 grey level)
+    diff = np.abs(gold["images"].astype(int) - images)
+    assert diff.max() <= 1 and np.mean(diff > 0) <= 1e-3
