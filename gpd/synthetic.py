@@ -100,3 +100,47 @@ def demo_scene(rng: np.random.Generator) -> tuple[Cloud, dict]:
     meshes = demo_meshes()
     T = look_at(DEMO_CAMERA_POSITION, (0.0, 0.0, 0.05))
     return render_cloud(list(meshes.values()), T, rng), meshes
+
+
+def random_scene(rng: np.random.Generator, num_objects: tuple[int, int] = (2, 4),
+                 camera: DepthCamera = DepthCamera()) -> tuple[Cloud, dict]:
+    """A random table-top scene of simple shapes, seen by one noisy depth camera.
+
+    Boxes (edges 3-9 cm), cylinders (radius 2-4 cm, height 6-15 cm) and spheres (radius 2-4.5 cm)
+    stand on a table (z = 0) larger than :data:`DEMO_WORKSPACE`, so that no table edge is in
+    view, at random places (apart) and yaws; the camera sits 0.45-0.7 m from the centre, 35-75
+    degrees above the table, at a random azimuth. Returns the cloud (world frame) and the meshes.
+    """
+    import trimesh
+
+    meshes = {"table": trimesh.creation.box((1.2, 1.2, 0.02))}
+    meshes["table"].apply_translation((0.0, 0.0, -0.01))
+    placed = []
+    n = int(rng.integers(num_objects[0], num_objects[1] + 1))
+    for k in range(n):
+        kind = ("box", "cylinder", "sphere")[int(rng.integers(3))]
+        if kind == "box":
+            ext = rng.uniform(0.03, 0.09, size=3)
+            mesh, radius, z = trimesh.creation.box(ext), float(np.linalg.norm(ext[:2]) / 2), ext[2] / 2
+        elif kind == "cylinder":
+            r, h = rng.uniform(0.02, 0.04), rng.uniform(0.06, 0.15)
+            mesh, radius, z = trimesh.creation.cylinder(radius=r, height=h, sections=48), r, h / 2
+        else:
+            r = rng.uniform(0.02, 0.045)
+            mesh, radius, z = trimesh.creation.icosphere(subdivisions=3, radius=r), r, r
+        for _ in range(50):  # rejection: keep objects 1 cm apart
+            xy = rng.uniform(-0.15, 0.15, size=2)
+            if all(np.linalg.norm(xy - p) > radius + q + 0.01 for p, q in placed):
+                break
+        placed.append((xy, radius))
+        yaw = rng.uniform(0, 2 * np.pi)
+        T = np.eye(4)
+        T[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]
+        T[:3, 3] = (xy[0], xy[1], z)
+        mesh.apply_transform(T)
+        meshes[f"{kind}_{k}"] = mesh
+    azimuth, elevation = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(35, 75))
+    dist = rng.uniform(0.45, 0.7)
+    eye = dist * np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
+    T_world_camera = look_at(eye, (0.0, 0.0, 0.04))
+    return render_cloud(list(meshes.values()), T_world_camera, rng, camera), meshes

@@ -1,0 +1,1 @@
+"""Training data from meshes: rendered views, ground-truth labels, and (later) shards."""

@@ -1,0 +1,295 @@
+"""Trained classifiers on disk: one ``torch.save`` file holding the weights and everything needed to
+check that the images fed to it are made the way its training images were.
+
+File contents (a plain dict, readable with ``torch.load(weights_only=True)``):
+
+* ``format``: :data:`FORMAT`; ``version``: :data:`VERSION` (files of a newer version are refused);
+* ``model_class``: ``"LeNet"``; ``model_args``: its constructor arguments;
+* ``image``: the :class:`~gpd.config.ImageConfig` the training images were encoded with, as a dict;
+* ``hand``: the :class:`~gpd.types.HandGeometry` of the training candidates, as a dict;
+* ``channel_names``: the channel layout (:data:`gpd.encoding.layout.CHANNEL_LAYOUTS`) of the images;
+* ``input_scale``: the factor the uint8 images are multiplied by before the network (1/255);
+* ``training``: a summary of the training run (exemplar counts, epochs, accuracy, ...): plain
+  numbers, strings, lists and dicts;
+* ``state_dict``: the network's weights.
+
+Every problem reading a file is a one-line :class:`~gpd.errors.GpdInputError` naming the file.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import pickle
+import re
+import secrets
+import zipfile
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..config import ImageConfig
+from ..encoding.layout import CHANNEL_LAYOUTS
+from ..errors import GpdInputError
+from ..types import HandGeometry
+from .lenet import LeNet
+
+FORMAT = "gpd-grasp-classifier"
+VERSION = 1
+MODEL_CLASSES: dict[str, type[torch.nn.Module]] = {"LeNet": LeNet}
+REQUIRED_KEYS = ("format", "version", "model_class", "model_args", "image", "hand", "channel_names",
+                 "input_scale", "training", "state_dict")
+
+#: Relative tolerance when comparing the lengths (metres) of two configurations.
+_RTOL = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class Checkpoint:
+    """A loaded classifier: ``model`` (in eval mode) and the settings it was trained with."""
+
+    model: torch.nn.Module
+    image_config: ImageConfig
+    hand: HandGeometry
+    input_scale: float
+    training: dict[str, Any] = field(default_factory=dict)
+    path: str = "<memory>"
+
+    @property
+    def channel_names(self) -> tuple[str, ...]:
+        return CHANNEL_LAYOUTS[self.image_config.channels]
+
+    def describe(self) -> str:
+        """e.g. ``"15-channel 60 px images"``."""
+        return f"{self.image_config.channels}-channel {self.image_config.size} px images"
+
+    def check_compatible(self, image_config: ImageConfig, hand: HandGeometry) -> None:
+        """GpdInputError when images made with ``image_config`` for hands ``hand`` differ from the
+        training images: channel count or size, the imaged volume (and, for layouts with the
+        unobserved channels, its settings), the dilation, or the hand geometry."""
+        mine, theirs = self.image_config, image_config
+        if (mine.channels, mine.size) != (theirs.channels, theirs.size):
+            what = []
+            if mine.channels != theirs.channels:
+                what.append(f"{theirs.channels}-channel")
+            if mine.size != theirs.size:
+                what.append(f"{theirs.size} px")
+            raise GpdInputError(f"{self.path}: trained on {self.describe()}, but the encoder makes "
+                                f"{' '.join(what)} images")
+        names = ["depth", "width", "height", "dilate"]
+        if any("unobserved" in c for c in self.channel_names):
+            names += ["unobserved_length", "unobserved_voxel"]
+        diffs = _differences(mine, theirs, names)
+        if diffs:
+            raise GpdInputError(f"{self.path}: trained with a different image volume: "
+                                f"{'; '.join(f'image.{d}' for d in diffs)}")
+        diffs = _differences(self.hand, hand, [f.name for f in dataclasses.fields(HandGeometry)])
+        if diffs:
+            raise GpdInputError(f"{self.path}: trained for a different hand geometry: "
+                                f"{'; '.join(f'hand.{d}' for d in diffs)}")
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a == b
+    return math.isclose(float(a), float(b), rel_tol=_RTOL, abs_tol=1e-12)
+
+
+def _differences(trained, used, names) -> list[str]:
+    return [f"{n} {getattr(trained, n)} (model) vs {getattr(used, n)} (now)"
+            for n in names if not _same(getattr(trained, n), getattr(used, n))]
+
+
+def _plain(x, where: str = "training"):
+    """``x`` as plain Python data that ``torch.load(weights_only=True)`` accepts."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        x = dataclasses.asdict(x)
+    if isinstance(x, dict):
+        return {str(k): _plain(v, f"{where}.{k}") for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v, where) for v in x]
+    if isinstance(x, np.ndarray):
+        return _plain(x.tolist(), where)
+    if isinstance(x, np.generic):
+        return x.item()
+    if x is None or isinstance(x, (bool, int, float, str)):
+        return x
+    raise TypeError(f"{where}: cannot store a {type(x).__name__} in a checkpoint")
+
+
+def _one_line(e: BaseException) -> str:
+    text = " ".join(str(e).split())
+    text = text or type(e).__name__
+    return text if len(text) <= 160 else text[:157] + "..."
+
+
+def _torch_reason(e: BaseException) -> str:
+    """The gist of a ``torch.load`` error, whose messages run to several sentences of advice."""
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(e))
+    if "WeightsUnpickler error:" in text:  # weights_only refused the content, or it is not a pickle
+        text = text.split("WeightsUnpickler error:", 1)[1]
+    text = " ".join(text.split()).split(" Check the documentation", 1)[0]
+    text = re.split(r"(?<=[a-z0-9)])\. ", text, maxsplit=1)[0].rstrip(".")
+    if isinstance(e, EOFError) or not text:
+        text = "ended early" if isinstance(e, EOFError) else type(e).__name__
+    return text if len(text) <= 120 else text[:117] + "..."
+
+
+def save_checkpoint(path, model: torch.nn.Module, image_config: ImageConfig, hand: HandGeometry,
+                    input_scale: float = 1.0 / 255.0, training: dict | None = None) -> None:
+    """Write ``model`` and its training settings to ``path`` atomically: a temporary file in the
+    same directory, then ``os.replace``; a failed write leaves any old file untouched.
+
+    ``training``: a summary (counts, epochs, accuracy, ...) of plain numbers, strings, lists,
+    dicts, numpy scalars or arrays. GpdInputError when the file cannot be written.
+    """
+    path = os.fspath(path)
+    cls = type(model).__name__
+    if MODEL_CLASSES.get(cls) is not type(model):
+        raise TypeError(f"save_checkpoint: unsupported model class {cls}")
+    args = dict(model.model_args)
+    if args.get("in_channels") != image_config.channels or args.get("image_size") != image_config.size:
+        raise ValueError(f"save_checkpoint: the model takes {args.get('in_channels')}-channel "
+                         f"{args.get('image_size')} px images, the image config says "
+                         f"{image_config.channels}-channel {image_config.size} px")
+    if not (math.isfinite(input_scale) and input_scale > 0):
+        raise ValueError(f"save_checkpoint: input_scale must be positive, got {input_scale}")
+    payload = {
+        "format": FORMAT,
+        "version": VERSION,
+        "model_class": cls,
+        "model_args": args,
+        "image": _plain(image_config, "image"),
+        "hand": _plain(hand, "hand"),
+        "channel_names": list(CHANNEL_LAYOUTS[image_config.channels]),
+        "input_scale": float(input_scale),
+        "training": _plain(dict(training or {})),
+        "state_dict": {k: v.detach().to("cpu").contiguous().clone() for k, v in model.state_dict().items()},
+    }
+    directory = os.path.dirname(os.path.abspath(path))
+    tmp = os.path.join(directory, f".{os.path.basename(path)}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    try:
+        # O_EXCL: never follow or reuse someone else's file; 0o666 & ~umask like any new file.
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                torch.save(payload, f)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+            raise
+    except OSError as e:
+        raise GpdInputError(f"{path}: cannot write the checkpoint ({e.strerror or _one_line(e)})") from None
+
+
+def load_checkpoint(path) -> Checkpoint:
+    """Read a file written by :func:`save_checkpoint`; the model comes back in eval mode on the CPU.
+
+    GpdInputError (one line, naming the file) for a missing or unreadable file, a file that is
+    not a PyTorch file or is truncated, one of another format or a newer version, missing keys,
+    weights that do not fit the stored network shape, or a channel layout other than this
+    version's for the stored channel count.
+    """
+    path = os.fspath(path)
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise GpdInputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise GpdInputError(f"{path}: is a directory, not a checkpoint") from None
+    except PermissionError as e:
+        raise GpdInputError(f"{path}: cannot read ({e.strerror})") from None
+    except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, ValueError, TypeError,
+            AttributeError, ImportError, IndexError, KeyError, OSError, UnicodeDecodeError) as e:
+        raise GpdInputError(f"{path}: not a readable checkpoint: corrupt, truncated or not a PyTorch "
+                            f"file ({_torch_reason(e)})") from None
+
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise GpdInputError(f"{path}: not a gpd grasp classifier checkpoint (no '{FORMAT}' format tag)")
+    version = data.get("version")
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        raise GpdInputError(f"{path}: invalid checkpoint version {version!r}")
+    if version > VERSION:
+        raise GpdInputError(f"{path}: checkpoint version {version} is newer than this gpd reads ({VERSION})")
+    missing = [k for k in REQUIRED_KEYS if k not in data]
+    if missing:
+        raise GpdInputError(f"{path}: checkpoint lacks {', '.join(missing)}")
+
+    image_config = _build(path, "image", ImageConfig, data["image"])
+    hand = _build(path, "hand", HandGeometry, data["hand"])
+
+    expected_names = list(CHANNEL_LAYOUTS[image_config.channels])
+    stored_names = data["channel_names"]
+    if not isinstance(stored_names, (list, tuple)) or list(stored_names) != expected_names:
+        if not isinstance(stored_names, (list, tuple)) or len(stored_names) != len(expected_names):
+            raise GpdInputError(f"{path}: its channel layout ({len(stored_names) if isinstance(stored_names, (list, tuple)) else '?'} names) does not fit {image_config.channels}-channel images")
+        i = next(i for i, (a, b) in enumerate(zip(stored_names, expected_names)) if a != b)
+        raise GpdInputError(f"{path}: made with another channel layout: channel {i} is {stored_names[i]!r}, "
+                            f"this version's is {expected_names[i]!r}")
+
+    cls = MODEL_CLASSES.get(data["model_class"]) if isinstance(data["model_class"], str) else None
+    if cls is None:
+        raise GpdInputError(f"{path}: unknown model class {data['model_class']!r}")
+    args = data["model_args"]
+    if not isinstance(args, dict):
+        raise GpdInputError(f"{path}: model_args is not a mapping")
+    try:
+        with torch.random.fork_rng(devices=[]):  # the weights are replaced; leave the global RNG alone
+            model = cls(**args)
+    except (TypeError, ValueError) as e:
+        raise GpdInputError(f"{path}: invalid model_args ({_one_line(e)})") from None
+    if (model.model_args["in_channels"], model.model_args["image_size"]) != (image_config.channels, image_config.size):
+        raise GpdInputError(f"{path}: the network takes {model.model_args['in_channels']}-channel "
+                            f"{model.model_args['image_size']} px images but the checkpoint's image config "
+                            f"is {image_config.channels}-channel {image_config.size} px")
+
+    _load_state(path, model, data["state_dict"])
+    model.eval()
+
+    scale = data["input_scale"]
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (math.isfinite(scale) and scale > 0):
+        raise GpdInputError(f"{path}: invalid input_scale {scale!r}")
+    training = data["training"] if isinstance(data["training"], dict) else {}
+    return Checkpoint(model, image_config, hand, float(scale), training, path)
+
+
+def _build(path, key, cls, values):
+    if not isinstance(values, dict):
+        raise GpdInputError(f"{path}: '{key}' is not a mapping")
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise GpdInputError(f"{path}: unknown '{key}' field(s) {unknown}")
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as e:  # GpdInputError is a ValueError
+        raise GpdInputError(f"{path}: invalid '{key}' settings ({_one_line(e)})") from None
+
+
+def _load_state(path, model: torch.nn.Module, state) -> None:
+    if not isinstance(state, dict):
+        raise GpdInputError(f"{path}: state_dict is not a mapping")
+    want = model.state_dict()
+    missing = [k for k in want if k not in state]
+    extra = [k for k in state if k not in want]
+    if missing or extra:
+        parts = ([f"missing {', '.join(missing)}"] if missing else []) + (
+            [f"unexpected {', '.join(map(str, extra))}"] if extra else [])
+        raise GpdInputError(f"{path}: the weights do not fit the network ({'; '.join(parts)})")
+    for k, ref in want.items():
+        v = state[k]
+        if not isinstance(v, torch.Tensor) or not v.is_floating_point():
+            raise GpdInputError(f"{path}: weight {k} is not a floating-point tensor")
+        if tuple(v.shape) != tuple(ref.shape):
+            raise GpdInputError(f"{path}: weight {k} has shape {list(v.shape)}, the network needs "
+                                f"{list(ref.shape)} (model_args {dict(model.model_args)})")
+        if not bool(torch.isfinite(v).all()):
+            raise GpdInputError(f"{path}: weight {k} is not finite")
+    model.load_state_dict({k: v.to(want[k].dtype) for k, v in state.items()}, strict=True)
