@@ -45,3 +45,18 @@ def exemplars_from_view(cloud: Cloud, meshes: Sequence, config: Config, rng: np.
     grasps = cand.grasps[keep]
     images = encode_images(grasps, cand.cloud, config.image)
     return Exemplars(images, labels[keep], grasps)
+
+
+def synthetic_exemplars(num_scenes: int, config: Config, rng: np.random.Generator,
+                        max_per_class: int = 250) -> Exemplars:
+    """Exemplars from ``num_scenes`` random table-top scenes of simple shapes
+    (:func:`gpd.synthetic.random_scene`), each seen once; the same generator state gives the
+    same exemplars."""
+    from ..synthetic import random_scene
+
+    parts = []
+    for _ in range(num_scenes):
+        cloud, meshes = random_scene(rng)
+        parts.append(exemplars_from_view(cloud, list(meshes.values()), config, rng, max_per_class))
+    return Exemplars(np.concatenate([p.images for p in parts]), np.concatenate([p.labels for p in parts]),
+                     Grasps.concatenate([p.grasps for p in parts]))
