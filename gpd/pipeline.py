@@ -127,7 +127,8 @@ class Detection:
     grasps: the selected grasps, best first (``selection.grasps``).
     candidates: steps 1-3 (all candidates, before scoring).
     scored: every candidate with its score.
-    images: (M, C, S, S) uint8 grasp images of ``scored`` (None when the scorer needs none).
+    images: (M, C, S, S) uint8 grasp images of ``scored`` (None unless asked for with
+        ``keep_images``, or when the scorer needs none).
     selection: step 6's result (utility, cluster sizes, pruning counts).
     timing_s: seconds per stage.
     """
@@ -156,26 +157,56 @@ def default_scorer():
     return AntipodalScorer()
 
 
+def score_candidates(grasps: Grasps, cloud: Cloud, config: Config, scorer, chunk: int = 512,
+                     keep_images: bool = False, tree: cKDTree | None = None):
+    """Steps 4-5: encode (when the scorer needs images) and score ``grasps``, ``chunk`` hands at a
+    time so that memory stays bounded; the unobserved volume is built once for all of them.
+
+    Returns ``(scored grasps, images or None, {"images": s, "score": s})``; images are kept only
+    with ``keep_images``.
+    """
+    from .encoding.images import encode_images, unobserved_for
+
+    timing = {"images": 0.0, "score": 0.0}
+    if len(grasps) == 0:
+        return grasps.with_scores(np.zeros(0)), None, timing
+    if not scorer.needs_images:
+        t = time.perf_counter()
+        scored = scorer.score(grasps, None)
+        timing["score"] = time.perf_counter() - t
+        del timing["images"]
+        return scored, None, timing
+    t = time.perf_counter()
+    tree = tree if tree is not None else cKDTree(cloud.points)
+    unobserved = unobserved_for(grasps, cloud, config.image) if config.image.channels == 15 else None
+    timing["images"] += time.perf_counter() - t
+    scores, kept = [], []
+    for c0 in range(0, len(grasps), chunk):
+        part = grasps[c0:c0 + chunk]
+        t = time.perf_counter()
+        images = encode_images(part, cloud, config.image, tree, unobserved)
+        timing["images"] += time.perf_counter() - t
+        t = time.perf_counter()
+        scores.append(scorer.score(part, images).score)
+        timing["score"] += time.perf_counter() - t
+        if keep_images:
+            kept.append(images)
+    return grasps.with_scores(np.concatenate(scores)), (np.concatenate(kept) if keep_images else None), timing
+
+
 def run_detection(cloud: Cloud, config: Config = Config(), scorer=None, rng: np.random.Generator | None = None,
-                  roi: RegionOfInterest | None = None, obstacles: Sequence = ()) -> Detection:
-    """Algorithm 1 on a viewpoint cloud; see :func:`detect`."""
-    from .encoding.images import encode_images
+                  roi: RegionOfInterest | None = None, obstacles: Sequence = (), keep_images: bool = False) -> Detection:
+    """Algorithm 1 on a viewpoint cloud; see :func:`detect`. ``keep_images`` keeps every
+    candidate's grasp image in the result (otherwise they are made and dropped in chunks)."""
     from .selection import select_grasps
 
     scorer = scorer if scorer is not None else default_scorer()
     if scorer.needs_images and hasattr(scorer, "check_compatible"):
         scorer.check_compatible(config.image, config.hand)
-    wants_labels = not scorer.needs_images
-    cand = find_candidates(cloud, config, rng, roi=roi, label=wants_labels)
+    cand = find_candidates(cloud, config, rng, roi=roi, label=not scorer.needs_images)
     timing = dict(cand.timing_s)
-    images = None
-    if scorer.needs_images:
-        t = time.perf_counter()
-        images = encode_images(cand.grasps, cand.cloud, config.image)
-        timing["images"] = time.perf_counter() - t
-    t = time.perf_counter()
-    scored = scorer.score(cand.grasps, images) if len(cand.grasps) else cand.grasps.with_scores(np.zeros(0))
-    timing["score"] = time.perf_counter() - t
+    scored, images, t_score = score_candidates(cand.grasps, cand.cloud, config, scorer, keep_images=keep_images)
+    timing.update(t_score)
     t = time.perf_counter()
     selection = select_grasps(scored, cand.cloud, config.hand, config.selection, cand.table_plane, obstacles)
     timing["select"] = time.perf_counter() - t

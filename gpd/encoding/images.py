@@ -75,19 +75,23 @@ def _mean_uint8(total: np.ndarray, count: np.ndarray) -> np.ndarray:
     return np.round(255.0 * mean).astype(np.uint8)
 
 
-def _dilate3(images: np.ndarray, chunk: int = 32) -> np.ndarray:
+def _dilate3(images: np.ndarray, chunk: int = 64) -> np.ndarray:
     """3x3 grey dilation (max filter, edges replicated) over the last two axes of a uint8 array
-    (M, C, H, W); in chunks of images that stay in cache."""
+    (M, C, S, S); on flat rows of images, in chunks that stay in cache."""
+    m, s = images.shape[0], images.shape[-1]
     out = np.empty_like(images)
-    for c0 in range(0, len(images), chunk):
-        src = images[c0:c0 + chunk]
-        rows = src.copy()
-        np.maximum(rows[..., 1:, :], src[..., :-1, :], out=rows[..., 1:, :])
-        np.maximum(rows[..., :-1, :], src[..., 1:, :], out=rows[..., :-1, :])
-        dst = out[c0:c0 + chunk]
-        dst[...] = rows
-        np.maximum(dst[..., :, 1:], rows[..., :, :-1], out=dst[..., :, 1:])
-        np.maximum(dst[..., :, :-1], rows[..., :, 1:], out=dst[..., :, :-1])
+    src_all, dst_all = images.reshape(m, -1, s * s), out.reshape(m, -1, s * s)
+    for c0 in range(0, m, chunk):
+        a = src_all[c0:c0 + chunk].reshape(-1, s * s)
+        h = a.copy()  # horizontal pass: neighbours one element away, fixed up at row ends
+        np.maximum(h[:, 1:], a[:, :-1], out=h[:, 1:])
+        np.maximum(h[:, :-1], a[:, 1:], out=h[:, :-1])
+        h[:, 0::s] = np.maximum(a[:, 0::s], a[:, 1::s])
+        h[:, s - 1::s] = np.maximum(a[:, s - 1::s], a[:, s - 2::s])
+        v = dst_all[c0:c0 + chunk].reshape(-1, s * s)  # vertical pass: one row (s elements) away
+        v[...] = h
+        np.maximum(v[:, s:], h[:, :-s], out=v[:, s:])
+        np.maximum(v[:, :-s], h[:, s:], out=v[:, :-s])
     return out
 
 
@@ -130,7 +134,8 @@ def encode_images(grasps: Grasps, cloud: Cloud, cfg: ImageConfig = ImageConfig()
     # Steps 1-2: points of each hand's volume, normalised to the unit cube.
     # Points the search left touching a finger lie exactly on the volume's border: include what
     # lies within 1 nm of it, so that rounding in another frame cannot drop them.
-    owner, index, p_hand = points_in_hand_box(grasps.T_cloud_hand, cloud.points, lo - _TOUCH, hi + _TOUCH, tree)
+    owner, index, p_hand = points_in_hand_box(grasps.T_cloud_hand, cloud.points, lo - _TOUCH, hi + _TOUCH, tree,
+                                              anchors=grasps.sample)
     u = np.clip((p_hand - lo) / extent, 0.0, np.nextafter(1.0, 0.0))
     R_hand_cloud = np.swapaxes(grasps.T_cloud_hand[:, :3, :3], 1, 2)
     n_abs = np.abs(np.einsum("pij,pj->pi", R_hand_cloud[owner], cloud.normals[index]))

@@ -22,10 +22,10 @@ def closing_region_pairs(grasps: Grasps, points: np.ndarray, hand: HandGeometry,
     ``|z| <= height/2`` (hand frame), for all hands at once.
 
     Returns ``(owner, index, p_hand)``: (P,) hand of each pair, (P,) index into ``points``, and
-    (P, 3) the point in that hand's frame, metres; pairs sorted by hand, then point index.
+    (P, 3) the point in that hand's frame, metres; pairs grouped by hand.
     """
     lo, hi = hand.closing_region()
-    return points_in_hand_box(grasps.T_cloud_hand, points, lo, hi, tree, open_y=True)
+    return points_in_hand_box(grasps.T_cloud_hand, points, lo, hi, tree, open_y=True, anchors=grasps.sample)
 
 
 def _labels(owner: np.ndarray, p: np.ndarray, n: np.ndarray, m: int, cfg: AntipodalConfig) -> np.ndarray:
