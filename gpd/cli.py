@@ -376,6 +376,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out-dir", default=os.path.join("data", "demo"), help="where to write (default data/demo)")
     p.set_defaults(func=cmd_demo)
+    from .dataset.build import add_dataset_parser
+
+    add_dataset_parser(sub)
     p = sub.add_parser("config", help="print the default configuration as YAML")
     p.set_defaults(func=cmd_config)
     return parser
