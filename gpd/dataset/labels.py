@@ -21,6 +21,10 @@ def sample_surface(meshes: Sequence, rng: np.random.Generator, spacing: float = 
     """Points spread over the meshes' surfaces (area-weighted, about one per ``spacing``^2 square
     metres) with their faces' outward normals, as a Cloud (camera at the origin, all seen).
 
+    The normals follow the faces' winding; a watertight mesh wound inside out (negative signed
+    volume, e.g. half the KIT scans) has them flipped to point outwards. Open meshes are taken
+    as wound (:func:`gpd.dataset.meshes.load_mesh` orients them).
+
     meshes: objects with ``vertices`` (V, 3) and ``faces`` (F, 3), metres.
     """
     pts, nrm = [], []
@@ -42,6 +46,8 @@ def sample_surface(meshes: Sequence, rng: np.random.Generator, spacing: float = 
         r1, r2 = np.where(flip, 1 - r1, r1), np.where(flip, 1 - r2, r2)
         pts.append(a[face] + r1[:, None] * (b - a)[face] + r2[:, None] * (c - a)[face])
         unit = cross / np.maximum(2 * area[:, None], 1e-300)
+        if getattr(mesh, "is_watertight", False) and np.einsum("ij,ij->", a, cross) < 0:
+            unit = -unit  # a closed mesh wound inside out (negative signed volume): flip to outward
         nrm.append(unit[face])
     if not pts:
         return Cloud.from_points(np.zeros((0, 3)), normals=np.zeros((0, 3)))
