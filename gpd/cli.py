@@ -377,8 +377,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out-dir", default=os.path.join("data", "demo"), help="where to write (default data/demo)")
     p.set_defaults(func=cmd_demo)
     from .dataset.build import add_dataset_parser
+    from .train import add_train_parser
 
     add_dataset_parser(sub)
+    add_train_parser(sub)
     p = sub.add_parser("config", help="print the default configuration as YAML")
     p.set_defaults(func=cmd_config)
     return parser

@@ -773,3 +773,152 @@ def read_png(path) -> np.ndarray:
 __all__ = ["write_html", "write_png", "render_image", "read_png", "encode_png", "decode_png",
            "View", "initial_view", "gripper_corners", "score_colors", "height_colors", "score_range",
            "GRIPPER_EDGES"]
+
+
+def write_curves_png(path, curves, *, width: int = 720, height: int = 400, title: str | None = None,
+                     x_label: str = "epoch") -> None:
+    """Write a line plot of per-epoch curves as an 8-bit RGB PNG (``width`` x ``height``),
+    atomically; GpdInputError when the path cannot be written.
+
+    curves: mapping of name -> sequence of values, the i-th value at x = i + 1 (epoch numbers);
+    None or non-finite values are gaps. All curves share one y axis, from min(0, lowest value)
+    to max(1, highest value) rounded out to tick steps, so losses and rates in [0, 1] fit. The
+    legend below the plot names each curve in its colour (letters are drawn in capitals).
+    """
+    if not isinstance(width, int) or not isinstance(height, int) or width < 160 or height < 120:
+        raise ValueError(f"write_curves_png: needs at least 160 x 120 pixels, got {width} x {height}")
+    items = []
+    for name, values in dict(curves).items():
+        v = np.array([np.nan if x is None else float(x) for x in np.asarray(values, dtype=object).reshape(-1)],
+                     dtype=np.float64)
+        items.append((str(name), v))
+    path = check_destination(path)
+
+    # Letters for the legend and axis label (3x5, like the digits of _GLYPHS); other characters
+    # go to _text, which skips those it lacks.
+    letters = {
+        "A": ("010", "101", "111", "101", "101"), "B": ("110", "101", "110", "101", "110"),
+        "C": ("011", "100", "100", "100", "011"), "D": ("110", "101", "101", "101", "110"),
+        "E": ("111", "100", "110", "100", "111"), "F": ("111", "100", "110", "100", "100"),
+        "G": ("011", "100", "101", "101", "011"), "H": ("101", "101", "111", "101", "101"),
+        "I": ("111", "010", "010", "010", "111"), "J": ("001", "001", "001", "101", "010"),
+        "K": ("101", "101", "110", "101", "101"), "L": ("100", "100", "100", "100", "111"),
+        "M": ("101", "111", "111", "101", "101"), "N": ("110", "101", "101", "101", "101"),
+        "O": ("010", "101", "101", "101", "010"), "P": ("110", "101", "110", "100", "100"),
+        "Q": ("010", "101", "101", "110", "011"), "R": ("110", "101", "110", "101", "101"),
+        "S": ("011", "100", "010", "001", "110"), "T": ("111", "010", "010", "010", "010"),
+        "U": ("101", "101", "101", "101", "111"), "V": ("101", "101", "101", "101", "010"),
+        "W": ("101", "101", "111", "111", "101"), "X": ("101", "101", "010", "101", "101"),
+        "Y": ("101", "101", "010", "010", "010"), "Z": ("111", "001", "010", "100", "111"),
+        "%": ("101", "001", "010", "100", "101"), "/": ("001", "001", "010", "100", "100"),
+        "(": ("010", "100", "100", "100", "010"), ")": ("010", "001", "001", "001", "010"),
+        ":": ("000", "010", "000", "010", "000"), "_": ("000", "000", "000", "000", "111"),
+        "=": ("000", "111", "000", "111", "000"),
+    }
+
+    def label(img, s, x, y, color, scale=2):
+        hh, ww = img.shape[:2]
+        for ch in s.upper() if any(c.isalpha() for c in s) else s:
+            rows = letters.get(ch)
+            if rows is None:
+                _text(img, ch, x, y, color, scale)
+            else:
+                for r, bits in enumerate(rows):
+                    for c, bit in enumerate(bits):
+                        if bit == "1":
+                            y0, x0 = y + r * scale, x + c * scale
+                            img[max(y0, 0):min(y0 + scale, hh), max(x0, 0):min(x0 + scale, ww)] = color
+            x += 4 * scale
+
+    palette = [(90, 170, 255), (255, 170, 60), (80, 210, 120), (235, 80, 110), (190, 130, 255),
+               (240, 230, 90), (120, 220, 220), (200, 200, 200)]
+    fg, grid_color, axis_color = (225, 225, 225), (48, 52, 60), (150, 150, 150)
+    img = np.empty((height, width, 3), np.uint8)
+    img[:] = BACKGROUND
+
+    # Legend rows at the bottom (wrapped to the width), then the x axis label and ticks above.
+    entries, rows_, line, used = [], [], [], 0
+    for k, (name, _) in enumerate(items):
+        w = 14 + _text_width(name) + 18
+        if line and used + w > width - 24:
+            rows_.append(line)
+            line, used = [], 0
+        line.append((k, name))
+        used += w
+    if line:
+        rows_.append(line)
+    legend_h = 16 * len(rows_)
+    left, right = 56, width - 16
+    top = 14 + (16 if title else 0)
+    bottom = height - 12 - legend_h - 34
+    if bottom - top < 40:
+        raise ValueError(f"write_curves_png: {height} px is too low for {len(items)} curves")
+
+    finite = np.concatenate([v[np.isfinite(v)] for _, v in items]) if items else np.zeros(0)
+    lo = min(0.0, float(finite.min())) if finite.size else 0.0
+    hi = max(1.0, float(finite.max())) if finite.size else 1.0
+    raw = (hi - lo) / 5
+    mag = 10.0 ** math.floor(math.log10(raw))
+    step = next(m * mag for m in (1, 2, 2.5, 5, 10) if m * mag >= raw - 1e-12)
+    lo, hi = math.floor(lo / step + 1e-9) * step, math.ceil(hi / step - 1e-9) * step
+    n_x = max([len(v) for _, v in items] + [1])
+
+    def px(i):  # 0-based epoch index -> column
+        return (left + right) / 2 if n_x == 1 else left + 8 + (right - left - 16) * i / (n_x - 1)
+
+    def py(v):
+        return bottom - (bottom - top) * (v - lo) / (hi - lo)
+
+    # grid, y ticks and labels
+    t = lo
+    while t <= hi + step / 2:
+        y = int(round(py(t)))
+        img[y, left:right + 1] = grid_color
+        s = f"{t:.10g}" if abs(t) > 1e-12 else "0"
+        s = s if len(s) <= 6 else f"{t:.3g}"
+        _text(img, s, left - 6 - _text_width(s), y - 5, fg)
+        t += step
+    # x ticks: every k-th epoch so that the labels do not touch
+    every = 1
+    while n_x > 1 and (right - left - 16) / (n_x - 1) * every < _text_width(str(n_x)) + 10:
+        every += 1
+    for i in range(0, n_x, every):
+        x = int(round(px(i)))
+        img[bottom:bottom + 5, x] = axis_color
+        s = str(i + 1)
+        _text(img, s, x - _text_width(s) // 2, bottom + 8, fg)
+    img[top:bottom + 1, left] = axis_color
+    img[bottom, left:right + 1] = axis_color
+    label(img, x_label, (left + right) // 2 - _text_width(x_label) // 2, bottom + 22, fg)
+    if title:
+        label(img, title, left, 6, fg)
+
+    # curves: 2 px lines between consecutive finite values, 5 px square markers on every value
+    for k, (name, v) in enumerate(items):
+        color = palette[k % len(palette)]
+        pts = [(px(i), py(val)) for i, val in enumerate(v)]
+        for i in range(len(v) - 1):
+            if not (np.isfinite(v[i]) and np.isfinite(v[i + 1])):
+                continue
+            (x0, y0), (x1, y1) = pts[i], pts[i + 1]
+            n = int(max(abs(x1 - x0), abs(y1 - y0)) * 2) + 2
+            xs = np.rint(np.linspace(x0, x1, n)).astype(int)
+            ys = np.rint(np.linspace(y0, y1, n)).astype(int)
+            for dy in (0, 1):
+                for dx in (0, 1):
+                    img[np.clip(ys + dy, 0, height - 1), np.clip(xs + dx, 0, width - 1)] = color
+        for i, val in enumerate(v):
+            if np.isfinite(val):
+                x, y = int(round(pts[i][0])), int(round(pts[i][1]))
+                img[max(y - 2, 0):min(y + 3, height), max(x - 2, 0):min(x + 3, width)] = color
+
+    # legend
+    y = height - 10 - legend_h + 2
+    for line in rows_:
+        x = 12
+        for k, name in line:
+            img[y + 1:y + 9, x:x + 10] = palette[k % len(palette)]
+            label(img, name, x + 14, y, fg)
+            x += 14 + _text_width(name) + 18
+        y += 16
+    _write_bytes_atomic(path, encode_png(img), ".png")
