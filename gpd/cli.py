@@ -147,29 +147,11 @@ def _write_result(path, result, cfg, extra=None):
 
 def cmd_candidates(args) -> int:
 
-    from .io.clouds import load_clouds
     from .pipeline import find_candidates
-    from .roi import RegionOfInterest
 
-    if args.output:
-        out_dir = os.path.dirname(os.path.abspath(args.output))
-        if not os.path.isdir(out_dir):
-            raise GpdInputError(f"-o {args.output}: directory {out_dir} does not exist")
-        if os.path.isdir(args.output):
-            raise GpdInputError(f"-o {args.output}: is a directory")
+    _check_output_path("-o", args.output)
     cfg = _config_from_args(args)
-    if args.camera:
-        for cam in args.camera:
-            _finite("--camera", cam)
-    roi_box = _box("--roi-box", args.roi_box)
-    intrinsics = _intrinsics_from_args(args)
-    t = time.perf_counter()
-    cloud = load_clouds(args.clouds, args.camera, intrinsics)
-    load_s = time.perf_counter() - t
-    if len(cloud) == 0:
-        raise GpdInputError(f"{', '.join(args.clouds)}: no finite points in the cloud")
-    roi = RegionOfInterest.from_box(roi_box) if roi_box else None
-    obstacles = [_load_mesh(path) for path in args.obstacle or ()]
+    cloud, roi, obstacles, load_s = _load_inputs(args)
     result = find_candidates(cloud, cfg, np.random.default_rng(args.seed), roi=roi, obstacles=obstacles)
     result = _with_timing(result, load_s)
     _print_summary(result)
@@ -177,6 +159,25 @@ def cmd_candidates(args) -> int:
         _write_result(args.output, result, cfg, {"clouds": list(args.clouds), "seed": args.seed})
         print(f"wrote {args.output}")
     return 0
+
+
+def _load_inputs(args):
+    """The cloud(s), region of interest, obstacle meshes and the seconds loading took; every
+    option is checked before any file is read."""
+    from .io.clouds import load_clouds
+    from .roi import RegionOfInterest
+
+    for cam in args.camera or ():
+        _finite("--camera", cam)
+    roi_box = _box("--roi-box", args.roi_box)
+    intrinsics = _intrinsics_from_args(args)
+    obstacles = [_load_mesh(path) for path in args.obstacle or ()]
+    t = time.perf_counter()
+    cloud = load_clouds(args.clouds, args.camera, intrinsics)
+    load_s = time.perf_counter() - t
+    if len(cloud) == 0:
+        raise GpdInputError(f"{', '.join(args.clouds)}: no finite points in the cloud")
+    return cloud, (RegionOfInterest.from_box(roi_box) if roi_box else None), obstacles, load_s
 
 
 def _load_mesh(path):
@@ -225,12 +226,13 @@ def cmd_demo(args) -> int:
 
 def _check_output_path(flag, path):
     """Fail before any work when an output could not be written."""
+    from .io.atomic import check_destination
+
     if path:
-        out_dir = os.path.dirname(os.path.abspath(path))
-        if not os.path.isdir(out_dir):
-            raise GpdInputError(f"{flag} {path}: directory {out_dir} does not exist")
-        if os.path.isdir(path):
-            raise GpdInputError(f"{flag} {path}: is a directory")
+        try:
+            check_destination(path)
+        except GpdInputError as e:
+            raise GpdInputError(f"{flag} {e}") from None
 
 
 def shipped_model_path() -> str:
@@ -313,27 +315,15 @@ def _write_detection(args, det, cfg, extra):
 
 
 def cmd_detect(args) -> int:
-    from .io.clouds import load_clouds
     from .pipeline import run_detection
-    from .roi import RegionOfInterest
 
     for flag, path in (("-o", args.output), ("--html", args.html), ("--png", args.png)):
         _check_output_path(flag, path)
     if args.threads is not None and args.threads < 1:
         raise GpdInputError(f"--threads: must be >= 1, got {args.threads}")
     cfg = _selection_from_args(args, _config_from_args(args))
-    for cam in args.camera or ():
-        _finite("--camera", cam)
-    roi_box = _box("--roi-box", args.roi_box)
-    intrinsics = _intrinsics_from_args(args)
     scorer, cfg, scorer_name = _scorer_from_args(args, cfg)
-    obstacles = [_load_mesh(path) for path in args.obstacle or ()]
-    t = time.perf_counter()
-    cloud = load_clouds(args.clouds, args.camera, intrinsics)
-    load_s = time.perf_counter() - t
-    if len(cloud) == 0:
-        raise GpdInputError(f"{', '.join(args.clouds)}: no finite points in the cloud")
-    roi = RegionOfInterest.from_box(roi_box) if roi_box else None
+    cloud, roi, obstacles, load_s = _load_inputs(args)
     det = run_detection(cloud, cfg, scorer, np.random.default_rng(args.seed), roi=roi, obstacles=obstacles)
     det = dataclasses.replace(det, timing_s={"load": load_s, **det.timing_s})
     _print_detection(det, scorer_name)

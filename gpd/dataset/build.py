@@ -123,7 +123,7 @@ def build_object(path: str, build: BuildConfig, config: Config, seed: int) -> Ob
     try:
         loaded = load_mesh(path, scale=build.scale)
     except MeshSkipped as e:
-        sha = _file_sha256(path) if os.path.isfile(path) else ""
+        sha = shard_checksum(path) if os.path.isfile(path) else ""
         return ObjectResult(path, name, sha, None, reason=str(e), seconds=time.perf_counter() - t0)
     rng = np.random.default_rng(object_seed(seed, loaded.sha256))
     poses = views_around(np.zeros(3), rng, build.views_per_object, distance=build.distance)
@@ -159,14 +159,6 @@ def build_object(path: str, build: BuildConfig, config: Config, seed: int) -> Ob
                "image": dataclasses.asdict(config.image), "watertight": int(loaded.watertight)})
     return ObjectResult(path, loaded.name, loaded.sha256, shard, warnings=tuple(loaded.warnings),
                         seconds=time.perf_counter() - t0)
-
-
-def _file_sha256(path: str) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def code_version() -> str:
@@ -255,7 +247,7 @@ def build_dataset(meshes: list[str], out: str, build: BuildConfig = BuildConfig(
     entries, todo = [], []
     for path in meshes:
         name = os.path.splitext(os.path.basename(path))[0]
-        sha = _file_sha256(path)
+        sha = shard_checksum(path)
         shard = _finished(out, path, name, sha)
         if shard is not None:
             entries.append(_entry(out, ObjectResult(path, name, sha, shard), seed, build))

@@ -109,7 +109,7 @@ def read_shard(path: str, images: bool = True) -> Shard:
 
 
 def shard_checksum(path: str) -> str:
-    """sha256 (hex) of the file's bytes."""
+    """sha256 (hex) of a file's bytes (a shard's, a mesh's)."""
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
