@@ -193,15 +193,18 @@ def _entry(out: str, res: ObjectResult, seed: int, build: BuildConfig) -> dict:
             "val_object": is_val_object(seed, res.sha256, build.val_object_fraction)}
 
 
-def write_manifest(out: str, build: BuildConfig, config: Config, seed: int, entries: list[dict]) -> dict:
-    """Write ``manifest.json`` (atomically) for the objects in ``entries``; returns it."""
+def write_manifest(out: str, build: BuildConfig, config: Config, seed: int, entries: list[dict],
+                   versions: list[str] | None = None) -> dict:
+    """Write ``manifest.json`` (atomically) for the objects in ``entries``; returns it.
+    ``versions``: the code versions that built it, oldest first (a resumed build adds one)."""
+    versions = versions or [code_version()]
     from ..encoding.layout import channel_names
 
     done = [e for e in entries if e["status"] == "done"]
     neg = sum(e["counts"]["negative"] for e in done)
     pos = sum(e["counts"]["positive"] for e in done)
     manifest = {
-        "format": FORMAT, "version": VERSION, "code_version": code_version(),
+        "format": FORMAT, "version": VERSION, "code_version": versions[-1], "code_versions": list(versions),
         **_settings(build, config, seed),
         "channels": config.image.channels, "channel_names": list(channel_names(config.image.channels)),
         "objects": sorted(entries, key=lambda e: e["object"]),
@@ -236,10 +239,13 @@ def build_dataset(meshes: list[str], out: str, build: BuildConfig = BuildConfig(
     for stale in os.listdir(os.path.join(out, "shards")):  # shards a killed build left half-written
         if stale.startswith(".") and stale.endswith(".tmp"):
             os.unlink(os.path.join(out, "shards", stale))
+    versions = [code_version()]  # taken once, when the build starts
     if os.path.isfile(manifest_path(out)):
         old = read_manifest(out)
         if {k: old.get(k) for k in ("seed", "build", "config")} != json.loads(json.dumps(_settings(build, config, seed))):
             raise GpdInputError(f"{out}: holds a dataset built with other settings or seed; use a new directory")
+        previous = old.get("code_versions") or [old.get("code_version", "unknown")]
+        versions = previous + [v for v in versions if v != previous[-1]]
     names = [os.path.splitext(os.path.basename(p))[0] for p in meshes]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
@@ -255,7 +261,7 @@ def build_dataset(meshes: list[str], out: str, build: BuildConfig = BuildConfig(
             todo.append(path)
     if entries:
         log.info("%d of %d objects already built in %s", len(entries), len(meshes), out)
-    write_manifest(out, build, config, seed, entries)
+    write_manifest(out, build, config, seed, entries, versions)
     runner = _run_ray if backend == "ray" else _run_local
     bar = _Progress(len(meshes), len(entries), enabled=progress)
     try:
@@ -267,11 +273,11 @@ def build_dataset(meshes: list[str], out: str, build: BuildConfig = BuildConfig(
             if res.shard is None:
                 log.warning("%s: skipped (%s)", res.path, res.reason)
             entries.append(_entry(out, res, seed, build))
-            write_manifest(out, build, config, seed, entries)
+            write_manifest(out, build, config, seed, entries, versions)
             bar.update(0 if res.shard is None else len(res.shard))
     finally:
         bar.close()
-    return write_manifest(out, build, config, seed, entries)
+    return write_manifest(out, build, config, seed, entries, versions)
 
 
 def _task(args):

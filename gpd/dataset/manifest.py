@@ -2,7 +2,8 @@
 
 ::
 
-    {"format": "gpd-dataset", "version": 1, "code_version": "0.1.0+<git commit>", "seed": S,
+    {"format": "gpd-dataset", "version": 1, "code_version": "0.1.0+<git commit>[.dirty]",
+     "code_versions": [every version that worked on it, oldest first: a resumed build adds one], "seed": S,
      "config": {...Config.to_dict()...}, "build": {"views_per_object": 20, ...},
      "channels": 15, "channel_names": [...],
      "objects": [{"object": name, "mesh_path": p, "mesh_sha256": h, "status": "done" | "skipped",
