@@ -111,10 +111,7 @@ class ObjectResult:
 
 def build_object(path: str, build: BuildConfig, config: Config, seed: int) -> ObjectResult:
     """All the exemplars of one mesh (runs in a worker)."""
-    from ..encoding.images import encode_images
-    from ..pipeline import find_candidates
-    from .exemplars import balance
-    from .labels import ground_truth_labels
+    from .exemplars import exemplars_from_view
     from .meshes import MeshSkipped, load_mesh
     from .render import render_view, views_around
 
@@ -134,17 +131,14 @@ def build_object(path: str, build: BuildConfig, config: Config, seed: int) -> Ob
         points.append(len(view.cloud))
         if len(view.cloud) < 10:
             continue
-        cand = find_candidates(view.cloud, config, rng, label=False)
-        if len(cand.grasps) == 0:
+        ex = exemplars_from_view(view.cloud, [loaded.mesh], config, rng, build.max_per_class)
+        if len(ex.labels) == 0:
             continue
-        labels = ground_truth_labels(cand.grasps, [loaded.mesh], rng, config.hand, config.antipodal)
-        keep = balance(labels, build.max_per_class, rng)
-        g = cand.grasps[keep]
-        parts["images"].append(encode_images(g, cand.cloud, config.image))
-        parts["labels"].append(labels[keep])
-        parts["T"].append(g.T_cloud_hand)
-        parts["width"].append(g.width)
-        parts["view"].append(np.full(len(g), v, dtype=np.int16))
+        parts["images"].append(ex.images)
+        parts["labels"].append(ex.labels)
+        parts["T"].append(ex.grasps.T_cloud_hand)
+        parts["width"].append(ex.grasps.width)
+        parts["view"].append(np.full(len(ex.labels), v, dtype=np.int16))
     c, s = config.image.channels, config.image.size
     cat = {k: (np.concatenate(v) if v else None) for k, v in parts.items()}
     shard = Shard(
