@@ -273,8 +273,7 @@ def test_views_around_fixed_distance_and_elevation_band():
 
 def manifest():
     path = MESHES / "MANIFEST.csv"
-    if not path.exists():
-        pytest.skip(f"shared data missing: {path}")
+    assert path.exists(), f"shared data missing: {path} (the tests read ../shared/data)"
     return {row["file"]: row for row in csv.DictReader(path.open())}
 
 
@@ -308,7 +307,8 @@ def test_inside_out_kit_mesh_is_flipped_outward():
 
 
 def test_render_a_kit_mesh_sees_only_its_surface():
-    loaded = load_mesh(MESHES / "kit/Amicelli.obj") if (MESHES / "kit/Amicelli.obj").exists() else pytest.skip("no data")
+    assert (MESHES / "kit/Amicelli.obj").exists(), "shared data missing: ../shared/data/meshes/kit/Amicelli.obj"
+    loaded = load_mesh(MESHES / "kit/Amicelli.obj")
     T = look_at((0.0, -0.6, 0.1), (0.0, 0.0, 0.0))
     view = render_view([loaded.mesh], T, np.random.default_rng(0), EXACT)
     assert len(view.cloud) > 2000

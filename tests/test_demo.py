@@ -49,8 +49,7 @@ def test_demo_scene_is_deterministic():
 
 def test_candidates_on_a_real_cloud(tmp_path):
     cloud = SHARED / "gpd" / "krylon.pcd"
-    if not cloud.exists():
-        pytest.skip(f"shared data missing: {cloud}")
+    assert cloud.exists(), f"shared data missing: {cloud} (the tests read ../shared/data)"
     out = tmp_path / "krylon.json"
     r = _gpd("candidates", str(cloud), "--samples", "40", "--seed", "2", "-o", str(out), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
