@@ -503,12 +503,13 @@ def side_paths(out_path) -> dict:
 def _check_writable(path, flag: str = "-o") -> str:
     """GpdInputError (naming ``flag``) when ``path`` could not be written: missing directory, a
     directory itself, or a directory without write permission."""
-    path = os.fspath(path)
+    from .io.atomic import check_destination
+
+    try:
+        path = check_destination(path)
+    except GpdInputError as e:
+        raise GpdInputError(f"{flag} {e}") from None
     directory = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(directory):
-        raise GpdInputError(f"{flag} {path}: directory {directory} does not exist")
-    if os.path.isdir(path):
-        raise GpdInputError(f"{flag} {path}: is a directory")
     if not os.access(directory, os.W_OK | os.X_OK):
         raise GpdInputError(f"{flag} {path}: directory {directory} is not writable")
     return path
