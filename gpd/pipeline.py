@@ -39,6 +39,8 @@ class CandidateResult:
     table_plane: (4,) plane ``[a, b, c, d]`` or None.
     timing_s: seconds per stage.
     message: a human-readable reason when no candidate was found, else "".
+    tree: the cKDTree of ``cloud.points`` the search used (None for an empty cloud), for the
+        stages after it.
     """
 
     grasps: Grasps
@@ -49,6 +51,7 @@ class CandidateResult:
     table_plane: np.ndarray | None = None
     timing_s: dict = field(default_factory=dict)
     message: str = ""
+    tree: cKDTree | None = None
 
 
 def _why_empty(report: PreprocessReport, n_roi: int, stats: SearchStats) -> str:
@@ -117,7 +120,7 @@ def find_candidates(cloud: Cloud, config: Config = Config(), rng: np.random.Gene
         grasps = grasps.with_antipodal(label_antipodal(grasps, pre, config.hand, config.antipodal, tree))
         timing["antipodal"] = time.perf_counter() - t
     message = "" if len(grasps) else _why_empty(report, len(candidates_idx), stats)
-    return CandidateResult(grasps, pre, sample_idx, report, stats, plane, timing, message)
+    return CandidateResult(grasps, pre, sample_idx, report, stats, plane, timing, message, tree)
 
 
 @dataclass(frozen=True)
@@ -205,7 +208,8 @@ def run_detection(cloud: Cloud, config: Config = Config(), scorer=None, rng: np.
         scorer.check_compatible(config.image, config.hand)
     cand = find_candidates(cloud, config, rng, roi=roi, label=not scorer.needs_images)
     timing = dict(cand.timing_s)
-    scored, images, t_score = score_candidates(cand.grasps, cand.cloud, config, scorer, keep_images=keep_images)
+    scored, images, t_score = score_candidates(cand.grasps, cand.cloud, config, scorer, keep_images=keep_images,
+                                               tree=cand.tree)
     timing.update(t_score)
     t = time.perf_counter()
     selection = select_grasps(scored, cand.cloud, config.hand, config.selection, cand.table_plane, obstacles)
