@@ -371,6 +371,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_dataset_parser(sub)
     add_train_parser(sub)
+    from .graspcnn.commands import add_graspcnn_parsers
+
+    add_graspcnn_parsers(sub)
     p = sub.add_parser("config", help="print the default configuration as YAML")
     p.set_defaults(func=cmd_config)
     return parser

@@ -784,3 +784,42 @@ def write_curves_png(path, curves, *, width: int = 720, height: int = 400, title
             x += 14 + _text_width(name) + 18
         y += 16
     _write_bytes_atomic(path, encode_png(img), ".png")
+
+
+def _stamp(img: np.ndarray, x: np.ndarray, y: np.ndarray, color, radius: int = 1) -> None:
+    """Paint the pixels within ``radius`` (square) of points (x, y) (float pixel coordinates)."""
+    h, w = img.shape[:2]
+    xi, yi = np.round(x).astype(np.int64), np.round(y).astype(np.int64)
+    for dy in range(-radius, radius + 1):
+        for dx in range(-radius, radius + 1):
+            u, v = xi + dx, yi + dy
+            ok = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+            img[v[ok], u[ok]] = color
+
+
+def draw_circles(rgb: np.ndarray, circles: np.ndarray, scores: np.ndarray | None = None) -> np.ndarray:
+    """A copy of ``rgb`` (H, W, 3) uint8 with GraspCNN circles (N, 4) ``[x, y, d, theta]``
+    (pixels, radians; :mod:`gpd.graspcnn.circles`) drawn on it: each circle's outline and its
+    oriented diameter (the closing direction) with the two jaw ends marked; the best (first) in
+    green, the rest from yellow to red by rank, its score written beside it when given."""
+    img = np.array(rgb, dtype=np.uint8, copy=True)
+    circles = np.asarray(circles, dtype=np.float64).reshape(-1, 4)
+    for i, (x, y, d, th) in enumerate(circles[::-1]):
+        rank = len(circles) - 1 - i
+        color = (40, 220, 60) if rank == 0 else tuple(int(c) for c in _ramp(
+            np.array([rank / max(len(circles) - 1, 1)]), ((0.0, (255, 230, 40)), (1.0, (230, 40, 40))))[0])
+        r = max(d / 2, 1.0)
+        t = np.linspace(0, 2 * np.pi, max(int(8 * r), 32), endpoint=False)
+        _stamp(img, x + r * np.cos(t), y + r * np.sin(t), color)
+        s = np.linspace(-r, r, max(int(4 * r), 8))
+        ux, uy = np.cos(th), -np.sin(th)
+        _stamp(img, x + s * ux, y + s * uy, color)
+        _stamp(img, np.array([x - r * ux, x + r * ux]), np.array([y - r * uy, y + r * uy]), color, radius=3)
+        if scores is not None:
+            _text(img, f"{float(np.asarray(scores)[rank]):.2f}", int(x + r * 0.75) + 4, int(y - r * 0.75) - 4, color, 1)
+    return img
+
+
+def write_image_png(path, rgb: np.ndarray) -> None:
+    """Write an (H, W, 3) uint8 image as PNG, atomically."""
+    _write_bytes_atomic(path, encode_png(np.asarray(rgb, dtype=np.uint8)), ".png")

@@ -102,16 +102,16 @@ def _differences(trained, used, names) -> list[str]:
             for n in names if not _same(getattr(trained, n), getattr(used, n))]
 
 
-def _plain(x, where: str = "training"):
+def plain_data(x, where: str = "training"):
     """``x`` as plain Python data that ``torch.load(weights_only=True)`` accepts."""
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
         x = dataclasses.asdict(x)
     if isinstance(x, dict):
-        return {str(k): _plain(v, f"{where}.{k}") for k, v in x.items()}
+        return {str(k): plain_data(v, f"{where}.{k}") for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_plain(v, where) for v in x]
+        return [plain_data(v, where) for v in x]
     if isinstance(x, np.ndarray):
-        return _plain(x.tolist(), where)
+        return plain_data(x.tolist(), where)
     if isinstance(x, np.generic):
         return x.item()
     if x is None or isinstance(x, (bool, int, float, str)):
@@ -135,6 +135,52 @@ def _torch_reason(e: BaseException) -> str:
     if isinstance(e, EOFError) or not text:
         text = "ended early" if isinstance(e, EOFError) else type(e).__name__
     return text if len(text) <= 120 else text[:117] + "..."
+
+
+def write_payload(path, payload: dict) -> None:
+    """``torch.save`` ``payload`` to ``path`` atomically: a temporary file in the same directory,
+    then ``os.replace``; a failed write leaves any old file untouched. GpdInputError when the file
+    cannot be written."""
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    tmp = os.path.join(directory, f".{os.path.basename(path)}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    try:
+        # O_EXCL: never follow or reuse someone else's file; 0o666 & ~umask like any new file.
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                torch.save(payload, f)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+            raise
+    except OSError as e:
+        raise GpdInputError(f"{path}: cannot write the checkpoint ({e.strerror or _one_line(e)})") from None
+
+
+def read_payload(path):
+    """``torch.load`` of ``path`` with ``weights_only`` (plain data and tensors only) on the CPU;
+    GpdInputError (one line, naming the file) when it is missing, unreadable, truncated or not a
+    PyTorch file."""
+    path = os.fspath(path)
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise GpdInputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise GpdInputError(f"{path}: is a directory, not a checkpoint") from None
+    except PermissionError as e:
+        raise GpdInputError(f"{path}: cannot read ({e.strerror})") from None
+    except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, ValueError, TypeError,
+            AttributeError, ImportError, IndexError, KeyError, OSError, UnicodeDecodeError) as e:
+        raise GpdInputError(f"{path}: not a readable checkpoint: corrupt, truncated or not a PyTorch "
+                            f"file ({_torch_reason(e)})") from None
+    return data
 
 
 def save_checkpoint(path, model: torch.nn.Module, image_config: ImageConfig, hand: HandGeometry,
@@ -161,32 +207,14 @@ def save_checkpoint(path, model: torch.nn.Module, image_config: ImageConfig, han
         "version": VERSION,
         "model_class": cls,
         "model_args": args,
-        "image": _plain(image_config, "image"),
-        "hand": _plain(hand, "hand"),
+        "image": plain_data(image_config, "image"),
+        "hand": plain_data(hand, "hand"),
         "channel_names": list(CHANNEL_LAYOUTS[image_config.channels]),
         "input_scale": float(input_scale),
-        "training": _plain(dict(training or {})),
+        "training": plain_data(dict(training or {})),
         "state_dict": {k: v.detach().to("cpu").contiguous().clone() for k, v in model.state_dict().items()},
     }
-    directory = os.path.dirname(os.path.abspath(path))
-    tmp = os.path.join(directory, f".{os.path.basename(path)}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        # O_EXCL: never follow or reuse someone else's file; 0o666 & ~umask like any new file.
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                torch.save(payload, f)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
-    except OSError as e:
-        raise GpdInputError(f"{path}: cannot write the checkpoint ({e.strerror or _one_line(e)})") from None
+    write_payload(path, payload)
 
 
 def load_checkpoint(path) -> Checkpoint:
@@ -198,19 +226,7 @@ def load_checkpoint(path) -> Checkpoint:
     version's for the stored channel count.
     """
     path = os.fspath(path)
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise GpdInputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise GpdInputError(f"{path}: is a directory, not a checkpoint") from None
-    except PermissionError as e:
-        raise GpdInputError(f"{path}: cannot read ({e.strerror})") from None
-    except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, ValueError, TypeError,
-            AttributeError, ImportError, IndexError, KeyError, OSError, UnicodeDecodeError) as e:
-        raise GpdInputError(f"{path}: not a readable checkpoint: corrupt, truncated or not a PyTorch "
-                            f"file ({_torch_reason(e)})") from None
-
+    data = read_payload(path)
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise GpdInputError(f"{path}: not a gpd grasp classifier checkpoint (no '{FORMAT}' format tag)")
     version = data.get("version")
@@ -250,7 +266,7 @@ def load_checkpoint(path) -> Checkpoint:
                             f"{model.model_args['image_size']} px images but the checkpoint's image config "
                             f"is {image_config.channels}-channel {image_config.size} px")
 
-    _load_state(path, model, data["state_dict"])
+    load_state(path, model, data["state_dict"])
     model.eval()
 
     scale = data["input_scale"]
@@ -273,7 +289,7 @@ def _build(path, key, cls, values):
         raise GpdInputError(f"{path}: invalid '{key}' settings ({_one_line(e)})") from None
 
 
-def _load_state(path, model: torch.nn.Module, state) -> None:
+def load_state(path, model: torch.nn.Module, state) -> None:
     if not isinstance(state, dict):
         raise GpdInputError(f"{path}: state_dict is not a mapping")
     want = model.state_dict()

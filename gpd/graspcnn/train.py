@@ -1,0 +1,124 @@
+"""Training GraspCNN on Cornell images (the paper's section IV.B): random 85/15 image split,
+random translation and rotation, centre crop 416, sum-squared error, SGD with momentum."""
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+
+from .cornell import CROP, CornellImage, augment, split_images
+from .evaluate import evaluate_circles
+from .network import STRIDE, CircleDetector, GraspCNN, GraspCNNArgs, InputScaling, circle_loss, encode_targets, to_input
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class CircleTrainConfig:
+    """Training settings. The paper's are SGD, momentum 0.9, ``lr`` 1e-4, weight decay 1e-4 and
+    plain sum-squared error (``no_object_weight`` = ``coord_weight`` = 1); ``optimizer`` "adam"
+    is offered because 85 images give far fewer steps than the paper's 885. Augmentation:
+    translation up to ``max_shift_px`` pixels, rotation up to ``max_rotation`` radians."""
+
+    epochs: int = 150
+    batch: int = 8
+    optimizer: str = "sgd"
+    lr: float = 1e-4
+    momentum: float = 0.9
+    weight_decay: float = 1e-4
+    no_object_weight: float = 1.0
+    coord_weight: float = 1.0
+    max_shift_px: float = 50.0
+    max_rotation: float = math.pi
+    test_fraction: float = 0.15
+    split_seed: int = 0
+    seed: int = 0
+    eval_every: int = 10
+    model: GraspCNNArgs = field(default_factory=GraspCNNArgs)
+
+    def __post_init__(self):
+        if self.optimizer not in ("sgd", "adam"):
+            raise ValueError(f"optimizer must be 'sgd' or 'adam', got {self.optimizer!r}")
+        if self.epochs < 1 or self.batch < 1 or not self.lr > 0:
+            raise ValueError("epochs and batch must be >= 1 and lr > 0")
+
+
+@dataclass
+class CircleTrainResult:
+    detector: CircleDetector
+    history: list[dict]
+    train_names: list[str]
+    test_names: list[str]
+    seconds: float
+
+    def summary(self, config: CircleTrainConfig) -> dict:
+        cfg = asdict(config)
+        return {"config": cfg, "train_images": self.train_names, "test_images": self.test_names,
+                "history": self.history, "seconds": self.seconds,
+                "final": self.history[-1] if self.history else {}}
+
+
+def _batch(images: list[CornellImage], rng: np.random.Generator, cfg: CircleTrainConfig):
+    crops, circles = [], []
+    for im in images:
+        rgb, c = augment(im, rng, max_shift=cfg.max_shift_px, max_rotation=cfg.max_rotation)
+        crops.append(rgb)
+        circles.append(c)
+    target, mask = encode_targets(circles, (CROP // STRIDE, CROP // STRIDE))
+    return np.stack(crops), torch.from_numpy(target), torch.from_numpy(mask)
+
+
+def train_circles(images: list[CornellImage], cfg: CircleTrainConfig = CircleTrainConfig(),
+                  progress=None, scaling: InputScaling = InputScaling()) -> CircleTrainResult:
+    """Train a GraspCNN from scratch on the training part of the random split of ``images``.
+
+    Every ``cfg.eval_every`` epochs (and at the end) the history gets the mean training loss and
+    both accuracies on the held-out images. ``progress(epoch, record)`` is called after every
+    epoch. Deterministic for given seeds on one machine and thread count.
+    """
+    split_rng = np.random.default_rng(cfg.split_seed)
+    train_idx, test_idx = split_images(len(images), split_rng, cfg.test_fraction)
+    train = [images[i] for i in train_idx]
+    test = [images[i] for i in test_idx]
+    rng = np.random.default_rng(cfg.seed)
+    torch.manual_seed(cfg.seed)
+    model = GraspCNN(cfg.model)
+    params = model.parameters()
+    if cfg.optimizer == "sgd":
+        opt = torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
+    else:
+        opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    detector = CircleDetector(model, scaling)
+    history: list[dict] = []
+    t0 = time.perf_counter()
+    for epoch in range(1, cfg.epochs + 1):
+        model.train()
+        order = rng.permutation(len(train))
+        losses = []
+        for s in range(0, len(order), cfg.batch):
+            rgb, target, mask = _batch([train[i] for i in order[s:s + cfg.batch]], rng, cfg)
+            pred = model(to_input(rgb, scaling))
+            loss = circle_loss(pred, target, mask, no_object_weight=cfg.no_object_weight,
+                               coord_weight=cfg.coord_weight)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            losses.append(loss.item())
+        record = {"epoch": epoch, "loss": float(np.mean(losses)), "seconds": time.perf_counter() - t0}
+        if epoch % cfg.eval_every == 0 or epoch == cfg.epochs:
+            ev = evaluate_circles(detector, test) if test else {}
+            record.update({f"test_{k}": ev[k] for k in ("circle_accuracy", "rectangle_accuracy", "above_threshold")
+                           if k in ev})
+        history.append(record)
+        log.info("epoch %d %s", epoch, record)
+        if progress is not None:
+            progress(epoch, record)
+        if not math.isfinite(record["loss"]):
+            raise FloatingPointError(f"GraspCNN training diverged at epoch {epoch} (loss {record['loss']})")
+    model.eval()
+    return CircleTrainResult(detector, history, [im.name for im in train], [im.name for im in test],
+                             time.perf_counter() - t0)
