@@ -1,0 +1,1 @@
+"""Benchmarks with published counterparts: ``gpd bench circles`` (GraspCNN on Cornell)."""
