@@ -323,12 +323,70 @@ def cmd_detect(args) -> int:
         raise GpdInputError(f"--threads: must be >= 1, got {args.threads}")
     cfg = _selection_from_args(args, _config_from_args(args))
     scorer, cfg, scorer_name = _scorer_from_args(args, cfg)
+    seeder = _seeder_from_args(args)
     cloud, roi, obstacles, load_s = _load_inputs(args)
+    extra = {"clouds": list(args.clouds), "seed": args.seed, "scorer": scorer_name}
+    timing = {"load": load_s}
+    if seeder is not None:
+        t = time.perf_counter()
+        roi, extra["seeding"] = _seed_roi(args, seeder, roi)
+        timing["seed_circles"] = time.perf_counter() - t
     det = run_detection(cloud, cfg, scorer, np.random.default_rng(args.seed), roi=roi, obstacles=obstacles)
-    det = dataclasses.replace(det, timing_s={"load": load_s, **det.timing_s})
+    det = dataclasses.replace(det, timing_s={**timing, **det.timing_s})
     _print_detection(det, scorer_name)
-    _write_detection(args, det, cfg, {"clouds": list(args.clouds), "seed": args.seed, "scorer": scorer_name})
+    _write_detection(args, det, cfg, extra)
     return 0
+
+
+def _seeder_from_args(args):
+    """The circle detector for --seed-image (checked before any cloud is read), or None."""
+    if args.seed_image is None:
+        for flag, v in (("--circle-model", args.circle_model), ("--seed-radius", args.seed_radius)):
+            if v is not None:
+                raise GpdInputError(f"{flag}: only with --seed-image")
+        return None
+    if len(args.clouds) != 1:
+        raise GpdInputError("--seed-image: needs exactly one cloud, the depth image the RGB image is registered to")
+    if args.seed_radius is not None and not (math.isfinite(args.seed_radius) and args.seed_radius > 0):
+        raise GpdInputError(f"--seed-radius: must be positive metres, got {args.seed_radius}")
+    if not 0 <= args.seed_threshold <= 1:
+        raise GpdInputError(f"--seed-threshold: must be in [0, 1], got {args.seed_threshold}")
+    from .graspcnn.checkpoint import load_circle_model, shipped_circle_model_path
+
+    path = args.circle_model or shipped_circle_model_path()
+    if not os.path.exists(path):
+        raise GpdInputError(f"{path}: no such circle model (see `gpd train-circles`)")
+    return load_circle_model(path)
+
+
+def _seed_roi(args, detector, roi):
+    """GraspCNN circles on --seed-image, back-projected through the cloud's depth image, as seed
+    points of the region of interest (intersected with --roi-box); the whole region when no
+    circle lands on valid depth."""
+    from .graspcnn.seeding import load_seed_image, seed_from_image
+    from .io.clouds import load_depth_image
+    from .roi import RegionOfInterest
+
+    depth, intr = load_depth_image(args.clouds[0], _intrinsics_from_args(args))
+    rgb = load_seed_image(args.seed_image)
+    try:
+        seeds, circles, prob = seed_from_image(detector, rgb, depth, intr, threshold=args.seed_threshold,
+                                               radius=args.seed_radius)
+    except GpdInputError as e:
+        raise GpdInputError(f"--seed-image {args.seed_image}: {e}") from None
+    info = {"image": args.seed_image, "circles": len(circles), "threshold": args.seed_threshold}
+    if seeds is None:
+        print(f"seeding: no circle at p >= {args.seed_threshold:g} with depth in {args.seed_image}; "
+              f"searching the whole region")
+        info["seeds"] = 0
+        return roi, info
+    info.update(seeds=len(seeds.seeds), radius=seeds.radius, circle_list=[
+        {"x": float(c[0]), "y": float(c[1]), "d": float(c[2]), "theta": float(c[3]), "score": float(p)}
+        for c, p in zip(circles, prob)])
+    print(f"seeding: {len(circles)} circles, {len(seeds.seeds)} seeds of radius {seeds.radius:.3f} m")
+    if roi is not None:
+        seeds = RegionOfInterest(box=roi.box, seeds=seeds.seeds, radius=seeds.radius)
+    return seeds, info
 
 
 def cmd_config(args) -> int:
@@ -361,6 +419,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, help="CPU threads for the network (default: all)")
     p.add_argument("--html", metavar="FILE", help="write an interactive 3-D view (self-contained HTML)")
     p.add_argument("--png", metavar="FILE", help="write a static picture of the same view")
+    p.add_argument("--seed-image", metavar="RGB",
+                   help="sample only near GraspCNN circles found in this RGB image (PNG, or an .npz capture's "
+                        "'image'), registered to the cloud's depth image")
+    p.add_argument("--circle-model", metavar="PATH", help="GraspCNN model for --seed-image "
+                                                          "(default: models/graspcnn_cornell.pt)")
+    p.add_argument("--seed-threshold", type=float, default=0.4, help="circle probability for a seed (default 0.4)")
+    p.add_argument("--seed-radius", type=float,
+                   help="metres around each seed (default: the circles' median radius, 0.01-0.05)")
     p.set_defaults(func=cmd_detect)
     p = sub.add_parser("demo", help="detect grasps in the built-in synthetic scene; writes grasps.json and view.html")
     p.add_argument("--seed", type=int, default=0)
@@ -374,6 +440,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .graspcnn.commands import add_graspcnn_parsers
 
     add_graspcnn_parsers(sub)
+    from .bench.commands import add_bench_parser
+
+    add_bench_parser(sub)
     p = sub.add_parser("config", help="print the default configuration as YAML")
     p.set_defaults(func=cmd_config)
     return parser

@@ -336,3 +336,50 @@ def test_circles_command_errors(tmp_path, capsys):
     assert rc == 2 and "none.png" in err and not (tmp_path / "o.json").exists()
     rc = main(["circles", str(tmp_path / "none.png"), "--model", str(net_path), "-o", str(tmp_path / "no" / "o.json")])
     assert rc == 2 and "does not exist" in capsys.readouterr().err
+
+
+CAPTURE = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "clouds", "6dof_graspnet", "blue_mug.npz")
+
+
+def test_detect_seeded_by_circles(tmp_path, capsys):
+    """`gpd detect CAPTURE --seed-image CAPTURE`: every candidate's sample point lies within the
+    seed radius of a back-projected circle centre, and the JSON records the seeding."""
+    from gpd.graspcnn.seeding import seed_points
+    from gpd.io.clouds import load_depth_image
+
+    torch.manual_seed(0)
+    model = tmp_path / "c.pt"
+    save_circle_model(model, GraspCNN(TINY))
+    out = tmp_path / "g.json"
+    rc = main(["detect", CAPTURE, "--scorer", "antipodal", "--samples", "60", "--seed-image", CAPTURE,
+               "--circle-model", str(model), "--seed-threshold", "0", "--seed-radius", "0.03", "-o", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    data = json.loads(out.read_text())
+    seeding = data["seeding"]
+    assert seeding["seeds"] >= 1 and seeding["radius"] == pytest.approx(0.03)
+    circles = np.array([[c["x"], c["y"], c["d"], c["theta"]] for c in seeding["circle_list"]])
+    depth, intr = load_depth_image(CAPTURE)
+    seeds, _ = seed_points(circles, depth, intr)
+    samples = np.array([g["sample"] for g in data["grasps"]]).reshape(-1, 3)
+    assert len(samples) > 0
+    d = np.linalg.norm(samples[:, None] - seeds[None], axis=2).min(axis=1)
+    assert np.all(d <= 0.03 + 1e-6)
+    capsys.readouterr()
+
+
+def test_detect_seed_image_errors(tmp_path, capsys):
+    torch.manual_seed(0)
+    model = tmp_path / "c.pt"
+    save_circle_model(model, GraspCNN(TINY))
+    pcd = os.path.join(os.path.dirname(CAPTURE), "..", "gpd", "krylon.pcd")
+    cases = [
+        (["detect", pcd, "--seed-image", CAPTURE, "--circle-model", str(model)], "not a depth image"),
+        (["detect", CAPTURE, "--seed-image", str(tmp_path / "no.png"), "--circle-model", str(model)], "no.png"),
+        (["detect", CAPTURE, "--seed-radius", "0.02"], "only with --seed-image"),
+        (["detect", CAPTURE, "--seed-image", CAPTURE, "--circle-model", str(tmp_path / "none.pt")], "none.pt"),
+    ]
+    for argv, msg in cases:
+        rc = main(argv + ["-o", str(tmp_path / "o.json")])
+        err = capsys.readouterr().err
+        assert rc == 2 and msg in err and len(err.strip().splitlines()) == 1, (argv, err)
+        assert not (tmp_path / "o.json").exists()

@@ -94,3 +94,16 @@ def load_seed_image(path) -> np.ndarray:
     if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3 or 0 in img.shape:
         raise GpdInputError(f"{path}: 'image' must be (H, W, 3) uint8, got {img.shape} {img.dtype}")
     return img
+
+
+def seed_from_image(detector, rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics, *,
+                    threshold: float = 0.4, top_k: int = 20, radius: float | None = None):
+    """Run the circle ``detector`` (:class:`gpd.graspcnn.network.CircleDetector`) on ``rgb``
+    (H, W, 3) uint8, registered pixel for pixel with ``depth`` (H, W), and make the seed region.
+    Returns (region or None when no circle has depth, circles (K, 4), probabilities (K,))."""
+    if rgb.shape[:2] != depth.shape:
+        raise GpdInputError(f"seed image is {rgb.shape[1]}x{rgb.shape[0]} px but the depth image is "
+                            f"{depth.shape[1]}x{depth.shape[0]}: they must be registered pixel for pixel")
+    circles, prob = detector.detect(rgb, threshold=threshold, top_k=top_k)
+    region = seed_region(circles, depth, intrinsics, radius=radius) if len(circles) else None
+    return region, circles, prob

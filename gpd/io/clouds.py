@@ -227,6 +227,40 @@ def load_cloud(path: str, camera: Sequence[float] | None = None, intrinsics: Int
     raise GpdInputError(f"{path}: unknown cloud file extension '{ext}' (expected one of {', '.join(CLOUD_EXTENSIONS)})")
 
 
+def load_depth_image(path: str, intrinsics: Intrinsics | None = None) -> tuple[np.ndarray, Intrinsics]:
+    """The depth image behind a depth-image cloud file, for work in pixel space (GraspCNN seeds):
+    (H, W) float64 depth in stored units and the intrinsics (with their ``depth_scale`` filled
+    in). Reads an ``.npz`` with ``depth`` (+ ``intrinsics_matrix``), an (H, W) ``.npy`` or a
+    16-bit ``.png``; the last two need ``intrinsics``. GpdInputError naming ``path`` otherwise."""
+    ext = os.path.splitext(path)[1].lower()
+    if not os.path.isfile(path):
+        raise GpdInputError(f"{path}: no such file")
+    try:
+        if ext == ".npz":
+            with np.load(path, allow_pickle=False) as data:
+                if "depth" not in data.files:
+                    raise GpdInputError(f"{path}: NPZ has no 'depth' image (has {sorted(data.files)})")
+                depth = np.asarray(data["depth"], dtype=np.float64)
+                if intrinsics is None and "intrinsics_matrix" in data.files:
+                    intrinsics = Intrinsics.from_matrix(data["intrinsics_matrix"])
+        elif ext == ".npy":
+            depth = np.asarray(np.load(path, allow_pickle=False), dtype=np.float64)
+        elif ext == ".png":
+            depth = _read_png_depth(path).astype(np.float64)
+        else:
+            raise GpdInputError(f"{path}: not a depth image (.npz with 'depth', .npy or .png)")
+    except GpdInputError:
+        raise
+    except (ValueError, TypeError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+        first = (str(e).splitlines() or [type(e).__name__])[0]
+        raise GpdInputError(f"{path}: not a readable depth image ({first})") from None
+    if depth.ndim != 2:
+        raise GpdInputError(f"{path}: depth must be (H, W), got shape {depth.shape}")
+    if intrinsics is None:
+        raise GpdInputError(f"{path}: a depth image needs intrinsics (--intrinsics or an 'intrinsics_matrix' key)")
+    return depth, _with_default_scale(intrinsics, ext)
+
+
 def _with_default_scale(intr: Intrinsics, ext: str) -> Intrinsics:
     return intr if intr.depth_scale is not None else intr.with_depth_scale(DEFAULT_DEPTH_SCALE[ext])
 
