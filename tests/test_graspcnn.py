@@ -322,6 +322,14 @@ def test_train_circles_and_circles_commands(tmp_path, capsys):
     assert scores == sorted(scores, reverse=True)
     from gpd.io.png import read_png
     assert read_png(png).shape == (480, 640, 3)
+
+    # gpd bench circles: the held-out image the checkpoint records, evaluated as evaluate_circles does
+    bench = tmp_path / "b.json"
+    rc = main(["bench", "circles", "--model", str(model), "--cornell", str(d), "--repeats", "2", "--json", str(bench)])
+    assert rc == 0
+    res = json.loads(bench.read_text())
+    assert res["n_images"] == 1 and [r["name"] for r in res["per_image"]] == det.summary["test_images"]
+    assert res["circle_accuracy"] in (0.0, 1.0) and res["fps"]["median_fps"] > 0
     capsys.readouterr()
 
 

@@ -83,14 +83,16 @@ def cmd_train_circles(args) -> int:
         cfg = CircleTrainConfig(epochs=args.epochs, batch=args.batch, optimizer=args.optimizer, lr=args.lr,
                                 weight_decay=args.weight_decay, no_object_weight=args.no_object_weight,
                                 split_seed=args.split_seed, seed=args.seed, eval_every=args.eval_every,
+                                schedule=args.schedule, eval_train=args.eval_train,
+                                max_rotation=math.radians(args.max_rotation_deg), max_shift_px=args.max_shift_px,
                                 model=GraspCNNArgs(widths=tuple(args.widths)))
     except ValueError as e:
         raise GpdInputError(f"train-circles: {e}") from None
     images = load_cornell(args.cornell)
 
     def progress(epoch, rec):
-        extra = "".join(f"  {k[5:]} {rec[k]:.3f}" for k in ("test_circle_accuracy", "test_rectangle_accuracy")
-                        if k in rec)
+        extra = "".join(f"  {k.replace('_accuracy', '')} {rec[k]:.3f}" for k in (
+            "test_circle_accuracy", "test_rectangle_accuracy", "train_circle_accuracy") if k in rec)
         print(f"epoch {epoch:4d}/{cfg.epochs}  loss {rec['loss']:.4f}{extra}  {rec['seconds']:.0f} s", flush=True)
 
     result = train_circles(images, cfg, progress)
@@ -129,6 +131,13 @@ def add_graspcnn_parsers(sub) -> None:
     t.add_argument("--optimizer", choices=("sgd", "adam"), default=d.optimizer)
     t.add_argument("--lr", type=float, default=d.lr)
     t.add_argument("--weight-decay", type=float, default=d.weight_decay)
+    t.add_argument("--schedule", choices=("constant", "cosine"), default=d.schedule,
+                   help="learning rate: constant (paper) or cosine-annealed to 0")
+    t.add_argument("--max-rotation-deg", type=float, default=math.degrees(d.max_rotation),
+                   help="random rotation range, degrees (default %(default)g)")
+    t.add_argument("--max-shift-px", type=float, default=d.max_shift_px,
+                   help="random translation range, pixels (default %(default)g)")
+    t.add_argument("--eval-train", action="store_true", help="also evaluate on the training images")
     t.add_argument("--no-object-weight", type=float, default=d.no_object_weight,
                    help="weight of the probability error in cells without a grasp (paper: 1)")
     t.add_argument("--widths", type=int, nargs=5, default=list(d.model.widths), metavar="W",

@@ -21,7 +21,8 @@ log = logging.getLogger(__name__)
 class CircleTrainConfig:
     """Training settings. The paper's are SGD, momentum 0.9, ``lr`` 1e-4, weight decay 1e-4 and
     plain sum-squared error (``no_object_weight`` = ``coord_weight`` = 1); ``optimizer`` "adam"
-    is offered because 85 images give far fewer steps than the paper's 885. Augmentation:
+    is offered because 85 images give far fewer steps than the paper's 885; ``schedule``
+    "cosine" anneals the learning rate to 0 over the epochs. Augmentation:
     translation up to ``max_shift_px`` pixels, rotation up to ``max_rotation`` radians."""
 
     epochs: int = 150
@@ -38,9 +39,13 @@ class CircleTrainConfig:
     split_seed: int = 0
     seed: int = 0
     eval_every: int = 10
+    schedule: str = "constant"
+    eval_train: bool = False
     model: GraspCNNArgs = field(default_factory=GraspCNNArgs)
 
     def __post_init__(self):
+        if self.schedule not in ("constant", "cosine"):
+            raise ValueError(f"schedule must be 'constant' or 'cosine', got {self.schedule!r}")
         if self.optimizer not in ("sgd", "adam"):
             raise ValueError(f"optimizer must be 'sgd' or 'adam', got {self.optimizer!r}")
         if self.epochs < 1 or self.batch < 1 or not self.lr > 0:
@@ -92,6 +97,8 @@ def train_circles(images: list[CornellImage], cfg: CircleTrainConfig = CircleTra
         opt = torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
     else:
         opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs) if cfg.schedule == "cosine"
+             else None)
     detector = CircleDetector(model, scaling)
     history: list[dict] = []
     t0 = time.perf_counter()
@@ -108,11 +115,14 @@ def train_circles(images: list[CornellImage], cfg: CircleTrainConfig = CircleTra
             loss.backward()
             opt.step()
             losses.append(loss.item())
+        if sched is not None:
+            sched.step()
         record = {"epoch": epoch, "loss": float(np.mean(losses)), "seconds": time.perf_counter() - t0}
         if epoch % cfg.eval_every == 0 or epoch == cfg.epochs:
-            ev = evaluate_circles(detector, test) if test else {}
-            record.update({f"test_{k}": ev[k] for k in ("circle_accuracy", "rectangle_accuracy", "above_threshold")
-                           if k in ev})
+            for part, ims in (("test", test), ("train", train if cfg.eval_train else [])):
+                ev = evaluate_circles(detector, ims) if ims else {}
+                record.update({f"{part}_{k}": ev[k] for k in ("circle_accuracy", "rectangle_accuracy",
+                                                               "above_threshold") if k in ev})
         history.append(record)
         log.info("epoch %d %s", epoch, record)
         if progress is not None:
