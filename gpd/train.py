@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING, Callable, Iterable
 import numpy as np
 
 from .config import ImageConfig
+from .bench.metrics import recall_at_precision  # noqa: F401  (part of this module's API)
 from .errors import GpdInputError
 from .types import HandGeometry
 
@@ -88,36 +89,6 @@ class TrainConfig:
             raise GpdInputError(f"val_fraction: must be in [0, 1), got {self.val_fraction}")
         if not (0 <= self.momentum < 1):
             raise GpdInputError(f"momentum: must be in [0, 1), got {self.momentum}")
-
-
-def recall_at_precision(scores, labels, precision: float = 0.99) -> float:
-    """The recall of the best threshold whose precision is at least ``precision``.
-
-    A threshold ``t`` predicts positive for ``scores >= t``; only the thresholds at the scores
-    themselves are tried (no interpolation), so tied scores are always predicted together.
-    0.0 when no threshold reaches the precision or there are no positives.
-    """
-    scores = np.asarray(scores, dtype=np.float64).reshape(-1)
-    labels = np.asarray(labels).reshape(-1)
-    if scores.shape != labels.shape:
-        raise ValueError(f"{scores.shape[0]} scores for {labels.shape[0]} labels")
-    if np.isnan(scores).any():
-        raise ValueError("scores contain NaN")
-    if not np.isin(labels, (0, 1)).all():
-        raise ValueError("labels must be 0 or 1")
-    positives = int(np.count_nonzero(labels == 1))
-    if positives == 0:
-        return 0.0
-    order = np.argsort(-scores, kind="stable")
-    s, y = scores[order], labels[order].astype(np.int64)
-    tp = np.cumsum(y)
-    fp = np.cumsum(1 - y)
-    last_of_tie = np.r_[s[1:] != s[:-1], True]
-    tp, fp = tp[last_of_tie], fp[last_of_tie]
-    ok = tp / (tp + fp) >= precision
-    if not ok.any():
-        return 0.0
-    return float(tp[ok].max() / positives)
 
 
 def _check_data(images, labels, image_config: ImageConfig, what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -754,13 +725,13 @@ def train_on_dataset(dataset_dir, image_channels: int | None, config: TrainConfi
     return _run(plan, rng, log, progress)
 
 
-def evaluate(checkpoint_path, dataset_dir, part: str = "all", by: str = "view", threads: int | None = None) -> dict:
-    """Accuracy and recall at 99% precision of a checkpoint on ``part`` of a dataset.
+def predict_dataset(checkpoint_path, dataset_dir, part: str = "all", by: str = "view",
+                    threads: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """A checkpoint's probabilities on ``part`` of a dataset: scores (N,) float64, labels (N,)
+    int64, the object name of each exemplar (N,) str, and ``{"counts", "dataset", "channels"}``.
 
     The dataset must hold the model's channels (a subset is picked by name) and have been made
-    with the model's image volume and hand (else GpdInputError). Returns ``accuracy``,
-    ``recall`` (at the 0.5 threshold), ``recall_at_99_precision``, ``n``, ``counts``
-    (``negative``/``positive``), ``part``, ``by`` and ``dataset`` (its fingerprint).
+    with the model's image volume and hand (else GpdInputError).
     """
     from .scoring.checkpoint import load_checkpoint
     from .training_data import DatasetIndex, iterate_batches
@@ -772,8 +743,19 @@ def evaluate(checkpoint_path, dataset_dir, part: str = "all", by: str = "view", 
         raise GpdInputError(f"{dataset_dir}: no exemplars in the {part!r} part under the {by} split")
     with _Threads(threads):
         p, y = _predict_batches(ck.model, iterate_batches(index, PREDICT_BATCH, None), ck.input_scale)
-    return {**_metrics(p, y), "n": int(len(y)), "counts": index.counts, "part": part, "by": by,
-            "dataset": index.fingerprint()}
+    objects = np.repeat(np.array([s.object for s in index.shards]), [len(s.rows) for s in index.shards])
+    return p, y, objects, {"counts": index.counts, "dataset": index.fingerprint(), "channels": index.channels}
+
+
+def evaluate(checkpoint_path, dataset_dir, part: str = "all", by: str = "view", threads: int | None = None) -> dict:
+    """Accuracy and recall at 99% precision of a checkpoint on ``part`` of a dataset.
+
+    Returns ``accuracy``, ``recall`` (at the 0.5 threshold), ``recall_at_99_precision``, ``n``,
+    ``counts`` (``negative``/``positive``), ``part``, ``by`` and ``dataset`` (its fingerprint).
+    """
+    p, y, _, info = predict_dataset(checkpoint_path, dataset_dir, part, by, threads)
+    return {**_metrics(p, y), "n": int(len(y)), "counts": info["counts"], "part": part, "by": by,
+            "dataset": info["dataset"]}
 
 
 # ---------------------------------------------------------------------------------------------

@@ -637,6 +637,45 @@ __all__ = ["write_html", "write_png", "render_image", "read_png", "encode_png", 
            "GRIPPER_EDGES"]
 
 
+# Letters for the legend and axis label (3x5, like the digits of _GLYPHS); other characters
+# go to _text, which skips those it lacks.
+_LETTERS = {
+    "A": ("010", "101", "111", "101", "101"), "B": ("110", "101", "110", "101", "110"),
+    "C": ("011", "100", "100", "100", "011"), "D": ("110", "101", "101", "101", "110"),
+    "E": ("111", "100", "110", "100", "111"), "F": ("111", "100", "110", "100", "100"),
+    "G": ("011", "100", "101", "101", "011"), "H": ("101", "101", "111", "101", "101"),
+    "I": ("111", "010", "010", "010", "111"), "J": ("001", "001", "001", "101", "010"),
+    "K": ("101", "101", "110", "101", "101"), "L": ("100", "100", "100", "100", "111"),
+    "M": ("101", "111", "111", "101", "101"), "N": ("110", "101", "101", "101", "101"),
+    "O": ("010", "101", "101", "101", "010"), "P": ("110", "101", "110", "100", "100"),
+    "Q": ("010", "101", "101", "110", "011"), "R": ("110", "101", "110", "101", "101"),
+    "S": ("011", "100", "010", "001", "110"), "T": ("111", "010", "010", "010", "010"),
+    "U": ("101", "101", "101", "101", "111"), "V": ("101", "101", "101", "101", "010"),
+    "W": ("101", "101", "111", "111", "101"), "X": ("101", "101", "010", "101", "101"),
+    "Y": ("101", "101", "010", "010", "010"), "Z": ("111", "001", "010", "100", "111"),
+    "%": ("101", "001", "010", "100", "101"), "/": ("001", "001", "010", "100", "100"),
+    "(": ("010", "100", "100", "100", "010"), ")": ("010", "001", "001", "001", "010"),
+    ":": ("000", "010", "000", "010", "000"), "_": ("000", "000", "000", "000", "111"),
+    "=": ("000", "111", "000", "111", "000"),
+}
+
+
+def _label(img, s, x, y, color, scale=2):
+    """Draw ``s`` in capitals (3x5 letters, digits from _GLYPHS) with its top-left at (x, y)."""
+    hh, ww = img.shape[:2]
+    for ch in s.upper() if any(c.isalpha() for c in s) else s:
+        rows = _LETTERS.get(ch)
+        if rows is None:
+            _text(img, ch, x, y, color, scale)
+        else:
+            for r, bits in enumerate(rows):
+                for c, bit in enumerate(bits):
+                    if bit == "1":
+                        y0, x0 = y + r * scale, x + c * scale
+                        img[max(y0, 0):min(y0 + scale, hh), max(x0, 0):min(x0 + scale, ww)] = color
+        x += 4 * scale
+
+
 def write_curves_png(path, curves, *, width: int = 720, height: int = 400, title: str | None = None,
                      x_label: str = "epoch") -> None:
     """Write a line plot of per-epoch curves as an 8-bit RGB PNG (``width`` x ``height``),
@@ -656,42 +695,7 @@ def write_curves_png(path, curves, *, width: int = 720, height: int = 400, title
         items.append((str(name), v))
     path = check_destination(path)
 
-    # Letters for the legend and axis label (3x5, like the digits of _GLYPHS); other characters
-    # go to _text, which skips those it lacks.
-    letters = {
-        "A": ("010", "101", "111", "101", "101"), "B": ("110", "101", "110", "101", "110"),
-        "C": ("011", "100", "100", "100", "011"), "D": ("110", "101", "101", "101", "110"),
-        "E": ("111", "100", "110", "100", "111"), "F": ("111", "100", "110", "100", "100"),
-        "G": ("011", "100", "101", "101", "011"), "H": ("101", "101", "111", "101", "101"),
-        "I": ("111", "010", "010", "010", "111"), "J": ("001", "001", "001", "101", "010"),
-        "K": ("101", "101", "110", "101", "101"), "L": ("100", "100", "100", "100", "111"),
-        "M": ("101", "111", "111", "101", "101"), "N": ("110", "101", "101", "101", "101"),
-        "O": ("010", "101", "101", "101", "010"), "P": ("110", "101", "110", "100", "100"),
-        "Q": ("010", "101", "101", "110", "011"), "R": ("110", "101", "110", "101", "101"),
-        "S": ("011", "100", "010", "001", "110"), "T": ("111", "010", "010", "010", "010"),
-        "U": ("101", "101", "101", "101", "111"), "V": ("101", "101", "101", "101", "010"),
-        "W": ("101", "101", "111", "111", "101"), "X": ("101", "101", "010", "101", "101"),
-        "Y": ("101", "101", "010", "010", "010"), "Z": ("111", "001", "010", "100", "111"),
-        "%": ("101", "001", "010", "100", "101"), "/": ("001", "001", "010", "100", "100"),
-        "(": ("010", "100", "100", "100", "010"), ")": ("010", "001", "001", "001", "010"),
-        ":": ("000", "010", "000", "010", "000"), "_": ("000", "000", "000", "000", "111"),
-        "=": ("000", "111", "000", "111", "000"),
-    }
-
-    def label(img, s, x, y, color, scale=2):
-        hh, ww = img.shape[:2]
-        for ch in s.upper() if any(c.isalpha() for c in s) else s:
-            rows = letters.get(ch)
-            if rows is None:
-                _text(img, ch, x, y, color, scale)
-            else:
-                for r, bits in enumerate(rows):
-                    for c, bit in enumerate(bits):
-                        if bit == "1":
-                            y0, x0 = y + r * scale, x + c * scale
-                            img[max(y0, 0):min(y0 + scale, hh), max(x0, 0):min(x0 + scale, ww)] = color
-            x += 4 * scale
-
+    label = _label
     palette = [(90, 170, 255), (255, 170, 60), (80, 210, 120), (235, 80, 110), (190, 130, 255),
                (240, 230, 90), (120, 220, 220), (200, 200, 200)]
     fg, grid_color, axis_color = (225, 225, 225), (48, 52, 60), (150, 150, 150)
@@ -823,3 +827,71 @@ def draw_circles(rgb: np.ndarray, circles: np.ndarray, scores: np.ndarray | None
 def write_image_png(path, rgb: np.ndarray) -> None:
     """Write an (H, W, 3) uint8 image as PNG, atomically."""
     _write_bytes_atomic(path, encode_png(np.asarray(rgb, dtype=np.uint8)), ".png")
+
+
+_PALETTE = [(90, 170, 255), (255, 170, 60), (80, 210, 120), (235, 80, 110), (190, 130, 255),
+            (240, 230, 90), (120, 220, 220), (200, 200, 200)]
+
+
+def write_pr_png(path, curves, *, width: int = 560, height: int = 520, title: str | None = None,
+                 marks=None) -> None:
+    """Write precision-recall curves as an 8-bit RGB PNG, atomically: recall on x and precision
+    on y, both [0, 1] with ticks every 0.2, dotted at precision 0.99.
+
+    curves: mapping name -> (recall (T,), precision (T,)) in threshold order; each is drawn as the
+    step function it is. marks: optional mapping name -> (recall, precision) of a point to ring
+    (e.g. the recall at 99% precision). The legend below names each curve in its colour.
+    """
+    path = check_destination(path)
+    items = [(str(k), np.asarray(v[0], float), np.asarray(v[1], float)) for k, v in dict(curves).items()]
+    fg, grid_color, axis_color = (225, 225, 225), (48, 52, 60), (150, 150, 150)
+    img = np.empty((height, width, 3), np.uint8)
+    img[:] = BACKGROUND
+    legend_h = 16 * len(items)
+    left, right, top = 56, width - 20, 14 + (16 if title else 0)
+    bottom = height - 12 - legend_h - 34
+    if bottom - top < 60 or right - left < 60:
+        raise ValueError(f"write_pr_png: {width} x {height} px is too small for {len(items)} curves")
+
+    def px(r):
+        return left + (right - left) * np.asarray(r, float)
+
+    def py(p):
+        return bottom - (bottom - top) * np.asarray(p, float)
+
+    for t in np.linspace(0, 1, 6):
+        y, x = int(round(float(py(t)))), int(round(float(px(t))))
+        img[y, left:right + 1] = grid_color
+        img[top:bottom + 1, x] = grid_color
+        s = f"{t:.1f}"
+        _text(img, s, left - 6 - _text_width(s), y - 5, fg)
+        _text(img, s, x - _text_width(s) // 2, bottom + 8, fg)
+    y99 = int(round(float(py(0.99))))
+    img[y99, left:right + 1:4] = axis_color
+    img[top:bottom + 1, left] = axis_color
+    img[bottom, left:right + 1] = axis_color
+    _label(img, "recall", (left + right) // 2 - 24, bottom + 22, fg)
+    _label(img, "precision", 4, top - 12 if top > 14 else 2, fg)
+    if title:
+        _label(img, title, left + 80, 6, fg)
+    for k, (name, r, p) in enumerate(items):
+        color = _PALETTE[k % len(_PALETTE)]
+        if len(r) == 0:
+            continue
+        # steps: from (0, p0) along each threshold's recall, precision
+        xs = np.r_[0.0, np.repeat(r, 2)[:-1]] if len(r) > 1 else np.r_[0.0, r]
+        ys = np.repeat(p, 2) if len(r) > 1 else np.r_[p, p]
+        for (x0, y0), (x1, y1) in zip(zip(px(xs[:-1]), py(ys[:-1])), zip(px(xs[1:]), py(ys[1:]))):
+            n = int(max(abs(x1 - x0), abs(y1 - y0)) * 2) + 2
+            _stamp(img, np.linspace(x0, x1, n), np.linspace(y0, y1, n), color, radius=1)
+        if marks and name in marks:
+            mr, mp = marks[name]
+            t = np.linspace(0, 2 * np.pi, 40)
+            _stamp(img, px(mr) + 6 * np.cos(t), py(mp) + 6 * np.sin(t), color, radius=0)
+    y = height - 10 - legend_h + 2
+    for k, (name, _, _) in enumerate(items):
+        color = _PALETTE[k % len(_PALETTE)]
+        img[y + 3:y + 8, left:left + 10] = color
+        _label(img, name, left + 16, y + 1, color)
+        y += 16
+    _write_bytes_atomic(path, encode_png(img), ".png")

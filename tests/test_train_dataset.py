@@ -317,3 +317,26 @@ def test_cmd_train_with_test_set_and_bad_input(dataset, tmp_path, capsys):
             cmd_train(_cli(["train", *argv]))
         assert "\n" not in str(e.value)
     assert os.listdir(bad) == []  # nothing written
+
+
+def test_bench_recall_command(dataset, trained, tmp_path, capsys):
+    """`gpd bench recall` on the dataset: the same figures as evaluate, per object, a plot."""
+    from gpd.cli import main
+
+    root, truth = dataset
+    model = trained[0]
+    out, png = tmp_path / "r.json", tmp_path / "pr.png"
+    assert main(["bench", "recall", "--dataset", root, "--model", model, "--json", str(out), "--plot", str(png)]) == 0
+    res = json.loads(out.read_text())
+    ev = evaluate(model, root, "all")
+    assert res["n"] == ev["n"] == sum(len(t[0]) for t in truth.values())
+    assert res["accuracy"] == pytest.approx(ev["accuracy"])
+    assert res["recall_at_precision"] == pytest.approx(ev["recall_at_99_precision"])
+    assert sorted(res["per_object"]) == sorted(OBJECTS)
+    assert {k: v["n"] for k, v in res["per_object"].items()} == {k: len(v[0]) for k, v in truth.items()}
+    assert np.all(np.diff(res["pr_curve"]["recall"]) >= 0)
+    assert viz.read_png(png).shape[2] == 3
+    capsys.readouterr()
+    assert main(["bench", "recall", "--dataset", str(tmp_path / "none"), "--model", model,
+                 "--json", str(tmp_path / "x.json")]) == 2
+    assert "none" in capsys.readouterr().err and not (tmp_path / "x.json").exists()

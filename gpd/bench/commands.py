@@ -38,9 +38,60 @@ def cmd_bench_circles(args) -> int:
     return 0
 
 
+def cmd_bench_recall(args) -> int:
+    from .recall import bench_recall
+
+    for flag, path in (("--json", args.json), ("--plot", args.plot)):
+        if path:
+            from ..io.atomic import check_destination
+            try:
+                check_destination(path)
+            except GpdInputError as e:
+                raise GpdInputError(f"{flag} {e}") from None
+    if not 0 < args.precision <= 1:
+        raise GpdInputError(f"--precision: must be in (0, 1], got {args.precision}")
+    if args.threads is not None and args.threads < 1:
+        raise GpdInputError(f"--threads: must be >= 1, got {args.threads}")
+    res = bench_recall(args.model, args.dataset, precision=args.precision, part=args.part, by=args.split,
+                       threads=args.threads)
+    pct = f"{100 * args.precision:g}%"
+    print(f"{args.model} on {args.dataset} ({args.part}, {res['n']} exemplars, {res['positives']} positive, "
+          f"{res['channels']} channels)")
+    print(f"  accuracy {res['accuracy']:.3f}  recall {res['recall']:.3f}  recall at {pct} precision "
+          f"{res['recall_at_precision']:.3f}  average precision {res['average_precision']:.3f}")
+    worst = sorted(res["per_object"].items(), key=lambda kv: kv[1]["accuracy"])
+    print(f"  per object ({len(worst)}): accuracy from {worst[0][1]['accuracy']:.3f} ({worst[0][0]}) "
+          f"to {worst[-1][1]['accuracy']:.3f} ({worst[-1][0]})")
+    if args.plot:
+        from .. import viz
+
+        c = res["pr_curve"]
+        ra = res["recall_at_precision"]
+        viz.write_pr_png(args.plot, {os.path.basename(args.model): (c["recall"], c["precision"])},
+                         title=f"RA{pct.rstrip('%')}P {ra:.3f}",
+                         marks={os.path.basename(args.model): (ra, args.precision)} if ra > 0 else None)
+        print(f"wrote {args.plot}")
+    if args.json:
+        from ..io.grasps import write_json_atomic
+        write_json_atomic(args.json, res)
+        print(f"wrote {args.json}")
+    return 0
+
+
 def add_bench_parser(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks: circles (GraspCNN on Cornell)")
+    p = sub.add_parser("bench", help="benchmarks: recall (classifier PR), circles (GraspCNN on Cornell)")
     bsub = p.add_subparsers(dest="bench_command", required=True)
+    r = bsub.add_parser("recall", help="precision-recall of a LeNet model on a labelled dataset (RA99P)")
+    r.add_argument("--dataset", required=True, metavar="DIR", help="a dataset made by `gpd dataset build`")
+    r.add_argument("--model", required=True, metavar="PATH", help="LeNet checkpoint")
+    r.add_argument("--precision", type=float, default=0.99, help="target precision (default 0.99)")
+    r.add_argument("--part", choices=("all", "train", "val"), default="all",
+                   help="which exemplars of the dataset (default all: a test set)")
+    r.add_argument("--split", choices=("view", "object"), default="view", help="split that --part refers to")
+    r.add_argument("--plot", metavar="PNG", help="write the PR curve here")
+    r.add_argument("--json", metavar="FILE", help="write the results (curve and per object) here")
+    r.add_argument("--threads", type=int, help="CPU threads for torch (default: all)")
+    r.set_defaults(func=cmd_bench_recall)
     c = bsub.add_parser("circles", help="GraspCNN accuracy (circle and rectangle metrics) and fps on Cornell")
     c.add_argument("--model", metavar="PATH", help="circle model (default: models/graspcnn_cornell.pt)")
     c.add_argument("--cornell", metavar="DIR", help=f"Cornell images (default {os.path.normpath(DEFAULT_HELP)})")

@@ -82,6 +82,7 @@ def cmd_train_circles(args) -> int:
     try:
         cfg = CircleTrainConfig(epochs=args.epochs, batch=args.batch, optimizer=args.optimizer, lr=args.lr,
                                 weight_decay=args.weight_decay, no_object_weight=args.no_object_weight,
+                                coord_weight=args.coord_weight,
                                 split_seed=args.split_seed, seed=args.seed, eval_every=args.eval_every,
                                 schedule=args.schedule, eval_train=args.eval_train,
                                 max_rotation=math.radians(args.max_rotation_deg), max_shift_px=args.max_shift_px,
@@ -89,22 +90,25 @@ def cmd_train_circles(args) -> int:
     except ValueError as e:
         raise GpdInputError(f"train-circles: {e}") from None
     images = load_cornell(args.cornell)
+    extra = [im for d in args.extra or () for im in load_cornell(d)]
 
     def progress(epoch, rec):
         extra = "".join(f"  {k.replace('_accuracy', '')} {rec[k]:.3f}" for k in (
             "test_circle_accuracy", "test_rectangle_accuracy", "train_circle_accuracy") if k in rec)
         print(f"epoch {epoch:4d}/{cfg.epochs}  loss {rec['loss']:.4f}{extra}  {rec['seconds']:.0f} s", flush=True)
 
-    result = train_circles(images, cfg, progress)
+    result = train_circles(images, cfg, progress, extra=extra)
     summary = result.summary(cfg)
     summary["cornell_dir"] = os.path.abspath(args.cornell)
+    summary["extra_dirs"] = [os.path.abspath(d) for d in args.extra or ()]
     save_circle_model(args.output, result.detector.model, result.detector.scaling, summary)
     if args.history:
         from ..io.grasps import write_json_atomic
 
         write_json_atomic(args.history, {"history": result.history, "config": summary["config"]})
     final = summary["final"]
-    print(f"wrote {args.output}: {len(result.train_names)} train / {len(result.test_names)} held-out images, "
+    print(f"wrote {args.output}: {len(result.train_names)} train (+{len(extra)} extra) / "
+          f"{len(result.test_names)} held-out images, "
           f"held-out circle accuracy {final.get('test_circle_accuracy', float('nan')):.3f}, "
           f"rectangle {final.get('test_rectangle_accuracy', float('nan')):.3f}, {result.seconds:.0f} s")
     return 0
@@ -140,11 +144,15 @@ def add_graspcnn_parsers(sub) -> None:
     t.add_argument("--eval-train", action="store_true", help="also evaluate on the training images")
     t.add_argument("--no-object-weight", type=float, default=d.no_object_weight,
                    help="weight of the probability error in cells without a grasp (paper: 1)")
+    t.add_argument("--coord-weight", type=float, default=d.coord_weight,
+                   help="weight of the circle-map errors in responsible cells (paper: 1)")
     t.add_argument("--widths", type=int, nargs=5, default=list(d.model.widths), metavar="W",
                    help="channels of the five stride-2 layers (default %(default)s)")
     t.add_argument("--split-seed", type=int, default=d.split_seed, help="seed of the 85/15 image split")
     t.add_argument("--seed", type=int, default=d.seed, help="seed of the weights and augmentation")
     t.add_argument("--eval-every", type=int, default=d.eval_every, help="epochs between held-out evaluations")
+    t.add_argument("--extra", action="append", metavar="DIR",
+                   help="more training images in Cornell's format (e.g. rendered ones), never held out; repeatable")
     t.add_argument("--threads", type=int, help="CPU threads for torch (default: all)")
     t.add_argument("--history", metavar="JSON", help="also write the per-epoch history here")
     t.set_defaults(func=cmd_train_circles)

@@ -167,3 +167,4 @@ def augment(image: CornellImage, rng: np.random.Generator, *, max_shift: float =
     rot = float(rng.uniform(-max_rotation, max_rotation))
     A = crop_affine(image.rgb.shape, crop, shift, rot)
     return warp_image(image.rgb, A, crop), warp_circles(image.circles, A, rot, crop)
+

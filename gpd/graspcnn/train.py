@@ -59,11 +59,12 @@ class CircleTrainResult:
     train_names: list[str]
     test_names: list[str]
     seconds: float
+    extra_images: int = 0
 
     def summary(self, config: CircleTrainConfig) -> dict:
         cfg = asdict(config)
         return {"config": cfg, "train_images": self.train_names, "test_images": self.test_names,
-                "history": self.history, "seconds": self.seconds,
+                "history": self.history, "seconds": self.seconds, "extra_images": self.extra_images,
                 "final": self.history[-1] if self.history else {}}
 
 
@@ -78,8 +79,10 @@ def _batch(images: list[CornellImage], rng: np.random.Generator, cfg: CircleTrai
 
 
 def train_circles(images: list[CornellImage], cfg: CircleTrainConfig = CircleTrainConfig(),
-                  progress=None, scaling: InputScaling = InputScaling()) -> CircleTrainResult:
-    """Train a GraspCNN from scratch on the training part of the random split of ``images``.
+                  progress=None, scaling: InputScaling = InputScaling(),
+                  extra: list[CornellImage] = ()) -> CircleTrainResult:
+    """Train a GraspCNN from scratch on the training part of the random split of ``images``,
+    plus every image of ``extra`` (e.g. rendered ones; never held out).
 
     Every ``cfg.eval_every`` epochs (and at the end) the history gets the mean training loss and
     both accuracies on the held-out images. ``progress(epoch, record)`` is called after every
@@ -89,6 +92,8 @@ def train_circles(images: list[CornellImage], cfg: CircleTrainConfig = CircleTra
     train_idx, test_idx = split_images(len(images), split_rng, cfg.test_fraction)
     train = [images[i] for i in train_idx]
     test = [images[i] for i in test_idx]
+    cornell_train = list(train)
+    train = train + list(extra)
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
     model = GraspCNN(cfg.model)
@@ -119,7 +124,7 @@ def train_circles(images: list[CornellImage], cfg: CircleTrainConfig = CircleTra
             sched.step()
         record = {"epoch": epoch, "loss": float(np.mean(losses)), "seconds": time.perf_counter() - t0}
         if epoch % cfg.eval_every == 0 or epoch == cfg.epochs:
-            for part, ims in (("test", test), ("train", train if cfg.eval_train else [])):
+            for part, ims in (("test", test), ("train", cornell_train if cfg.eval_train else [])):
                 ev = evaluate_circles(detector, ims) if ims else {}
                 record.update({f"{part}_{k}": ev[k] for k in ("circle_accuracy", "rectangle_accuracy",
                                                                "above_threshold") if k in ev})
@@ -130,5 +135,5 @@ def train_circles(images: list[CornellImage], cfg: CircleTrainConfig = CircleTra
         if not math.isfinite(record["loss"]):
             raise FloatingPointError(f"GraspCNN training diverged at epoch {epoch} (loss {record['loss']})")
     model.eval()
-    return CircleTrainResult(detector, history, [im.name for im in train], [im.name for im in test],
-                             time.perf_counter() - t0)
+    return CircleTrainResult(detector, history, [im.name for im in cornell_train], [im.name for im in test],
+                             time.perf_counter() - t0, len(extra))
