@@ -214,15 +214,15 @@ def test_import_does_no_work_and_no_compute_module_imports_viz():
             "print([m for m in ('matplotlib', 'PIL', 'open3d', 'torch', 'trimesh') if m in sys.modules])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr
-    # Only the command line (cli.py, and train.py for `gpd train`'s learning curves) may import the
-    # viewer, and only lazily (inside a function).
+    # Only the command line (cli.py, the subcommand modules commands.py, and train.py for `gpd
+    # train`'s learning curves) may import the viewer, and only lazily (inside a function).
     package = Path(viz.__file__).parent
     pattern = r"^([ \t]*)(from\s+\S*viz\b|import\s+\S*viz\b|from\s+[.\w]+\s+import\s+.*\bviz\b)"
     for source in package.rglob("*.py"):
         if source.name == "viz.py":
             continue
         imports = re.findall(pattern, source.read_text(encoding="utf-8"), re.M)
-        if source.name in ("cli.py", "__main__.py", "train.py"):
+        if source.name in ("cli.py", "__main__.py", "train.py", "commands.py"):
             assert all(indent for indent, _ in imports), f"{source} imports gpd.viz at import time"
         else:
             assert imports == [], f"compute module {source} imports gpd.viz"

@@ -102,6 +102,18 @@ def cmd_train_circles(args) -> int:
     summary["cornell_dir"] = os.path.abspath(args.cornell)
     summary["extra_dirs"] = [os.path.abspath(d) for d in args.extra or ()]
     save_circle_model(args.output, result.detector.model, result.detector.scaling, summary)
+    evals = [h for h in result.history if "test_circle_accuracy" in h]
+    if evals:
+        from .. import viz
+
+        curves_path = os.path.splitext(args.output)[0] + ".curves.png"
+        curves = {"held-out circle": [h["test_circle_accuracy"] for h in evals],
+                  "held-out rectangle": [h["test_rectangle_accuracy"] for h in evals]}
+        if "train_circle_accuracy" in evals[0]:
+            curves["train circle"] = [h["train_circle_accuracy"] for h in evals]
+        viz.write_curves_png(curves_path, curves, title=os.path.basename(args.output),
+                             x_label=f"evaluation (every {cfg.eval_every} epochs)")
+        print(f"wrote {curves_path}")
     if args.history:
         from ..io.grasps import write_json_atomic
 
