@@ -2,13 +2,11 @@
 widths, input scaling, the image split it was trained on, a training summary)."""
 from __future__ import annotations
 
-import dataclasses
 import os
 
 import torch
 
-from ..errors import GpdInputError
-from ..scoring.checkpoint import load_state, plain_data, read_payload, write_payload
+from ..scoring.checkpoint import build_dataclass, check_header, load_state, plain_data, read_payload, write_payload
 from .network import CircleDetector, GraspCNN, GraspCNNArgs, InputScaling, args_dict
 
 FORMAT = "gpd-graspcnn"
@@ -30,34 +28,15 @@ def save_circle_model(path, model: GraspCNN, scaling: InputScaling = InputScalin
     })
 
 
-def _dataclass_from(path, key, cls, values):
-    if not isinstance(values, dict):
-        raise GpdInputError(f"{path}: '{key}' is not a mapping")
-    unknown = sorted(set(values) - {f.name for f in dataclasses.fields(cls)})
-    if unknown:
-        raise GpdInputError(f"{path}: unknown '{key}' field(s) {unknown}")
-    try:
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
-    except (TypeError, ValueError) as e:
-        raise GpdInputError(f"{path}: invalid '{key}' ({' '.join(str(e).split())[:120]})") from None
-
-
 def load_circle_model(path) -> CircleDetector:
     """Rebuild the detector saved by :func:`save_circle_model`, in eval mode on the CPU.
     GpdInputError naming the file when it is missing, not a PyTorch file, another kind of
     checkpoint, newer than this version, or its weights do not fit its stored widths."""
     path = os.fspath(path)
     data = read_payload(path)
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise GpdInputError(f"{path}: not a GraspCNN circle model (no '{FORMAT}' format tag)")
-    version = data.get("version")
-    if not isinstance(version, int) or isinstance(version, bool) or version < 1 or version > VERSION:
-        raise GpdInputError(f"{path}: unsupported circle model version {version!r} (this gpd reads {VERSION})")
-    missing = [k for k in REQUIRED_KEYS if k not in data]
-    if missing:
-        raise GpdInputError(f"{path}: circle model lacks {', '.join(missing)}")
-    args = _dataclass_from(path, "model_args", GraspCNNArgs, data["model_args"])
-    scaling = _dataclass_from(path, "scaling", InputScaling, data["scaling"])
+    check_header(path, data, FORMAT, VERSION, REQUIRED_KEYS, "GraspCNN circle model")
+    args = build_dataclass(path, "model_args", GraspCNNArgs, data["model_args"])
+    scaling = build_dataclass(path, "scaling", InputScaling, data["scaling"])
     with torch.random.fork_rng(devices=[]):
         model = GraspCNN(args)
     load_state(path, model, data["state_dict"])

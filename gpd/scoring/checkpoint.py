@@ -227,19 +227,10 @@ def load_checkpoint(path) -> Checkpoint:
     """
     path = os.fspath(path)
     data = read_payload(path)
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise GpdInputError(f"{path}: not a gpd grasp classifier checkpoint (no '{FORMAT}' format tag)")
-    version = data.get("version")
-    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
-        raise GpdInputError(f"{path}: invalid checkpoint version {version!r}")
-    if version > VERSION:
-        raise GpdInputError(f"{path}: checkpoint version {version} is newer than this gpd reads ({VERSION})")
-    missing = [k for k in REQUIRED_KEYS if k not in data]
-    if missing:
-        raise GpdInputError(f"{path}: checkpoint lacks {', '.join(missing)}")
+    check_header(path, data, FORMAT, VERSION, REQUIRED_KEYS, "gpd grasp classifier checkpoint")
 
-    image_config = _build(path, "image", ImageConfig, data["image"])
-    hand = _build(path, "hand", HandGeometry, data["hand"])
+    image_config = build_dataclass(path, "image", ImageConfig, data["image"])
+    hand = build_dataclass(path, "hand", HandGeometry, data["hand"])
 
     expected_names = list(CHANNEL_LAYOUTS[image_config.channels])
     stored_names = data["channel_names"]
@@ -276,7 +267,24 @@ def load_checkpoint(path) -> Checkpoint:
     return Checkpoint(model, image_config, hand, float(scale), training, path)
 
 
-def _build(path, key, cls, values):
+def check_header(path, data, fmt: str, version: int, required, what: str) -> None:
+    """GpdInputError naming ``path`` unless ``data`` is a mapping with format tag ``fmt``, a
+    version from 1 to ``version`` and every key of ``required``; ``what`` names the kind of file."""
+    if not isinstance(data, dict) or data.get("format") != fmt:
+        raise GpdInputError(f"{path}: not a {what} (no '{fmt}' format tag)")
+    v = data.get("version")
+    if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+        raise GpdInputError(f"{path}: invalid checkpoint version {v!r}")
+    if v > version:
+        raise GpdInputError(f"{path}: checkpoint version {v} is newer than this gpd reads ({version})")
+    missing = [k for k in required if k not in data]
+    if missing:
+        raise GpdInputError(f"{path}: checkpoint lacks {', '.join(missing)}")
+
+
+def build_dataclass(path, key, cls, values):
+    """``cls(**values)`` from a checkpoint's mapping ``values`` (lists become tuples);
+    GpdInputError naming ``path`` and ``key`` for anything else, unknown fields included."""
     if not isinstance(values, dict):
         raise GpdInputError(f"{path}: '{key}' is not a mapping")
     known = {f.name for f in dataclasses.fields(cls)}
@@ -284,7 +292,7 @@ def _build(path, key, cls, values):
     if unknown:
         raise GpdInputError(f"{path}: unknown '{key}' field(s) {unknown}")
     try:
-        return cls(**values)
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
     except (TypeError, ValueError) as e:  # GpdInputError is a ValueError
         raise GpdInputError(f"{path}: invalid '{key}' settings ({_one_line(e)})") from None
 
