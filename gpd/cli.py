@@ -213,7 +213,7 @@ def cmd_demo(args) -> int:
     cloud, meshes = demo_scene(rng)
     render_s = time.perf_counter() - t
     cfg = Config(preprocess=PreprocessConfig(workspace=DEMO_WORKSPACE), table_plane=TablePlaneConfig(enabled=True))
-    scorer, cfg, scorer_name = _scorer_from_args(args, cfg)
+    scorer, cfg, scorer_name = scorer_from_args(args, cfg)
     print(f"synthetic scene: {', '.join(k for k in meshes if k != 'table')} on a table; "
           f"{len(cloud)} points from a camera at {cloud.camera_positions[0].round(3).tolist()}")
     det = run_detection(cloud, cfg, scorer, rng)
@@ -240,7 +240,7 @@ def shipped_model_path() -> str:
     return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models", "gpd_lenet_15.pt")
 
 
-def _scorer_from_args(args, cfg):
+def scorer_from_args(args, cfg):
     """The scorer and the config it needs: a model adopts its own image settings unless the
     config chose other ones (then they must match, or the model is refused)."""
     from .config import ImageConfig
@@ -322,7 +322,7 @@ def cmd_detect(args) -> int:
     if args.threads is not None and args.threads < 1:
         raise GpdInputError(f"--threads: must be >= 1, got {args.threads}")
     cfg = _selection_from_args(args, _config_from_args(args))
-    scorer, cfg, scorer_name = _scorer_from_args(args, cfg)
+    scorer, cfg, scorer_name = scorer_from_args(args, cfg)
     seeder = _seeder_from_args(args)
     cloud, roi, obstacles, load_s = _load_inputs(args)
     extra = {"clouds": list(args.clouds), "seed": args.seed, "scorer": scorer_name}

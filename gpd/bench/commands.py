@@ -79,7 +79,7 @@ def cmd_bench_recall(args) -> int:
 
 
 def add_bench_parser(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks: recall (classifier PR), circles (GraspCNN on Cornell)")
+    p = sub.add_parser("bench", help="benchmarks: recall (classifier PR), detect (precision on rendered scenes), circles (GraspCNN)")
     bsub = p.add_subparsers(dest="bench_command", required=True)
     r = bsub.add_parser("recall", help="precision-recall of a LeNet model on a labelled dataset (RA99P)")
     r.add_argument("--dataset", required=True, metavar="DIR", help="a dataset made by `gpd dataset build`")
@@ -92,6 +92,9 @@ def add_bench_parser(sub) -> None:
     r.add_argument("--json", metavar="FILE", help="write the results (curve and per object) here")
     r.add_argument("--threads", type=int, help="CPU threads for torch (default: all)")
     r.set_defaults(func=cmd_bench_recall)
+    from .detect import add_bench_detect_parser
+
+    add_bench_detect_parser(bsub)
     c = bsub.add_parser("circles", help="GraspCNN accuracy (circle and rectangle metrics) and fps on Cornell")
     c.add_argument("--model", metavar="PATH", help="circle model (default: models/graspcnn_cornell.pt)")
     c.add_argument("--cornell", metavar="DIR", help=f"Cornell images (default {os.path.normpath(DEFAULT_HELP)})")
