@@ -205,3 +205,15 @@ def test_bench_detect_rejects_bad_options(tmp_path):
         _run_bench_detect(["--meshes", str(tmp_path), "--model", "x.pt", "--scorers", "antipodal"], via_main=False)
     with pytest.raises(GpdInputError, match="--json"):
         _run_bench_detect(["--meshes", str(tmp_path), "--json", str(tmp_path / "no" / "x.json")], via_main=False)
+
+
+def test_pybullet_is_imported_only_when_a_pile_is_settled():
+    """pybullet is the optional `sim` extra: importing the bench modules (and the CLI) must not
+    load it."""
+    import subprocess
+    import sys
+
+    code = ("import sys, gpd.cli, gpd.bench.detect, gpd.bench.scenes; gpd.cli.build_parser(); "
+            "print('pybullet' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "False", out.stdout + out.stderr
