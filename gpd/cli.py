@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from .errors import GpdInputError
+from .io.atomic import check_output as _check_output_path
 
 
 def _add_cloud_options(p: argparse.ArgumentParser) -> None:
@@ -222,17 +223,6 @@ def cmd_demo(args) -> int:
     _write_detection(args, det, cfg, {"scene": "synthetic demo", "seed": args.seed, "scorer": scorer_name,
                                       "title": "gpd demo"})
     return 0
-
-
-def _check_output_path(flag, path):
-    """Fail before any work when an output could not be written."""
-    from .io.atomic import check_destination
-
-    if path:
-        try:
-            check_destination(path)
-        except GpdInputError as e:
-            raise GpdInputError(f"{flag} {e}") from None
 
 
 def shipped_model_path() -> str:

@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING, Callable, Iterable
 import numpy as np
 
 from .config import ImageConfig
-from .bench.metrics import recall_at_precision  # noqa: F401  (part of this module's API)
+from .bench.metrics import classification_metrics, recall_at_precision  # noqa: F401  (recall_at_precision: part of this module's API)
 from .errors import GpdInputError
 from .types import HandGeometry
 
@@ -146,13 +146,10 @@ def _predict(model: nn.Module, images: np.ndarray, batch: int = PREDICT_BATCH) -
 
 
 def _metrics(p: np.ndarray, labels: np.ndarray) -> dict:
-    pred = (p > 0.5).astype(np.int64)  # argmax of the two logits; ties go to class 0
-    pos = labels == 1
-    return {
-        "accuracy": float(np.mean(pred == labels)) if len(labels) else 0.0,
-        "recall": float(np.mean(pred[pos] == 1)) if pos.any() else 0.0,
-        "recall_at_99_precision": recall_at_precision(p, labels, 0.99),
-    }
+    """Accuracy and recall of ``p > 0.5`` (the argmax of the two logits; ties go to class 0) and
+    the recall at 99% precision."""
+    m = classification_metrics(p, labels, threshold=0.5, precision=0.99)
+    return {"accuracy": m["accuracy"], "recall": m["recall"], "recall_at_99_precision": m["recall_at_precision"]}
 
 
 def _evaluate(model: nn.Module, images: np.ndarray, labels: np.ndarray) -> dict:

@@ -637,6 +637,11 @@ __all__ = ["write_html", "write_png", "render_image", "read_png", "encode_png", 
            "GRIPPER_EDGES"]
 
 
+# Line colours of the plots, in curve order.
+_PALETTE = [(90, 170, 255), (255, 170, 60), (80, 210, 120), (235, 80, 110), (190, 130, 255),
+            (240, 230, 90), (120, 220, 220), (200, 200, 200)]
+
+
 # Letters for the legend and axis label (3x5, like the digits of _GLYPHS); other characters
 # go to _text, which skips those it lacks.
 _LETTERS = {
@@ -696,8 +701,7 @@ def write_curves_png(path, curves, *, width: int = 720, height: int = 400, title
     path = check_destination(path)
 
     label = _label
-    palette = [(90, 170, 255), (255, 170, 60), (80, 210, 120), (235, 80, 110), (190, 130, 255),
-               (240, 230, 90), (120, 220, 220), (200, 200, 200)]
+    palette = _PALETTE
     fg, grid_color, axis_color = (225, 225, 225), (48, 52, 60), (150, 150, 150)
     img = np.empty((height, width, 3), np.uint8)
     img[:] = BACKGROUND
@@ -827,10 +831,6 @@ def draw_circles(rgb: np.ndarray, circles: np.ndarray, scores: np.ndarray | None
 def write_image_png(path, rgb: np.ndarray) -> None:
     """Write an (H, W, 3) uint8 image as PNG, atomically."""
     _write_bytes_atomic(path, encode_png(np.asarray(rgb, dtype=np.uint8)), ".png")
-
-
-_PALETTE = [(90, 170, 255), (255, 170, 60), (80, 210, 120), (235, 80, 110), (190, 130, 255),
-            (240, 230, 90), (120, 220, 220), (200, 200, 200)]
 
 
 def write_pr_png(path, curves, *, width: int = 560, height: int = 520, title: str | None = None,

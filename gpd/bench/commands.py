@@ -4,6 +4,12 @@ from __future__ import annotations
 import os
 
 from ..errors import GpdInputError
+from ..io.atomic import check_output
+
+
+# The Cornell folder's default, for --help (gpd.bench.circles.DEFAULT_CORNELL is the path itself;
+# importing that module here would load torch for every `gpd` command).
+DEFAULT_HELP = os.path.join("..", "shared", "data", "cornell")
 
 
 def cmd_bench_circles(args) -> int:
@@ -12,9 +18,7 @@ def cmd_bench_circles(args) -> int:
     from ..graspcnn.checkpoint import load_circle_model, shipped_circle_model_path
     from .circles import DEFAULT_CORNELL, bench_circles
 
-    if args.json:
-        from ..io.atomic import check_destination
-        check_destination(args.json)
+    check_output("--json", args.json)
     if args.threads is not None:
         if args.threads < 1:
             raise GpdInputError(f"--threads: must be >= 1, got {args.threads}")
@@ -42,12 +46,7 @@ def cmd_bench_recall(args) -> int:
     from .recall import bench_recall
 
     for flag, path in (("--json", args.json), ("--plot", args.plot)):
-        if path:
-            from ..io.atomic import check_destination
-            try:
-                check_destination(path)
-            except GpdInputError as e:
-                raise GpdInputError(f"{flag} {e}") from None
+        check_output(flag, path)
     if not 0 < args.precision <= 1:
         raise GpdInputError(f"--precision: must be in (0, 1], got {args.precision}")
     if args.threads is not None and args.threads < 1:
@@ -104,6 +103,3 @@ def add_bench_parser(sub) -> None:
     c.add_argument("--threads", type=int, help="CPU threads for torch (default: all)")
     c.add_argument("--json", metavar="FILE", help="write the results here")
     c.set_defaults(func=cmd_bench_circles)
-
-
-DEFAULT_HELP = os.path.join("..", "shared", "data", "cornell")

@@ -325,12 +325,9 @@ def _fmt(v, spec=".3f") -> str:
 def cmd_bench_detect(args) -> int:
     from ..dataset.meshes import mesh_list
 
-    if args.json:
-        from ..io.atomic import check_destination
-        try:
-            check_destination(args.json)
-        except GpdInputError as e:
-            raise GpdInputError(f"--json {e}") from None
+    from ..io.atomic import check_output
+
+    check_output("--json", args.json)
     for flag, v in (("--scenes", args.scenes), ("--objects-per-scene", args.objects_per_scene), ("--top", args.top),
                     ("--samples", args.samples), ("--threads", args.threads)):
         if v is not None and v < 1:

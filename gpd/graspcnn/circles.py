@@ -212,12 +212,19 @@ def top1_accuracy(predictions, truths, metric: str = "circle") -> float:
         raise ValueError(f"{len(predictions)} predictions for {len(truths)} images")
     if not truths:
         return float("nan")
-    hits = 0
-    for pred, rects in zip(predictions, truths):
-        if pred is None:
-            continue
-        if metric == "circle":
-            hits += circle_correct(pred, rectangles_to_circles(rects) if len(rects) else np.zeros((0, 4)))
-        else:
-            hits += rectangle_correct(circles_to_rectangles(pred)[0], rects)
-    return hits / len(truths)
+    return sum(pred is not None and top1_correct(pred, rects, metric) for pred, rects in zip(predictions, truths)) \
+        / len(truths)
+
+
+def top1_correct(pred, rects, metric: str = "circle") -> bool:
+    """Whether one image's top-1 circle ``pred`` (4,) is correct against its ground-truth
+    rectangles ``rects`` (M, 4, 2) under ``metric``: "circle" compares with the rectangles'
+    circles (:func:`circle_correct`), "rectangle" turns ``pred`` into a rectangle with jaw
+    ``d / 2`` (:func:`rectangle_correct`). No ground truth is never correct."""
+    if metric not in ("circle", "rectangle"):
+        raise ValueError(f"metric must be 'circle' or 'rectangle', got {metric!r}")
+    if len(rects) == 0:
+        return False
+    if metric == "circle":
+        return circle_correct(pred, rectangles_to_circles(rects))
+    return rectangle_correct(circles_to_rectangles(pred)[0], rects)

@@ -8,16 +8,7 @@ import os
 import numpy as np
 
 from ..errors import GpdInputError
-
-
-def _check_out(flag: str, path) -> None:
-    from ..io.atomic import check_destination
-
-    if path is not None:
-        try:
-            check_destination(path)
-        except GpdInputError as e:
-            raise GpdInputError(f"{flag} {e}") from None
+from ..io.atomic import check_output
 
 
 def _detector(path):
@@ -40,8 +31,8 @@ def circles_to_json(circles: np.ndarray, scores: np.ndarray) -> list[dict]:
 def cmd_circles(args) -> int:
     from .seeding import load_seed_image
 
-    _check_out("-o", args.output)
-    _check_out("--png", args.png)
+    check_output("-o", args.output)
+    check_output("--png", args.png)
     if not 0 <= args.threshold <= 1 or args.top < 1:
         raise GpdInputError(f"--threshold must be in [0, 1] and --top >= 1, got {args.threshold}, {args.top}")
     model_path, det = _detector(args.model)
@@ -74,7 +65,7 @@ def cmd_train_circles(args) -> int:
     from .network import GraspCNNArgs
     from .train import CircleTrainConfig, train_circles
 
-    _check_out("-o", args.output)
+    check_output("-o", args.output)
     if args.threads is not None:
         if args.threads < 1:
             raise GpdInputError(f"--threads: must be >= 1, got {args.threads}")

@@ -123,16 +123,15 @@ def warp_image(rgb: np.ndarray, A: np.ndarray, crop: int = CROP) -> np.ndarray:
     """The (crop, crop, 3) uint8 image seen through affine ``A`` (source -> crop, as from
     :func:`crop_affine`), bilinear, black outside the source."""
     R, t = A[:, :2], A[:, 2]
-    Rinv = np.linalg.inv(R)
-    q = np.stack(np.meshgrid(np.arange(crop, dtype=np.float64), np.arange(crop, dtype=np.float64)), -1)  # (y, x, [x, y])
-    src = (q - t) @ Rinv.T  # (crop, crop, 2) source x, y
-    if np.allclose(R, np.eye(2)) and np.allclose(t, np.round(t)):
+    if np.allclose(R, np.eye(2)) and np.allclose(t, np.round(t)):  # a whole-pixel shift: a plain copy
         x0, y0 = int(round(-t[0])), int(round(-t[1]))
         h, w = rgb.shape[:2]
         out = np.zeros((crop, crop, 3), np.uint8)
         ys, xs = slice(max(y0, 0), min(y0 + crop, h)), slice(max(x0, 0), min(x0 + crop, w))
         out[ys.start - y0:ys.stop - y0, xs.start - x0:xs.stop - x0] = rgb[ys, xs]
         return out
+    q = np.stack(np.meshgrid(np.arange(crop, dtype=np.float64), np.arange(crop, dtype=np.float64)), -1)  # (y, x, [x, y])
+    src = (q - t) @ np.linalg.inv(R).T  # (crop, crop, 2) source x, y
     coords = np.stack([src[..., 1], src[..., 0]])
     out = np.empty((crop, crop, 3), np.uint8)
     for ch in range(3):

@@ -19,6 +19,16 @@ def check_destination(path) -> str:
     return path
 
 
+def check_output(flag: str, path) -> None:
+    """Fail before any work when the output ``path`` given with ``flag`` could not be written:
+    GpdInputError ``"<flag> <why>"``. Nothing happens when ``path`` is None or empty."""
+    if path:
+        try:
+            check_destination(path)
+        except GpdInputError as e:
+            raise GpdInputError(f"{flag} {e}") from None
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
