@@ -78,7 +78,7 @@ def cmd_bench_recall(args) -> int:
 
 
 def add_bench_parser(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks: recall (classifier PR), detect (precision on rendered scenes), circles (GraspCNN)")
+    p = sub.add_parser("bench", help="benchmarks: recall (classifier PR), detect (precision on rendered scenes), clutter (simulated clutter removal), circles (GraspCNN)")
     bsub = p.add_subparsers(dest="bench_command", required=True)
     r = bsub.add_parser("recall", help="precision-recall of a LeNet model on a labelled dataset (RA99P)")
     r.add_argument("--dataset", required=True, metavar="DIR", help="a dataset made by `gpd dataset build`")
@@ -94,6 +94,9 @@ def add_bench_parser(sub) -> None:
     from .detect import add_bench_detect_parser
 
     add_bench_detect_parser(bsub)
+    from .clutter import add_bench_clutter_parser
+
+    add_bench_clutter_parser(bsub)
     c = bsub.add_parser("circles", help="GraspCNN accuracy (circle and rectangle metrics) and fps on Cornell")
     c.add_argument("--model", metavar="PATH", help="circle model (default: models/graspcnn_cornell.pt)")
     c.add_argument("--cornell", metavar="DIR", help=f"Cornell images (default {os.path.normpath(DEFAULT_HELP)})")

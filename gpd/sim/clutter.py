@@ -1,0 +1,300 @@
+"""Clutter removal in simulation: rounds, stopping rules and metrics (benchmarks.md sections 2-3).
+
+A round builds a scene (:mod:`gpd.sim.scenes`), then repeats: capture the fused cloud of the
+protocol's cameras, ask the planner for grasps, execute the first (:func:`gpd.sim.execute.execute_grasp`),
+until a stopping rule fires. Two protocols:
+
+* ``vgn`` (VGN/GIGA): 5 objects, "pile" or "packed"; a round ends when no object is left, the
+  cloud has no point above the table, the planner returns nothing, or after 2 consecutive
+  failures. Metrics per seed: GSR = successes / attempts, DR = objects removed / objects present.
+* ``paper`` (the dense-clutter paper, section V.A): 10 objects poured into a tray; a round ends
+  when the tray is empty, when the planner has found no grasp 3 times in a row, or when the same
+  failure happens on the same object 3 times in a row. Reported: objects, attempts, successes,
+  % success, % cleared.
+
+Objects knocked out of the workspace (or the tray) during a round are removed and counted as not
+cleared ("fell out").
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .execute import AttemptResult, ExecutionParams, execute_grasp
+from .planners import Observation, workspace_box
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """One benchmark protocol (module doc).
+
+    name: "vgn" or "paper". scene: "pile", "packed" or "tray". objects: per round.
+    max_consecutive_failures: failed attempts in a row that end a round (None: no limit).
+    max_no_grasp: planner calls in a row that return nothing and end a round.
+    same_failure_limit: the same failure class on the same target this many times in a row ends
+        a round (None: no such rule).
+    cameras: "side" (GIGA's single side view), "six" (VGN's 6 views), "passive" (two fixed
+        cameras), "active" (a wrist sweep of 5 views).
+    workspace_half, workspace_height: metres, the region the objects are in (and the cloud crop).
+    max_attempts: safety limit per round (3 x objects + 5).
+    """
+
+    name: str
+    scene: str
+    objects: int
+    cameras: str
+    max_consecutive_failures: int | None
+    max_no_grasp: int
+    same_failure_limit: int | None
+    workspace_half: float = 0.15
+    workspace_height: float = 0.3
+
+    @property
+    def max_attempts(self) -> int:
+        return 3 * self.objects + 5
+
+
+def vgn_protocol(scene: str = "pile", cameras: str = "side", objects: int = 5) -> Protocol:
+    if scene not in ("pile", "packed"):
+        raise ValueError(f"vgn protocol: scene must be pile or packed, got {scene!r}")
+    return Protocol("vgn", scene, objects, cameras, max_consecutive_failures=2, max_no_grasp=1,
+                    same_failure_limit=None)
+
+
+def paper_protocol(cameras: str = "active", objects: int = 10) -> Protocol:
+    return Protocol("paper", "tray", objects, cameras, max_consecutive_failures=None, max_no_grasp=3,
+                    same_failure_limit=3)
+
+
+def camera_poses(kind: str, target) -> np.ndarray:
+    """(K, 4, 4) the cameras of ``kind`` (see :class:`Protocol`) looking at ``target`` (3,)."""
+    from .cameras import circle_views, passive_views, side_view, wrist_sweep
+
+    if kind == "side":
+        return side_view(target)
+    if kind == "six":
+        return circle_views(target, 6)
+    if kind == "passive":
+        return passive_views(target)
+    if kind == "active":
+        return wrist_sweep(target)
+    raise ValueError(f"unknown cameras {kind!r}: side, six, passive or active")
+
+
+@dataclass
+class RoundLog:
+    """One round: the objects present after the scene settled, each attempt, and why it ended."""
+
+    index: int
+    objects: list[str]
+    seed: int = 0
+    attempts: list[dict] = field(default_factory=list)
+    removed: list[str] = field(default_factory=list)
+    fell_out: list[str] = field(default_factory=list)
+    dropped_at_setup: list[str] = field(default_factory=list)
+    end: str = ""
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict:
+        return {"index": self.index, "seed": self.seed, "objects": list(self.objects), "attempts": list(self.attempts),
+                "removed": list(self.removed), "fell_out": list(self.fell_out),
+                "dropped_at_setup": list(self.dropped_at_setup), "end": self.end, "seconds": round(self.seconds, 2)}
+
+
+def cloud_has_objects(cloud, workspace, min_points: int = 50, above: float = 0.005) -> bool:
+    """Whether ``cloud`` (world frame) has at least ``min_points`` points inside ``workspace``
+    more than ``above`` metres over the table."""
+    p = cloud.points
+    x0, x1, y0, y1, _, z1 = workspace
+    inside = (p[:, 0] > x0) & (p[:, 0] < x1) & (p[:, 1] > y0) & (p[:, 1] < y1) & (p[:, 2] > above) & (p[:, 2] < z1)
+    return int(inside.sum()) >= min_points
+
+
+def run_round(planner: Callable[[Observation], object], meshes: Sequence, names: Sequence[str], protocol: Protocol,
+              rng: np.random.Generator, index: int = 0, physics=None, execution: ExecutionParams = ExecutionParams(),
+              sensor=None, on_attempt: Callable | None = None, seed: int = 0) -> RoundLog:
+    """One round of ``protocol`` with the objects ``meshes`` (trimesh, own frames) named ``names``.
+
+    ``planner(observation)`` returns grasps (:class:`gpd.types.Grasps`, world frame, best first).
+    ``on_attempt(round_log, attempt_dict, observation, grasps)`` is called after each planner call
+    (grasps empty when it found none), e.g. to save a snapshot.
+    """
+    from ..dataset.render import DepthSensor
+    from .cameras import capture_world
+    from .hand import PandaHand
+    from .scenes import SCENES, SceneParams
+    from .world import ObjectPhysics, SimWorld
+
+    t0 = time.perf_counter()
+    sensor = sensor if sensor is not None else DepthSensor()
+    params = SceneParams(workspace_half=protocol.workspace_half)
+    ws = workspace_box(protocol.workspace_half, protocol.workspace_height)
+    log = RoundLog(index, [], seed=int(seed))
+    with SimWorld(physics=physics if physics is not None else ObjectPhysics()) as world:
+        hand = PandaHand(world)
+        hand.park()
+        gone = SCENES[protocol.scene](world, meshes, names, rng, params)
+        log.dropped_at_setup = [o.name for o in gone]
+        log.objects = [o.name for o in world.objects]
+        obstacles = tuple(world.wall_meshes(include_table=False))
+        target = np.array([0.0, 0.0, 0.05])
+        cams = camera_poses(protocol.cameras, target)
+        failures_in_row = 0
+        no_grasp_in_row = 0
+        same = (None, None, 0)  # (target, failure, count)
+        while True:
+            if not world.objects:
+                log.end = "cleared"
+                break
+            if len(log.attempts) >= protocol.max_attempts:
+                log.end = "attempt_limit"
+                break
+            cloud = capture_world(world, cams, rng, sensor)
+            if not cloud_has_objects(cloud, ws):
+                log.end = "cloud_empty"
+                break
+            obs = Observation(cloud, ws, cams, obstacles)
+            t = time.perf_counter()
+            grasps = planner(obs)
+            plan_s = time.perf_counter() - t
+            if len(grasps) == 0:
+                no_grasp_in_row += 1
+                entry = {"attempt": len(log.attempts), "planned": False, "plan_s": round(plan_s, 3),
+                         **AttemptResult(False, "no_grasp", None).to_dict()}
+                log.attempts.append(entry)
+                if on_attempt is not None:
+                    on_attempt(log, entry, obs, grasps)
+                if no_grasp_in_row >= protocol.max_no_grasp:
+                    log.end = "no_grasp"
+                    break
+                continue
+            no_grasp_in_row = 0
+            res = execute_grasp(world, hand, grasps.T_cloud_hand[0], execution)
+            entry = {"attempt": len(log.attempts), "planned": True, "plan_s": round(plan_s, 3),
+                     "score": float(grasps.score[0]), "width": float(grasps.width[0]),
+                     "T_world_hand": np.round(grasps.T_cloud_hand[0], 6).tolist(), **res.to_dict()}
+            log.attempts.append(entry)
+            if res.success:
+                log.removed += res.lifted
+                failures_in_row = 0
+                same = (None, None, 0)
+            else:
+                failures_in_row += 1
+                key = (res.target, res.failure)
+                same = (key[0], key[1], same[2] + 1 if same[:2] == key else 1)
+            fell = world.remove_outside(protocol.workspace_half)
+            log.fell_out += [o.name for o in fell]
+            if on_attempt is not None:
+                on_attempt(log, entry, obs, grasps)
+            if protocol.max_consecutive_failures is not None and failures_in_row >= protocol.max_consecutive_failures:
+                log.end = "consecutive_failures"
+                break
+            if protocol.same_failure_limit is not None and same[0] is not None and same[2] >= protocol.same_failure_limit:
+                log.end = "same_failure"
+                break
+    log.seconds = time.perf_counter() - t0
+    return log
+
+
+def summarise(rounds: Sequence[dict]) -> dict:
+    """Totals over rounds (their ``to_dict()``): objects (present after setup), attempts
+    (executed grasps), successes, success rate, cleared rate (removed by grasps / objects), the
+    planner's empty answers, the failure classes, the round endings, seconds per round."""
+    objects = sum(len(r["objects"]) for r in rounds)
+    attempts = [a for r in rounds for a in r["attempts"] if a.get("planned", True)]
+    successes = sum(1 for a in attempts if a["success"])
+    removed = sum(len(r["removed"]) for r in rounds)
+    failures: dict[str, int] = {}
+    for a in attempts:
+        if not a["success"]:
+            failures[a["failure"]] = failures.get(a["failure"], 0) + 1
+    ends: dict[str, int] = {}
+    for r in rounds:
+        ends[r["end"]] = ends.get(r["end"], 0) + 1
+    return {"rounds": len(rounds), "objects": objects, "attempts": len(attempts), "successes": successes,
+            "success_rate": successes / len(attempts) if attempts else None,
+            "cleared_rate": removed / objects if objects else None, "removed": removed,
+            "fell_out": sum(len(r["fell_out"]) for r in rounds),
+            "wrong_object": sum(1 for a in attempts if a.get("wrong_object")),
+            "failures": dict(sorted(failures.items())), "ends": dict(sorted(ends.items())),
+            "seconds_per_round": float(np.mean([r["seconds"] for r in rounds])) if rounds else None}
+
+
+def mean_std(values: Sequence[float | None]) -> tuple[float | None, float | None]:
+    """Mean and (population) standard deviation of the values that are not None."""
+    v = [float(x) for x in values if x is not None]
+    if not v:
+        return None, None
+    return float(np.mean(v)), float(np.std(v))
+
+
+def draw_objects(pool: Sequence, k: int, rng: np.random.Generator) -> list:
+    """``min(k, len(pool))`` distinct entries of ``pool``, uniformly."""
+    idx = rng.choice(len(pool), size=min(int(k), len(pool)), replace=False)
+    return [pool[int(i)] for i in idx]
+
+
+def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], pool: Sequence, protocol: Protocol,
+                  rounds: int, seeds: Sequence[int], physics=None, execution: ExecutionParams = ExecutionParams(),
+                  on_round: Callable | None = None, on_attempt: Callable | None = None) -> dict:
+    """``rounds`` rounds per seed; ``planner_factory(rng)`` makes the planner for a seed.
+
+    ``pool``: (name, mesh) pairs to draw each round's objects from. Round r of seed s draws its
+    objects and scene from ``np.random.default_rng(s).spawn(rounds)[r]`` and the planner gets a
+    generator of its own, so a round does not depend on the ones before it.
+
+    Returns a JSON-ready dict: ``protocol``, ``per_seed`` (each seed's :func:`summarise` and its
+    rounds), and ``overall``: the totals over every round plus the mean and standard deviation
+    over the seeds of the success rate (GSR) and the cleared rate (DR).
+    """
+    if rounds < 1 or not seeds:
+        raise ValueError("run_benchmark: need rounds >= 1 and at least one seed")
+    if not pool:
+        raise ValueError("run_benchmark: no objects")
+    per_seed = []
+    for s in seeds:
+        root = np.random.default_rng(int(s))
+        scene_rngs = root.spawn(rounds)
+        planner = planner_factory(np.random.default_rng([int(s), 1]))
+        logs = []
+        for r, rr in enumerate(scene_rngs):
+            chosen = draw_objects(pool, protocol.objects, rr)
+            log = run_round(planner, [m for _, m in chosen], [n for n, _ in chosen], protocol, rr, r, physics,
+                            execution, on_attempt=on_attempt, seed=int(s))
+            d = log.to_dict()
+            logs.append(d)
+            if on_round is not None:
+                on_round(d)
+        per_seed.append({"seed": int(s), "summary": summarise(logs), "rounds": logs})
+    all_rounds = [r for p in per_seed for r in p["rounds"]]
+    gsr = mean_std([p["summary"]["success_rate"] for p in per_seed])
+    dr = mean_std([p["summary"]["cleared_rate"] for p in per_seed])
+    overall = summarise(all_rounds)
+    overall.update(gsr_mean=gsr[0], gsr_std=gsr[1], dr_mean=dr[0], dr_std=dr[1])
+    return {"protocol": protocol.__dict__ | {"max_attempts": protocol.max_attempts}, "seeds": [int(s) for s in seeds],
+            "rounds_per_seed": rounds, "per_seed": per_seed, "overall": overall}
+
+
+def format_table(result: dict, label: str) -> str:
+    """The paper's Table I row for ``result`` (markdown): objects, attempts, successes, % success,
+    % cleared, plus GSR/DR mean +/- std over seeds."""
+    o = result["overall"]
+
+    def pct(v):
+        return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{100 * v:.1f}%"
+
+    def pm(m, s):
+        return "-" if m is None else f"{100 * m:.1f} +/- {100 * s:.1f}"
+
+    return ("| setting | objects | attempts | successes | % success | % cleared | GSR (seeds) | DR (seeds) |\n"
+            "|---|---|---|---|---|---|---|---|\n"
+            f"| {label} | {o['objects']} | {o['attempts']} | {o['successes']} | {pct(o['success_rate'])} | "
+            f"{pct(o['cleared_rate'])} | {pm(o['gsr_mean'], o['gsr_std'])} | {pm(o['dr_mean'], o['dr_std'])} |")
+
+
+__all__ = ["Protocol", "RoundLog", "camera_poses", "cloud_has_objects", "draw_objects", "format_table", "mean_std",
+           "paper_protocol", "run_benchmark", "run_round", "summarise", "vgn_protocol"]

@@ -1,0 +1,156 @@
+"""One grasp attempt in simulation and its outcome (the VGN/GIGA execution, benchmarks.md section 3).
+
+Steps, for a grasp ``T_world_hand`` (GPD hand frame, :mod:`gpd.types`):
+
+1. spawn the open hand ``pregrasp`` metres back along the approach; a contact there is a failure
+   ("collision_at_pregrasp": the hand could not even get there);
+2. move in along the approach to the grasp, stopping at the first contact;
+3. close the fingers for ``close_time`` seconds;
+4. retreat ``retreat`` metres: straight up when the approach is more than ``side_angle`` from
+   straight down (a side grasp), otherwise back along the approach;
+5. success when the hand still touches a body with the fingers opened more than
+   ``min_opening_fraction`` of the maximum; the bodies it holds are taken out of the world.
+
+A failure is classified by what went wrong first: "collision_at_pregrasp"; "collision_on_approach"
+(the hand touched the table, a wall or an object other than the target before reaching the grasp,
+and the grasp then failed); "missed" (the fingers closed on nothing:
+no object touches the fingers right after closing); "slipped" (an object was between the
+fingers after closing, but after the retreat nothing was held with the fingers opened more than
+the threshold). A success that lifts another object than the target is
+flagged ``wrong_object`` (it still counts as a success, as in VGN's protocol).
+
+The target is the object nearest to the middle of the grasp's closing region (within 3 cm).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..types import HandGeometry
+from .hand import PandaHand
+from .world import SimWorld
+
+FAILURES = ("no_grasp", "collision_at_pregrasp", "collision_on_approach", "missed", "slipped")
+
+
+@dataclass(frozen=True)
+class ExecutionParams:
+    """pregrasp, retreat: metres (VGN: 0.05, 0.10). side_angle_deg: degrees from straight down
+    beyond which a grasp is a side grasp and is lifted straight up. min_opening_fraction: of the
+    hand's maximum opening (VGN: 0.1). settle_steps: simulation steps after a success (the
+    scene settles without the removed bodies)."""
+
+    pregrasp: float = 0.05
+    retreat: float = 0.10
+    side_angle_deg: float = 60.0
+    min_opening_fraction: float = 0.1
+    settle_steps: int = 480
+
+    @property
+    def side_angle(self) -> float:
+        return math.radians(self.side_angle_deg)
+
+
+@dataclass
+class AttemptResult:
+    """What one attempt did. target/lifted/touched are object names ("table", "wall" for the
+    static bodies); opening in metres after closing; seconds of wall time."""
+
+    success: bool
+    failure: str | None
+    target: str | None
+    lifted: list[str] = field(default_factory=list)
+    touched_on_approach: list[str] = field(default_factory=list)
+    wrong_object: bool = False
+    opening: float = 0.0
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict:
+        return {"success": self.success, "failure": self.failure, "target": self.target, "lifted": list(self.lifted),
+                "touched_on_approach": list(self.touched_on_approach), "wrong_object": self.wrong_object,
+                "opening": round(float(self.opening), 5), "seconds": round(float(self.seconds), 3)}
+
+
+def _name(world: SimWorld, body: int) -> str:
+    if body == world.table:
+        return "table"
+    if body in world.walls:
+        return "wall"
+    o = world.object_by_body(body)
+    return o.name if o is not None else f"body{body}"
+
+
+def target_object(world: SimWorld, T_world_hand: np.ndarray, hand: HandGeometry = HandGeometry(),
+                  max_distance: float = 0.03):
+    """The :class:`~gpd.sim.world.SimObject` whose mesh is nearest to the centre of the grasp's
+    closing region (``depth / 2`` along the approach from the base), or None beyond
+    ``max_distance`` metres."""
+    from ..bench.detect import nearest_object
+
+    if not world.objects:
+        return None
+    T = np.asarray(T_world_hand, dtype=np.float64)
+    centre = T[:3, 3] + T[:3, 0] * hand.depth / 2
+    i = int(nearest_object(centre[None], world.meshes_in_world(), None, max_distance)[0])
+    return world.objects[i] if i >= 0 else None
+
+
+def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
+                  params: ExecutionParams = ExecutionParams(), hand: HandGeometry = HandGeometry()) -> AttemptResult:
+    """Run one attempt (module doc) and, on success, remove the held objects from ``world``.
+    ``hand`` is the detector's hand geometry (where its closing region is, for the target)."""
+    import time
+
+    t0 = time.perf_counter()
+    T = np.asarray(T_world_hand, dtype=np.float64)
+    approach = T[:3, 0]
+    target = target_object(world, T, hand)
+    target_name = target.name if target is not None else None
+
+    def done(success, failure, **kw):
+        panda.park()
+        return AttemptResult(success, failure, target_name, seconds=time.perf_counter() - t0, **kw)
+
+    T_pre = T.copy()
+    T_pre[:3, 3] = T[:3, 3] - params.pregrasp * approach
+    panda.reset(T_pre)
+    if panda.touching():
+        return done(False, "collision_at_pregrasp")
+    _, touched = panda.move_linear(T, abort_on_contact=True)
+    touched_names = sorted({_name(world, b) for b in touched})
+    others = [n for n in touched_names if n != target_name]
+    opening = panda.close()
+    between = any(world.object_by_body(b) is not None for b in panda.finger_contacts())
+    # retreat
+    angle = math.acos(float(np.clip(np.dot(approach, [0.0, 0.0, -1.0]), -1.0, 1.0)))
+    T_ret = panda.pose()
+    if angle > params.side_angle:
+        T_ret[:3, 3] += [0.0, 0.0, params.retreat]
+    else:
+        T_ret[:3, 3] -= params.retreat * approach
+    panda.move_linear(T_ret, abort_on_contact=False)
+    held = [b for b in panda.contacts() if world.object_by_body(b) is not None]
+    final = panda.opening()
+    success = bool(held) and final > params.min_opening_fraction * panda.params.max_opening
+    if success:
+        names = [_name(world, b) for b in held]
+        world.remove_bodies(held)
+        panda.park()
+        world.step(params.settle_steps)
+        return AttemptResult(True, None, target_name, lifted=names, touched_on_approach=touched_names,
+                             wrong_object=target_name not in names, opening=opening,
+                             seconds=time.perf_counter() - t0)
+    if others:
+        failure = "collision_on_approach"
+    elif not between:
+        failure = "missed"
+    else:
+        failure = "slipped"
+    res = done(False, failure, touched_on_approach=touched_names, opening=opening)
+    world.step(params.settle_steps)
+    return res
+
+
+__all__ = ["AttemptResult", "ExecutionParams", "FAILURES", "execute_grasp", "target_object"]

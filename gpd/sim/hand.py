@@ -1,0 +1,229 @@
+"""A free-floating Franka Panda hand in a :class:`~gpd.sim.world.SimWorld`.
+
+Geometry from pybullet's own ``franka_panda`` data (``pybullet_data``, shipped with pybullet; the
+same meshes as ``../shared/data/gripper/franka_panda_pybullet``): the hand's and the fingers'
+collision meshes; the fingers are prismatic joints at z = 0.0584 m in the hand frame, along +y and
+-y, 0-0.04 m each (0.08 m opening in all).
+
+Panda hand frame: z along the approach, y along the closing direction, origin at the flange. The
+palm's collision hull reaches z = :data:`PALM_Z`, and the fingertips z = 0.1122 m. GPD's hand
+frame (:mod:`gpd.types`: x approach, y closing, z hand axis, origin at the finger roots) maps to it
+by :func:`T_hand_panda`: the Panda's palm face is put at GPD's hand base.
+
+The hand is held by a fixed constraint to the world whose target is moved along straight lines
+(VGN's scheme), so it pushes objects with a bounded force instead of passing through them.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from .world import SimWorld, pose_matrix, quaternion_xyzw
+
+#: z of the palm's face (front of its collision hull) in the Panda hand frame, metres.
+PALM_Z = 0.066
+#: z of the finger joints (finger roots) in the Panda hand frame, metres.
+FINGER_JOINT_Z = 0.0584
+
+
+@dataclass(frozen=True)
+class PandaParams:
+    """The hand's limits and controller.
+
+    max_opening: metres between the fingers fully open (each finger 0-max_opening/2).
+    finger_force: N per finger (position control's force limit).
+    finger_speed: m/s per finger (maximum joint velocity).
+    hold_force: N, the constraint that carries the hand (VGN: 300).
+    eef_step: metres between the waypoints of a straight move.
+    speed: m/s along a straight move.
+    close_time: seconds the fingers are given to close.
+    hand_mass, finger_mass: kg.
+    finger_friction: Coulomb coefficient of the finger pads.
+    """
+
+    max_opening: float = 0.08
+    finger_force: float = 40.0
+    finger_speed: float = 0.1
+    hold_force: float = 300.0
+    eef_step: float = 0.002
+    speed: float = 0.1
+    close_time: float = 0.5
+    hand_mass: float = 0.81
+    finger_mass: float = 0.1
+    finger_friction: float = 1.0
+
+    def __post_init__(self):
+        for name in ("max_opening", "finger_force", "finger_speed", "hold_force", "eef_step", "speed", "close_time",
+                     "hand_mass", "finger_mass"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"Panda hand: {name} must be positive, got {getattr(self, name)}")
+
+
+def panda_mesh_dir() -> str:
+    """The folder of the Panda hand's collision meshes (``pybullet_data/franka_panda/meshes/collision``)."""
+    import pybullet_data
+
+    path = os.path.join(pybullet_data.getDataPath(), "franka_panda", "meshes", "collision")
+    if not os.path.isfile(os.path.join(path, "hand.obj")):
+        raise FileNotFoundError(f"{path}: no Panda hand meshes in pybullet_data")
+    return path
+
+
+def T_hand_panda(palm_z: float = PALM_Z) -> np.ndarray:
+    """(4, 4) the Panda hand frame in GPD's hand frame: Panda z = GPD x (approach), Panda y =
+    GPD y (closing), Panda x = -GPD z; the Panda's palm face (z = ``palm_z``) at GPD's base."""
+    T = np.eye(4)
+    T[:3, :3] = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+    T[:3, 3] = [-palm_z, 0.0, 0.0]
+    return T
+
+
+class PandaHand:
+    """The hand in ``world``, parked far away until :meth:`reset` puts it somewhere.
+
+    Poses given to and returned by the methods are GPD hand poses ``T_world_hand`` (4, 4).
+    """
+
+    def __init__(self, world: SimWorld, params: PandaParams = PandaParams()):
+        self.world, self.params = world, params
+        pb, c = world.pb, world.client
+        self.pb, self.client = pb, c
+        d = panda_mesh_dir()
+        hand = pb.createCollisionShape(pb.GEOM_MESH, fileName=os.path.join(d, "hand.obj"), physicsClientId=c)
+        finger = os.path.join(d, "finger.obj")
+        left = pb.createCollisionShape(pb.GEOM_MESH, fileName=finger, physicsClientId=c)
+        right = pb.createCollisionShape(pb.GEOM_MESH, fileName=finger, physicsClientId=c,
+                                        collisionFrameOrientation=pb.getQuaternionFromEuler([0.0, 0.0, math.pi]))
+        self._park = [0.0, 0.0, 5.0]
+        self.body = pb.createMultiBody(
+            baseMass=params.hand_mass, baseCollisionShapeIndex=hand, basePosition=self._park,
+            # the base's inertial frame is its link frame: pybullet's base pose is the inertial frame's
+            linkMasses=[params.finger_mass] * 2, linkCollisionShapeIndices=[left, right],
+            linkVisualShapeIndices=[-1, -1], linkPositions=[[0.0, 0.0, FINGER_JOINT_Z]] * 2,
+            linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * 2,
+            linkInertialFramePositions=[[0.0, 0.01, 0.02], [0.0, -0.01, 0.02]],
+            linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * 2, linkParentIndices=[0, 0],
+            linkJointTypes=[pb.JOINT_PRISMATIC] * 2, linkJointAxis=[[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]],
+            physicsClientId=c)
+        from .world import COLLISION_MARGIN
+
+        for link in (-1, 0, 1):
+            pb.changeDynamics(self.body, link, lateralFriction=params.finger_friction, spinningFriction=0.1,
+                              collisionMargin=COLLISION_MARGIN, physicsClientId=c)
+        for j in (0, 1):
+            pb.changeDynamics(self.body, j, jointLowerLimit=0.0, jointUpperLimit=params.max_opening / 2,
+                              physicsClientId=c)
+        self.constraint = pb.createConstraint(self.body, -1, -1, -1, pb.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
+                                              self._park, physicsClientId=c)
+        self.T_hand_panda = T_hand_panda()
+        self._T_panda_hand = np.linalg.inv(self.T_hand_panda)
+
+    # -- state --------------------------------------------------------------------------------
+    def _panda(self, T_world_hand: np.ndarray) -> tuple[list, list]:
+        T = np.asarray(T_world_hand, dtype=np.float64) @ self.T_hand_panda
+        return T[:3, 3].tolist(), quaternion_xyzw(T[:3, :3])
+
+    def pose(self) -> np.ndarray:
+        """The hand's ``T_world_hand`` now (GPD hand frame)."""
+        p, q = self.pb.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+        return pose_matrix(p, q) @ self._T_panda_hand
+
+    def opening(self) -> float:
+        """Distance between the fingers now, metres."""
+        s = self.pb.getJointStates(self.body, [0, 1], physicsClientId=self.client)
+        return float(s[0][0] + s[1][0])
+
+    def _hold(self, T_world_hand: np.ndarray) -> None:
+        pos, orn = self._panda(T_world_hand)
+        self.pb.changeConstraint(self.constraint, jointChildPivot=pos, jointChildFrameOrientation=orn,
+                                 maxForce=self.params.hold_force, physicsClientId=self.client)
+
+    def _fingers(self, opening: float) -> None:
+        q = float(np.clip(opening, 0.0, self.params.max_opening)) / 2
+        self.pb.setJointMotorControlArray(self.body, [0, 1], self.pb.POSITION_CONTROL, targetPositions=[q, q],
+                                          forces=[self.params.finger_force] * 2,
+                                          physicsClientId=self.client)
+        for j in (0, 1):
+            self.pb.changeDynamics(self.body, j, maxJointVelocity=self.params.finger_speed,
+                                   physicsClientId=self.client)
+
+    def reset(self, T_world_hand: np.ndarray, opening: float | None = None) -> None:
+        """Teleport the hand to ``T_world_hand`` with the fingers at ``opening`` metres (default
+        fully open), at rest, and hold it there."""
+        opening = self.params.max_opening if opening is None else float(opening)
+        pos, orn = self._panda(T_world_hand)
+        pb, c = self.pb, self.client
+        pb.resetBasePositionAndOrientation(self.body, pos, orn, physicsClientId=c)
+        pb.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+        for j in (0, 1):
+            pb.resetJointState(self.body, j, opening / 2, 0.0, physicsClientId=c)
+        self._hold(T_world_hand)
+        self._fingers(opening)
+
+    def park(self) -> None:
+        """Move the hand far from everything (5 m up), open."""
+        T = np.eye(4)
+        T[:3, 3] = self._park
+        self.reset(T)
+
+    def touching(self, max_distance: float = 0.0) -> list[int]:
+        """Bodies (not the hand) within ``max_distance`` metres of the hand or penetrating it now."""
+        out = []
+        for b in self.world.body_ids():
+            if self.pb.getClosestPoints(self.body, b, float(max_distance), physicsClientId=self.client):
+                out.append(b)
+        return out
+
+    def finger_contacts(self) -> list[int]:
+        """Bodies touching either finger now (from the last step's contact points)."""
+        out = set()
+        for link in (0, 1):
+            for cp in self.pb.getContactPoints(bodyA=self.body, linkIndexA=link, physicsClientId=self.client):
+                out.add(int(cp[2]))
+        out.discard(self.body)
+        return sorted(out)
+
+    def contacts(self) -> list[int]:
+        """Bodies touching any part of the hand now (from the last step's contact points)."""
+        out = {int(cp[2]) for cp in self.pb.getContactPoints(bodyA=self.body, physicsClientId=self.client)}
+        out.discard(self.body)
+        return sorted(out)
+
+    # -- motion -------------------------------------------------------------------------------
+    def move_linear(self, T_world_target: np.ndarray, abort_on_contact: bool = False) -> tuple[bool, list[int]]:
+        """Move the hand in a straight line (position; orientation held at the target's) to
+        ``T_world_target``, ``eef_step`` metres per waypoint at ``speed`` m/s.
+
+        Returns ``(reached, touched)``: False when stopped by a contact (``abort_on_contact``),
+        and the bodies the hand touched on the way.
+        """
+        p = self.params
+        start = self.pose()
+        target = np.asarray(T_world_target, dtype=np.float64)
+        dist = float(np.linalg.norm(target[:3, 3] - start[:3, 3]))
+        n = max(1, int(math.ceil(dist / p.eef_step)))
+        steps_per = max(1, int(round(p.eef_step / p.speed / self.world.time_step)))
+        touched: set[int] = set()
+        for i in range(1, n + 1):
+            T = target.copy()
+            T[:3, 3] = start[:3, 3] + (target[:3, 3] - start[:3, 3]) * (i / n)
+            self._hold(T)
+            for _ in range(steps_per):
+                self.world.step()
+                now = self.contacts()
+                touched.update(now)
+                if abort_on_contact and now:
+                    return False, sorted(touched)
+        return True, sorted(touched)
+
+    def close(self) -> float:
+        """Close the fingers for ``close_time`` seconds (holding the hand still); the opening after."""
+        self._fingers(0.0)
+        self.world.step(int(round(self.params.close_time / self.world.time_step)))
+        return self.opening()
+
+
+__all__ = ["FINGER_JOINT_Z", "PALM_Z", "PandaHand", "PandaParams", "T_hand_panda", "panda_mesh_dir"]

@@ -1,0 +1,129 @@
+"""Grasp planners for the clutter benchmark: callables ``planner(observation) -> Grasps``.
+
+A planner gets an :class:`Observation` (the fused cloud in the world frame, the workspace, the
+cameras, the known static obstacles) and returns grasps in the world frame, best first (empty when
+it finds none); the benchmark executes the first. Any callable with that signature can be
+benchmarked (:func:`gpd.sim.clutter.run_benchmark`).
+
+:class:`GpdPlanner` is ``gpd detect`` (Algorithm 1) with a scorer and a config made for the
+simulated Panda (:func:`sim_config`); with ``strategy="random"`` it skips the ranking of step 6
+(the paper's "no selection strategy" contingency: grasps are still pruned for width, collision and
+approach direction, and one of those the classifier accepts is drawn at random).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+import numpy as np
+
+from ..config import Config
+from ..types import Cloud, Grasps
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a planner sees.
+
+    cloud: the fused cloud, world frame (z up, table top at z = 0), metres.
+    workspace: (xmin, xmax, ymin, ymax, zmin, zmax) world frame, metres: where the objects are.
+    T_world_cameras: (K, 4, 4) the cameras' poses (optical frames).
+    obstacles: static meshes (trimesh, world frame: the tray's walls) a hand must not touch.
+    """
+
+    cloud: Cloud
+    workspace: tuple[float, float, float, float, float, float]
+    T_world_cameras: np.ndarray
+    obstacles: tuple = ()
+
+
+#: Widest object the simulated Panda (0.08 m opening) is asked to grasp, metres.
+PANDA_MAX_WIDTH = 0.075
+
+
+def sim_config(base: Config = Config(), max_width: float = PANDA_MAX_WIDTH, approach_max_angle_deg: float = 80.0,
+               height_weight: float = 0.25, top_weight: float = 0.25) -> Config:
+    """``base`` adapted to the simulated Panda over a table: the table plane fitted and only points
+    above it sampled; objects at most ``max_width`` metres wide (search and selection); approaches
+    within ``approach_max_angle_deg`` of straight down (world -z; nothing from under the table);
+    and the paper's selection heuristics: utility = score + ``height_weight`` x height in the pile
+    + ``top_weight`` x top-grasp term (:class:`gpd.config.SelectionConfig`). The workspace crop is
+    set per observation."""
+    search = dataclasses.replace(base.search, max_aperture=min(base.search.max_aperture, max_width),
+                                 approach_direction=(0.0, 0.0, -1.0), approach_max_angle_deg=approach_max_angle_deg)
+    selection = dataclasses.replace(base.selection, max_width=max_width, approach_direction=(0.0, 0.0, -1.0),
+                                    approach_max_angle_deg=approach_max_angle_deg, height_weight=height_weight,
+                                    top_weight=top_weight, up_direction=(0.0, 0.0, 1.0))
+    table = dataclasses.replace(base.table_plane, enabled=True)
+    return base.replace(search=search, selection=selection, table_plane=table)
+
+
+class GpdPlanner:
+    """``gpd detect`` as a planner.
+
+    Args:
+        scorer: a LeNet scorer or the antipodal scorer (:mod:`gpd.scoring.scorers`).
+        config: the detection config (e.g. :func:`sim_config`); its workspace crop is replaced
+            by each observation's workspace grown by ``margin`` metres (the table just below the
+            objects stays in the cloud, for the collision checks).
+        rng: the detector's sampling and, with ``strategy="random"``, the draw.
+        strategy: "select" (step 6: prune, rank, best first) or "random" (prune, then a uniformly
+            random grasp among those scoring at least ``accept_score``; among all pruned ones
+            when none does).
+    """
+
+    def __init__(self, scorer, config: Config, rng: np.random.Generator, strategy: str = "select",
+                 accept_score: float = 0.5, margin: float = 0.02):
+        if strategy not in ("select", "random"):
+            raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
+        self.scorer, self.config, self.rng = scorer, config, rng
+        self.strategy, self.accept_score, self.margin = strategy, float(accept_score), float(margin)
+        self.last = None  #: the last :class:`gpd.pipeline.Detection`
+
+    def __call__(self, obs: Observation) -> Grasps:
+        from ..pipeline import run_detection
+
+        ws = np.asarray(obs.workspace, dtype=np.float64) + self.margin * np.array([-1, 1, -1, 1, -1, 1])
+        cfg = self.config.replace(preprocess=dataclasses.replace(self.config.preprocess, workspace=tuple(ws)))
+        if self.strategy == "random":
+            cfg = cfg.replace(selection=dataclasses.replace(cfg.selection, top_k=10 ** 9, height_weight=0.0,
+                                                            top_weight=0.0, cluster=False))
+        det = run_detection(obs.cloud, cfg, self.scorer, self.rng, obstacles=list(obs.obstacles))
+        self.last = det
+        grasps = det.grasps
+        if self.strategy == "random" and len(grasps):
+            ok = np.flatnonzero(grasps.score >= self.accept_score)
+            pool = ok if len(ok) else np.arange(len(grasps))
+            grasps = grasps[[int(self.rng.choice(pool))]]
+        return grasps
+
+
+def planner_from_name(name: str, rng: np.random.Generator, model: str | None = None, threads: int = 1,
+                      samples: int | None = None, base: Config = Config()):
+    """A :class:`GpdPlanner` by contingency name: "gpd" (the LeNet ``model``, default the shipped
+    one, with selection), "random" (the same, no selection strategy), "antipodal" (no
+    classification: the antipodal scorer with selection)."""
+    from ..cli import shipped_model_path
+    from ..config import ImageConfig
+    from ..scoring.scorers import AntipodalScorer, LeNetScorer
+
+    cfg = sim_config(base)
+    if samples is not None:
+        cfg = cfg.replace(search=dataclasses.replace(cfg.search, num_samples=int(samples)))
+    if name == "antipodal":
+        return GpdPlanner(AntipodalScorer(), cfg, rng)
+    if name not in ("gpd", "random"):
+        raise ValueError(f"unknown planner {name!r}: gpd, random or antipodal")
+    scorer = LeNetScorer.from_path(model or shipped_model_path(), threads=threads)
+    if cfg.image == ImageConfig():
+        cfg = cfg.replace(image=scorer.image_config)
+    scorer.check_compatible(cfg.image, cfg.hand)
+    return GpdPlanner(scorer, cfg, rng, strategy="select" if name == "gpd" else "random")
+
+
+def workspace_box(half: float, height: float) -> tuple[float, float, float, float, float, float]:
+    """(xmin, xmax, ymin, ymax, zmin, zmax): the square ``+/- half`` metres over the table, up to
+    ``height`` metres."""
+    return (-half, half, -half, half, 0.0, height)
+
+
+__all__ = ["GpdPlanner", "Observation", "PANDA_MAX_WIDTH", "planner_from_name", "sim_config", "workspace_box"]

@@ -1,0 +1,267 @@
+"""The pybullet clutter bench (gpd.sim): scripted grasps with known outcomes, reproducible scenes,
+each stopping rule of both protocols, the metrics on a hand-made log, and one tiny CLI round."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet", reason="the sim extra is part of the test install (pip install -e '.[test]')")
+trimesh = pytest.importorskip("trimesh")
+
+from gpd.sim import clutter  # noqa: E402
+from gpd.sim.execute import ExecutionParams, execute_grasp, target_object  # noqa: E402
+from gpd.sim.hand import PALM_Z, PandaHand, T_hand_panda  # noqa: E402
+from gpd.sim.planners import Observation  # noqa: E402
+from gpd.sim.world import SimWorld  # noqa: E402
+from gpd.types import Grasps, HandGeometry  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+GPD = os.path.join(os.path.dirname(sys.executable), "gpd")
+
+
+def top_grasp(x: float, y: float, z: float, closing=(0.0, 1.0, 0.0)) -> np.ndarray:
+    """GPD hand pose approaching straight down, base (finger roots) at (x, y, z)."""
+    T = np.eye(4)
+    a, b = np.array([0.0, 0.0, -1.0]), np.asarray(closing, dtype=np.float64)
+    T[:3, 0], T[:3, 1], T[:3, 2] = a, b, np.cross(a, b)
+    T[:3, 3] = [x, y, z]
+    return T
+
+
+def box_world(size=(0.05, 0.05, 0.10), xy=(0.0, 0.0)):
+    world = SimWorld()
+    hand = PandaHand(world)
+    hand.park()
+    T = np.eye(4)
+    T[:3, 3] = [xy[0], xy[1], size[2] / 2]
+    obj = world.add_object(trimesh.creation.box(extents=size), T, "box")
+    world.settle()
+    return world, hand, obj
+
+
+def test_panda_frame_maps_gpd_axes():
+    T = T_hand_panda()
+    # Panda z (approach) is GPD x, Panda y (closing) is GPD y, right-handed
+    np.testing.assert_allclose(T[:3, 2], [1, 0, 0])
+    np.testing.assert_allclose(T[:3, 1], [0, 1, 0])
+    assert np.isclose(np.linalg.det(T[:3, :3]), 1.0)
+    # the palm face (Panda z = PALM_Z) lands on GPD's base
+    np.testing.assert_allclose((T @ [0, 0, PALM_Z, 1])[:3], [0, 0, 0], atol=1e-12)
+
+
+def test_box_rests_on_table_and_hand_pose_round_trips():
+    world, hand, obj = box_world()
+    with world:
+        T = world.object_pose(obj)
+        assert abs(T[2, 3] - 0.05) < 0.003  # resting on the table (V-HACD hull within a few mm)
+        G = top_grasp(0.3, 0.3, 0.3)
+        hand.reset(G)
+        np.testing.assert_allclose(hand.pose(), G, atol=1e-6)
+        assert abs(hand.opening() - hand.params.max_opening) < 1e-9
+
+
+def test_grasp_on_box_that_fits_succeeds_and_box_leaves():
+    world, hand, obj = box_world()
+    with world:
+        res = execute_grasp(world, hand, top_grasp(0.0, 0.0, 0.105))
+        assert res.success and res.failure is None
+        assert res.target == "box" and res.lifted == ["box"] and not res.wrong_object
+        assert 0.045 < res.opening < 0.06  # the fingers stopped on the 5 cm box
+        assert world.objects == []
+
+
+def test_grasp_on_air_is_a_miss():
+    world, hand, obj = box_world()
+    with world:
+        res = execute_grasp(world, hand, top_grasp(0.25, 0.25, 0.105))
+        assert not res.success and res.failure == "missed" and res.target is None
+        assert res.opening < 0.1 * hand.params.max_opening
+        assert len(world.objects) == 1
+
+
+def test_hand_spawned_inside_object_fails():
+    world, hand, obj = box_world()
+    with world:
+        # base 8 cm below the box's top: even the pre-grasp (5 cm back) has the palm inside it
+        res = execute_grasp(world, hand, top_grasp(0.0, 0.0, 0.02))
+        assert not res.success and res.failure == "collision_at_pregrasp"
+        assert len(world.objects) == 1
+
+
+def test_box_wider_than_the_hand_is_not_lifted():
+    world, hand, obj = box_world(size=(0.05, 0.12, 0.10))
+    with world:
+        res = execute_grasp(world, hand, top_grasp(0.0, 0.0, 0.105))
+        assert not res.success
+        assert len(world.objects) == 1
+
+
+def test_target_is_the_object_in_the_closing_region():
+    world, hand, obj = box_world(xy=(0.1, 0.0))
+    with world:
+        assert target_object(world, top_grasp(0.1, 0.0, 0.105)).name == "box"
+        assert target_object(world, top_grasp(-0.1, 0.0, 0.105)) is None
+
+
+def _meshes(k):
+    sizes = [(0.04, 0.05, 0.08), (0.05, 0.05, 0.05), (0.03, 0.06, 0.07), (0.045, 0.045, 0.09), (0.05, 0.04, 0.06)]
+    return [trimesh.creation.box(extents=s) for s in sizes[:k]], [f"box{i}" for i in range(k)]
+
+
+@pytest.mark.parametrize("scene", ["pile", "packed", "tray"])
+def test_scene_with_a_fixed_seed_is_reproducible(scene):
+    from gpd.sim.scenes import SCENES
+
+    meshes, names = _meshes(3)
+    poses = []
+    for _ in range(2):
+        with SimWorld() as world:
+            SCENES[scene](world, meshes, names, np.random.default_rng(7))
+            poses.append([world.object_pose(o) for o in world.objects])
+            assert all(abs(T[0, 3]) < 0.15 and abs(T[1, 3]) < 0.15 for T in poses[-1])
+    assert len(poses[0]) == len(poses[1]) >= 2
+    for a, b in zip(*poses):
+        np.testing.assert_array_equal(a, b)
+
+
+class OraclePlanner:
+    """Knows the scene holds upright boxes: a top grasp at the centre of the highest top face."""
+
+    def __call__(self, obs: Observation) -> Grasps:
+        p = obs.cloud.points
+        q = p[(np.abs(p[:, 0]) < 0.15) & (np.abs(p[:, 1]) < 0.15) & (p[:, 2] > 0.01)]
+        if not len(q):
+            return Grasps.empty("world")
+        top = q[q[:, 2] > q[:, 2].max() - 0.004].mean(axis=0)
+        T = top_grasp(top[0], top[1], float(q[:, 2].max()) + 0.003)
+        return Grasps(T[None], [0.05], [1.0], top[None], [2], "world")
+
+
+class AirPlanner:
+    def __call__(self, obs):
+        T = top_grasp(0.3, 0.3, 0.2)  # over the bare table, outside the workspace
+        return Grasps(T[None], [0.05], [1.0], T[None, :3, 3], [2], "world")
+
+
+class NothingPlanner:
+    def __call__(self, obs):
+        return Grasps.empty("world")
+
+
+def _round(planner, protocol, k=2):
+    meshes, names = _meshes(k)
+    return clutter.run_round(planner, meshes, names, protocol, np.random.default_rng(3)).to_dict()
+
+
+def test_round_ends_when_cleared():
+    log = _round(OraclePlanner(), clutter.vgn_protocol("packed"), k=2)
+    assert log["end"] == "cleared"
+    assert sorted(log["removed"]) == sorted(log["objects"]) and len(log["objects"]) == 2
+    assert all(a["success"] for a in log["attempts"])
+
+
+def test_round_ends_after_two_consecutive_failures_vgn():
+    log = _round(AirPlanner(), clutter.vgn_protocol("packed"))
+    assert log["end"] == "consecutive_failures"
+    assert [a["failure"] for a in log["attempts"]] == ["missed", "missed"]
+
+
+def test_round_ends_when_planner_finds_nothing():
+    log = _round(NothingPlanner(), clutter.vgn_protocol("packed"))
+    assert log["end"] == "no_grasp" and len(log["attempts"]) == 1 and not log["attempts"][0]["planned"]
+    log = _round(NothingPlanner(), clutter.paper_protocol("passive", objects=2))
+    assert log["end"] == "no_grasp" and len(log["attempts"]) == 3  # the paper: three times
+
+
+def test_round_ends_on_same_failure_three_times_paper():
+    # air grasps have no target: the same failure on "no object" is not the paper's rule, so the
+    # round runs to the attempt limit; a planner that always misses the same object hits the rule
+    class BesideBox:
+        def __call__(self, obs):
+            p = obs.cloud.points
+            q = p[(np.abs(p[:, 0]) < 0.15) & (np.abs(p[:, 1]) < 0.15) & (p[:, 2] > 0.01)]
+            top = q[q[:, 2] > q[:, 2].max() - 0.003].mean(axis=0)
+            # the closing region's middle 2-3 cm from the box's side (so it is the target), the
+            # fingers (+/- 1 cm along x) beside it, over air
+            T = top_grasp(top[0] + 0.048, top[1], top[2] + 0.003)
+            return Grasps(T[None], [0.05], [1.0], top[None], [2], "world")
+
+    upright = clutter.Protocol("paper", "packed", 1, "passive", max_consecutive_failures=None, max_no_grasp=3,
+                               same_failure_limit=3)
+    log = _round(BesideBox(), upright, k=1)
+    assert log["end"] == "same_failure"
+    assert len(log["attempts"]) == 3 and [a["target"] for a in log["attempts"]] == ["box0"] * 3
+    assert len({a["failure"] for a in log["attempts"]}) == 1
+    # air grasps have no target object: that rule never fires, the attempt limit ends the round
+    log = _round(AirPlanner(), upright, k=1)
+    assert log["end"] == "attempt_limit" and len(log["attempts"]) == upright.max_attempts
+
+
+def test_summarise_hand_made_log():
+    rounds = [
+        {"objects": ["a", "b", "c"], "removed": ["a", "b"], "fell_out": ["c"], "end": "cleared", "seconds": 10.0,
+         "attempts": [{"planned": True, "success": True, "failure": None, "wrong_object": False},
+                      {"planned": True, "success": False, "failure": "slipped"},
+                      {"planned": True, "success": True, "failure": None, "wrong_object": True}]},
+        {"objects": ["d", "e"], "removed": [], "fell_out": [], "end": "no_grasp", "seconds": 20.0,
+         "attempts": [{"planned": True, "success": False, "failure": "missed"},
+                      {"planned": False, "success": False, "failure": "no_grasp"}]},
+    ]
+    s = clutter.summarise(rounds)
+    assert (s["objects"], s["attempts"], s["successes"], s["removed"]) == (5, 4, 2, 2)
+    assert s["success_rate"] == 0.5 and s["cleared_rate"] == 0.4
+    assert s["failures"] == {"missed": 1, "slipped": 1}
+    assert s["ends"] == {"cleared": 1, "no_grasp": 1}
+    assert s["wrong_object"] == 1 and s["fell_out"] == 1 and s["seconds_per_round"] == 15.0
+    assert clutter.mean_std([0.5, 1.0, None]) == (0.75, 0.25)
+
+
+def test_benchmark_takes_any_planner_and_is_reproducible():
+    meshes, names = _meshes(3)
+    pool = list(zip(names, meshes))
+    runs = [clutter.run_benchmark(lambda rng: OraclePlanner(), pool, clutter.vgn_protocol("packed", objects=2),
+                                  rounds=1, seeds=[0, 1]) for _ in range(2)]
+    assert runs[0]["overall"] == runs[1]["overall"] or \
+        {k: v for k, v in runs[0]["overall"].items() if "seconds" not in k} == \
+        {k: v for k, v in runs[1]["overall"].items() if "seconds" not in k}
+    o = runs[0]["overall"]
+    assert o["rounds"] == 2 and o["objects"] == 4 and o["gsr_mean"] == 1.0 and o["gsr_std"] == 0.0
+
+
+def test_cli_bench_clutter_tiny_round(tmp_path):
+    kit = os.path.join(ROOT, "..", "shared", "data", "meshes", "kit")
+    if not os.path.isdir(kit):
+        pytest.skip("../shared/data is not beside the checkout")
+    listing = tmp_path / "objects.txt"
+    listing.write_text("\n".join(os.path.join(kit, n) for n in ("Amicelli.obj", "BakingSoda.obj")) + "\n")
+    out = tmp_path / "res.json"
+    vid = tmp_path / "vid"
+    r = subprocess.run([GPD, "bench", "clutter", "--objects", str(listing), "--rounds", "1",
+                        "--objects-per-round", "1", "--planner", "antipodal", "--samples", "40", "--scene", "packed",
+                        "--json", str(out), "--video", str(vid)], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    o = res["overall"]
+    assert o["rounds"] == 1 and o["objects"] == 1 and o["attempts"] >= 0
+    assert "| vgn packed" in r.stdout
+    pngs = os.listdir(vid)
+    assert len(pngs) == len(res["per_seed"][0]["rounds"][0]["attempts"]) and all(p.endswith(".png") for p in pngs)
+
+
+def test_cli_bench_clutter_errors(tmp_path):
+    r = subprocess.run([GPD, "bench", "clutter", "--objects", str(tmp_path / "none.txt")],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode != 0 and "none.txt" in r.stderr and "Traceback" not in r.stderr
+    r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", "--contingency", "passive"],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode != 0 and "--contingency" in r.stderr
+
+
+def test_execution_params_side_angle_in_radians():
+    assert np.isclose(ExecutionParams().side_angle, np.pi / 3)
+    assert HandGeometry().depth == 0.06
