@@ -54,6 +54,25 @@ def test_panda_frame_maps_gpd_axes():
     np.testing.assert_allclose((T @ [0, 0, PALM_Z, 1])[:3], [0, 0, 0], atol=1e-12)
 
 
+def test_panda_collision_check_on_analytic_points():
+    from gpd.sim.hand import panda_boxes, panda_collision_free
+
+    T = top_grasp(0.0, 0.0, 0.2)  # base at z = 0.2, approach down, closing along y, hand axis -x
+    between = [0.0, 0.0, 0.2 - 0.02]       # 2 cm deep between the open fingers
+    in_palm = [0.0, 0.05, 0.2 + 0.03]      # behind the base, within the palm's 0.104 m half length
+    in_finger = [0.0, 0.05, 0.2 - 0.02]    # where the open left finger is (y 0.04-0.066)
+    swept = [0.0, 0.0, 0.2 + 0.12]         # 12 cm behind the base: only the way in from 5 cm back
+    got = [bool(panda_collision_free(T[None], np.array([p]), pregrasp=0.05)[0])
+           for p in (between, in_palm, in_finger, swept)]
+    assert got == [True, False, False, False]
+    assert bool(panda_collision_free(T[None], np.array([swept]), pregrasp=0.0)[0])
+    # a point touching the palm's face (the detector's hands rest on the object) is allowed
+    assert bool(panda_collision_free(T[None], np.array([[0.0, 0.0, 0.2 - 1e-4]]))[0])
+    palm, left, right = panda_boxes()
+    assert np.isclose(left[0][1], 0.04 - 1e-4) and np.isclose(right[1][1], -0.04 + 1e-4)
+    assert palm[1][0] == 0.0
+
+
 def test_box_rests_on_table_and_hand_pose_round_trips():
     world, hand, obj = box_world()
     with world:

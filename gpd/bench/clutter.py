@@ -55,6 +55,9 @@ def _snapshot_writer(folder: str, hand):
         path = os.path.join(folder, f"seed{log.seed}_round{log.index:03d}_"
                                     f"attempt{entry['attempt']:02d}_{tag}.png")
         pts = obs.cloud.points
+        x0, x1, y0, y1, z0, z1 = obs.workspace
+        pts = pts[(pts[:, 0] > x0 - 0.05) & (pts[:, 0] < x1 + 0.05) & (pts[:, 1] > y0 - 0.05) &
+                  (pts[:, 1] < y1 + 0.05) & (pts[:, 2] > z0 - 0.02) & (pts[:, 2] < z1)]
         viz.write_png(path, pts, grasps[:1] if len(grasps) else grasps, hand,
                       point_colors=viz.height_colors(pts))
     return write

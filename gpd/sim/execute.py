@@ -98,9 +98,12 @@ def target_object(world: SimWorld, T_world_hand: np.ndarray, hand: HandGeometry 
 
 
 def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
-                  params: ExecutionParams = ExecutionParams(), hand: HandGeometry = HandGeometry()) -> AttemptResult:
-    """Run one attempt (module doc) and, on success, remove the held objects from ``world``.
-    ``hand`` is the detector's hand geometry (where its closing region is, for the target)."""
+                  params: ExecutionParams = ExecutionParams(), hand: HandGeometry = HandGeometry(),
+                  remove: bool = True) -> AttemptResult:
+    """Run one attempt (module doc) and, on success, remove the held objects from ``world``
+    (unless ``remove`` is False: then they stay in the hand, e.g. to restore a saved state and try
+    another grasp). ``hand`` is the detector's hand geometry (where its closing region is, for the
+    target)."""
     import time
 
     t0 = time.perf_counter()
@@ -136,6 +139,10 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     success = bool(held) and final > params.min_opening_fraction * panda.params.max_opening
     if success:
         names = [_name(world, b) for b in held]
+        if not remove:
+            return AttemptResult(True, None, target_name, lifted=names, touched_on_approach=touched_names,
+                                 wrong_object=target_name not in names, opening=opening,
+                                 seconds=time.perf_counter() - t0)
         world.remove_bodies(held)
         panda.park()
         world.step(params.settle_steps)

@@ -81,6 +81,60 @@ def T_hand_panda(palm_z: float = PALM_Z) -> np.ndarray:
     return T
 
 
+def panda_boxes(pregrasp: float = 0.0, margin: float = 0.0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The open Panda hand as axis-aligned boxes in GPD's hand frame (x approach, base at 0), from
+    its collision meshes' extents: the palm and the two fingers fully open. With ``pregrasp`` > 0
+    each box also covers the way in from ``pregrasp`` metres back along the approach (the volume
+    the hand sweeps); every face grows by ``margin`` metres except the palm's front face (x = 0),
+    which the detector's hands touch the object with."""
+    tips = 0.0538 + FINGER_JOINT_Z - PALM_Z
+    roots = FINGER_JOINT_Z - PALM_Z
+    half = 0.04  # each finger fully open
+    boxes = [(np.array([-0.0919, -0.104, -0.0316]), np.array([0.0, 0.1004, 0.0316])),
+             (np.array([roots, half - 1e-4, -0.0105]), np.array([tips, half + 0.0264, 0.0105])),
+             (np.array([roots, -half - 0.0264, -0.0105]), np.array([tips, -half + 1e-4, 0.0105]))]
+    out = []
+    for k, (lo, hi) in enumerate(boxes):
+        lo, hi = lo - margin, hi + margin
+        lo[0] -= pregrasp
+        if k == 0:
+            hi[0] = 0.0
+        out.append((lo, hi))
+    return out
+
+
+def panda_collision_free(T_cloud_hand: np.ndarray, points: np.ndarray, pregrasp: float = 0.05,
+                         margin: float = 0.003) -> np.ndarray:
+    """(M,) bool: the open Panda hand at each GPD hand pose ``T_cloud_hand`` (M, 4, 4), and on its
+    way in from ``pregrasp`` metres back, holds none of ``points`` (N, 3, same frame, metres):
+    :func:`panda_boxes` grown by ``margin``. The robot's own feasibility check against the
+    observed cloud (the paper prunes grasps "in collision" for its robot)."""
+    from scipy.spatial import cKDTree
+
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    ok = np.ones(len(T), dtype=bool)
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if not len(T) or not len(points):
+        return ok
+    boxes = panda_boxes(pregrasp, margin)
+    lo_all = np.min([lo for lo, _ in boxes], axis=0)
+    hi_all = np.max([hi for _, hi in boxes], axis=0)
+    centre = (lo_all + hi_all) / 2  # of the boxes' bounding box; its half diagonal reaches every box
+    reach = float(np.linalg.norm(hi_all - centre)) + 1e-6
+    centres = T[:, :3, 3] + np.einsum("mij,j->mi", T[:, :3, :3], centre)
+    near = cKDTree(points).query_ball_point(centres, reach, workers=-1)
+    for m, idx in enumerate(near):
+        if not idx:
+            continue
+        R, t = T[m, :3, :3], T[m, :3, 3]
+        p = (points[idx] - t) @ R  # into the hand frame
+        for lo, hi in boxes:
+            if np.any(np.all((p >= lo) & (p <= hi), axis=1)):
+                ok[m] = False
+                break
+    return ok
+
+
 class PandaHand:
     """The hand in ``world``, parked far away until :meth:`reset` puts it somewhere.
 
@@ -226,4 +280,4 @@ class PandaHand:
         return self.opening()
 
 
-__all__ = ["FINGER_JOINT_Z", "PALM_Z", "PandaHand", "PandaParams", "T_hand_panda", "panda_mesh_dir"]
+__all__ = ["FINGER_JOINT_Z", "PALM_Z", "PandaHand", "panda_boxes", "panda_collision_free", "PandaParams", "T_hand_panda", "panda_mesh_dir"]

@@ -69,27 +69,38 @@ class GpdPlanner:
         strategy: "select" (step 6: prune, rank, best first) or "random" (prune, then a uniformly
             random grasp among those scoring at least ``accept_score``; among all pruned ones
             when none does).
+        panda_check: drop the scored candidates where the open Panda hand, or its way in from the
+            pre-grasp, would hold cloud points (:func:`gpd.sim.hand.panda_collision_free`), before
+            selection: the detector's own collision test uses GPD's smaller box hand.
     """
 
     def __init__(self, scorer, config: Config, rng: np.random.Generator, strategy: str = "select",
-                 accept_score: float = 0.5, margin: float = 0.02):
+                 accept_score: float = 0.5, margin: float = 0.02, panda_check: bool = True):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
         self.strategy, self.accept_score, self.margin = strategy, float(accept_score), float(margin)
-        self.last = None  #: the last :class:`gpd.pipeline.Detection`
+        self.panda_check = bool(panda_check)
+        self.last: dict | None = None  #: counts of the last call: candidates, Panda-feasible, selection
 
     def __call__(self, obs: Observation) -> Grasps:
-        from ..pipeline import run_detection
+        from ..pipeline import find_candidates, score_candidates
+        from ..selection import select_grasps
+        from .hand import panda_collision_free
 
         ws = np.asarray(obs.workspace, dtype=np.float64) + self.margin * np.array([-1, 1, -1, 1, -1, 1])
         cfg = self.config.replace(preprocess=dataclasses.replace(self.config.preprocess, workspace=tuple(ws)))
         if self.strategy == "random":
             cfg = cfg.replace(selection=dataclasses.replace(cfg.selection, top_k=10 ** 9, height_weight=0.0,
                                                             top_weight=0.0, cluster=False))
-        det = run_detection(obs.cloud, cfg, self.scorer, self.rng, obstacles=list(obs.obstacles))
-        self.last = det
-        grasps = det.grasps
+        # Algorithm 1 as gpd detect runs it, with the robot's own check between scoring and selection
+        cand = find_candidates(obs.cloud, cfg, self.rng, label=not self.scorer.needs_images)
+        scored, _, _ = score_candidates(cand.grasps, cand.cloud, cfg, self.scorer, tree=cand.tree)
+        if self.panda_check and len(scored):
+            scored = scored[panda_collision_free(scored.T_cloud_hand, cand.cloud.points)]
+        selection = select_grasps(scored, cand.cloud, cfg.hand, cfg.selection, cand.table_plane, list(obs.obstacles))
+        self.last = {"candidates": len(cand.grasps), "panda_feasible": len(scored), "selection": selection.counts}
+        grasps = selection.grasps
         if self.strategy == "random" and len(grasps):
             ok = np.flatnonzero(grasps.score >= self.accept_score)
             pool = ok if len(ok) else np.arange(len(grasps))
