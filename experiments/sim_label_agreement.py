@@ -27,7 +27,7 @@ def main() -> None:
     from gpd.sim.clutter import camera_poses, draw_objects
     from gpd.sim.execute import execute_grasp
     from gpd.sim.hand import PandaHand
-    from gpd.sim.planners import PANDA_MAX_WIDTH, sim_config, workspace_box
+    from gpd.sim.planners import PANDA_MAX_WIDTH, sim_config
     from gpd.sim.scenes import SCENES
     from gpd.sim.world import SimWorld
     import dataclasses
@@ -46,7 +46,6 @@ def main() -> None:
     pool = object_pool(mesh_list(args.objects))
     cfg = sim_config()
     cfg = cfg.replace(search=dataclasses.replace(cfg.search, num_samples=args.samples))
-    ws = workspace_box(0.15, 0.3)
     cfg = cfg.replace(preprocess=dataclasses.replace(cfg.preprocess, workspace=(-0.17, 0.17, -0.17, 0.17, -0.02, 0.32)))
     trials = []
     t0 = time.perf_counter()

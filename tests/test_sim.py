@@ -284,3 +284,30 @@ def test_cli_bench_clutter_errors(tmp_path):
 def test_execution_params_side_angle_in_radians():
     assert np.isclose(ExecutionParams().side_angle, np.pi / 3)
     assert HandGeometry().depth == 0.06
+
+
+def test_gpd_planner_with_the_shipped_model_respects_the_panda_limits():
+    from gpd.cli import shipped_model_path
+    from gpd.sim.cameras import capture_world
+    from gpd.sim.clutter import camera_poses
+    from gpd.sim.hand import panda_collision_free
+    from gpd.sim.planners import PANDA_MAX_WIDTH, planner_from_name
+    from gpd.sim.scenes import packed_scene
+
+    if not os.path.isfile(shipped_model_path()):
+        pytest.fail(f"the shipped model {shipped_model_path()} is missing")
+    meshes, names = _meshes(3)
+    with SimWorld() as world:
+        packed_scene(world, meshes, names, np.random.default_rng(5))
+        cams = camera_poses("side", [0.0, 0.0, 0.05])
+        cloud = capture_world(world, cams, np.random.default_rng(6))
+        obs = Observation(cloud, (-0.15, 0.15, -0.15, 0.15, 0.0, 0.3), cams)
+        planner = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1)
+        grasps = planner(obs)
+    assert planner.last["candidates"] >= planner.last["panda_feasible"]
+    assert len(grasps) >= 1 and grasps.frame == cloud.frame
+    assert np.all(grasps.width <= PANDA_MAX_WIDTH)
+    down = np.degrees(np.arccos(np.clip(grasps.approach @ [0.0, 0.0, -1.0], -1, 1)))
+    assert np.all(down <= 80.0 + 1e-6)
+    assert np.all(panda_collision_free(grasps.T_cloud_hand, cloud.points))
+    assert np.all((grasps.score >= 0) & (grasps.score <= 1))  # the network's probabilities

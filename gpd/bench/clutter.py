@@ -64,8 +64,6 @@ def _snapshot_writer(folder: str, hand):
 
 
 def cmd_bench_clutter(args) -> int:
-    import numpy as np
-
     from ..dataset.meshes import mesh_list
     from ..sim.clutter import format_table, paper_protocol, run_benchmark, vgn_protocol
     from ..sim.planners import planner_from_name
