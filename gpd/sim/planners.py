@@ -7,8 +7,8 @@ benchmarked (:func:`gpd.sim.clutter.run_benchmark`).
 
 :class:`GpdPlanner` is ``gpd detect`` (Algorithm 1) with a scorer and a config made for the
 simulated Panda (:func:`sim_config`); with ``strategy="random"`` it skips the ranking of step 6
-(the paper's "no selection strategy" contingency: grasps are still pruned for width, collision and
-approach direction, and one of those the classifier accepts is drawn at random).
+(the paper's "no selection strategy" contingency: grasps are still pruned for width, collision,
+approach direction and a low score, and one of the rest is drawn at random).
 """
 from __future__ import annotations
 
@@ -41,18 +41,19 @@ PANDA_MAX_WIDTH = 0.075
 
 
 def sim_config(base: Config = Config(), max_width: float = PANDA_MAX_WIDTH, approach_max_angle_deg: float = 80.0,
-               height_weight: float = 0.25, top_weight: float = 0.25) -> Config:
+               height_weight: float = 0.25, top_weight: float = 0.25, min_score: float = 0.5) -> Config:
     """``base`` adapted to the simulated Panda over a table: the table plane fitted and only points
     above it sampled; objects at most ``max_width`` metres wide (search and selection); approaches
     within ``approach_max_angle_deg`` of straight down (world -z; nothing from under the table);
     and the paper's selection heuristics: utility = score + ``height_weight`` x height in the pile
-    + ``top_weight`` x top-grasp term (:class:`gpd.config.SelectionConfig`). The workspace crop is
-    set per observation."""
+    + ``top_weight`` x top-grasp term (:class:`gpd.config.SelectionConfig`), among the grasps the
+    scorer accepts (score >= ``min_score``: the paper prunes low-scoring grasps before its
+    heuristics rank the rest). The workspace crop is set per observation."""
     search = dataclasses.replace(base.search, max_aperture=min(base.search.max_aperture, max_width),
                                  approach_direction=(0.0, 0.0, -1.0), approach_max_angle_deg=approach_max_angle_deg)
     selection = dataclasses.replace(base.selection, max_width=max_width, approach_direction=(0.0, 0.0, -1.0),
                                     approach_max_angle_deg=approach_max_angle_deg, height_weight=height_weight,
-                                    top_weight=top_weight, up_direction=(0.0, 0.0, 1.0))
+                                    top_weight=top_weight, up_direction=(0.0, 0.0, 1.0), min_score=min_score)
     table = dataclasses.replace(base.table_plane, enabled=True)
     return base.replace(search=search, selection=selection, table_plane=table)
 
@@ -66,20 +67,19 @@ class GpdPlanner:
             by each observation's workspace grown by ``margin`` metres (the table just below the
             objects stays in the cloud, for the collision checks).
         rng: the detector's sampling and, with ``strategy="random"``, the draw.
-        strategy: "select" (step 6: prune, rank, best first) or "random" (prune, then a uniformly
-            random grasp among those scoring at least ``accept_score``; among all pruned ones
-            when none does).
+        strategy: "select" (step 6: prune, rank, best first) or "random" (prune, including the
+            config's ``min_score``, then one of the remaining grasps drawn uniformly).
         panda_check: drop the scored candidates where the open Panda hand, or its way in from the
             pre-grasp, would hold cloud points (:func:`gpd.sim.hand.panda_collision_free`), before
             selection: the detector's own collision test uses GPD's smaller box hand.
     """
 
     def __init__(self, scorer, config: Config, rng: np.random.Generator, strategy: str = "select",
-                 accept_score: float = 0.5, margin: float = 0.02, panda_check: bool = True):
+                 margin: float = 0.02, panda_check: bool = True):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
-        self.strategy, self.accept_score, self.margin = strategy, float(accept_score), float(margin)
+        self.strategy, self.margin = strategy, float(margin)
         self.panda_check = bool(panda_check)
         self.last: dict | None = None  #: counts of the last call: candidates, Panda-feasible, selection
 
@@ -102,9 +102,7 @@ class GpdPlanner:
         self.last = {"candidates": len(cand.grasps), "panda_feasible": len(scored), "selection": selection.counts}
         grasps = selection.grasps
         if self.strategy == "random" and len(grasps):
-            ok = np.flatnonzero(grasps.score >= self.accept_score)
-            pool = ok if len(ok) else np.arange(len(grasps))
-            grasps = grasps[[int(self.rng.choice(pool))]]
+            grasps = grasps[[int(self.rng.integers(len(grasps)))]]
         return grasps
 
 
