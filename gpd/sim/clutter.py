@@ -161,9 +161,11 @@ def run_round(planner: Callable[[Observation], object], meshes: Sequence, names:
             t = time.perf_counter()
             grasps = planner(obs)
             plan_s = time.perf_counter() - t
+            info = getattr(planner, "last", None)  # a planner may say what it did (GpdPlanner's counts)
+            extra = {"planner": info} if isinstance(info, dict) else {}
             if len(grasps) == 0:
                 no_grasp_in_row += 1
-                entry = {"attempt": len(log.attempts), "planned": False, "plan_s": round(plan_s, 3),
+                entry = {"attempt": len(log.attempts), "planned": False, "plan_s": round(plan_s, 3), **extra,
                          **AttemptResult(False, "no_grasp", None).to_dict()}
                 log.attempts.append(entry)
                 if on_attempt is not None:
@@ -174,7 +176,7 @@ def run_round(planner: Callable[[Observation], object], meshes: Sequence, names:
                 continue
             no_grasp_in_row = 0
             res = execute_grasp(world, hand, grasps.T_cloud_hand[0], execution)
-            entry = {"attempt": len(log.attempts), "planned": True, "plan_s": round(plan_s, 3),
+            entry = {"attempt": len(log.attempts), "planned": True, "plan_s": round(plan_s, 3), **extra,
                      "score": float(grasps.score[0]), "width": float(grasps.width[0]),
                      "T_world_hand": np.round(grasps.T_cloud_hand[0], 6).tolist(), **res.to_dict()}
             log.attempts.append(entry)
