@@ -322,3 +322,22 @@ def test_sim_modules_import_without_loading_pybullet():
             "assert 'pybullet' not in sys.modules, 'pybullet loaded at import time'\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert r.returncode == 0, r.stderr
+
+
+def test_cloud_has_objects_counts_points_above_the_table():
+    from gpd.types import Cloud
+
+    ws = (-0.15, 0.15, -0.15, 0.15, 0.0, 0.3)
+    table = np.c_[np.random.default_rng(0).uniform(-0.1, 0.1, (500, 2)), np.zeros(500)]
+    assert not clutter.cloud_has_objects(Cloud.from_points(table), ws)
+    above = np.c_[np.zeros((50, 2)), np.full(50, 0.02)]
+    outside = np.c_[np.full((50, 2), 0.2), np.full(50, 0.02)]
+    assert clutter.cloud_has_objects(Cloud.from_points(np.r_[table, above]), ws)
+    assert not clutter.cloud_has_objects(Cloud.from_points(np.r_[table, outside]), ws)
+
+
+def test_round_ends_when_the_cloud_shows_no_object():
+    tiny = [trimesh.creation.box(extents=(0.004, 0.004, 0.004))]  # too small to give 50 points at 0.6 m
+    log = clutter.run_round(NothingPlanner(), tiny, ["speck"], clutter.vgn_protocol("packed", objects=1),
+                            np.random.default_rng(0)).to_dict()
+    assert log["objects"] == ["speck"] and log["end"] == "cloud_empty" and log["attempts"] == []
