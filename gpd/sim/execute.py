@@ -139,16 +139,14 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     success = bool(held) and final > params.min_opening_fraction * panda.params.max_opening
     if success:
         names = [_name(world, b) for b in held]
-        if not remove:
-            return AttemptResult(True, None, target_name, lifted=names, touched_on_approach=touched_names,
-                                 wrong_object=target_name not in names, opening=opening,
-                                 seconds=time.perf_counter() - t0)
-        world.remove_bodies(held)
-        panda.park()
-        world.step(params.settle_steps)
-        return AttemptResult(True, None, target_name, lifted=names, touched_on_approach=touched_names,
-                             wrong_object=target_name not in names, opening=opening,
-                             seconds=time.perf_counter() - t0)
+        res = AttemptResult(True, None, target_name, lifted=names, touched_on_approach=touched_names,
+                            wrong_object=target_name not in names, opening=opening)
+        if remove:
+            world.remove_bodies(held)
+            panda.park()
+            world.step(params.settle_steps)
+        res.seconds = time.perf_counter() - t0
+        return res
     if others:
         failure = "collision_on_approach"
     elif not between:
