@@ -156,7 +156,10 @@ class AntipodalConfig:
 class ImageConfig:
     """Step 4 of Algorithm 1: the grasp image of each candidate's closing region.
 
-    channels: 15, 12, 3 or 1 (layouts in :data:`gpd.encoding.layout.CHANNEL_LAYOUTS`).
+    channels: the channel layout, by name (:data:`gpd.encoding.layout.CHANNEL_LAYOUTS`): 15, 12,
+        3 or 1 (the count-named layouts, held as integers; "15" is read as 15) or "approach3" (the
+        approach-axis encoding: occupied, unobserved, their union). :attr:`num_channels` is the
+        image's channel count, :attr:`layout` the name as a string.
     size: image edge in pixels.
     depth / width / height: the imaged volume in the hand frame, metres: approach in
         ``[0, depth]`` from the hand base, closing in ``[-width/2, width/2]``, hand axis in
@@ -168,7 +171,7 @@ class ImageConfig:
     dilate: 3x3 grey dilation of every channel (as the original), filling the gaps between points.
     """
 
-    channels: int = 15
+    channels: int | str = 15
     size: int = 60
     depth: float = 0.06
     width: float = 0.10
@@ -178,16 +181,38 @@ class ImageConfig:
     dilate: bool = True
 
     def __post_init__(self):
-        from .encoding.layout import CHANNEL_LAYOUTS
+        from .encoding.layout import CHANNEL_LAYOUTS, layout_key
 
-        if self.channels not in CHANNEL_LAYOUTS:
-            raise GpdInputError(f"image.channels: must be one of {sorted(CHANNEL_LAYOUTS)}, got {self.channels}")
+        try:
+            object.__setattr__(self, "channels", layout_key(self.channels))
+        except ValueError:
+            raise GpdInputError(f"image.channels: must be one of {', '.join(CHANNEL_LAYOUTS)}, "
+                                f"got {self.channels!r}") from None
         if not (isinstance(self.size, int) and 8 <= self.size <= 512):
             raise GpdInputError(f"image.size: must be an integer number of pixels in [8, 512], got {self.size}")
         for name in ("depth", "width", "height", "unobserved_length", "unobserved_voxel"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise GpdInputError(f"image.{name}: must be positive metres, got {v}")
+
+    @property
+    def layout(self) -> str:
+        """The channel layout's name, e.g. "15" or "approach3"."""
+        return str(self.channels)
+
+    @property
+    def num_channels(self) -> int:
+        """Channels per image (3 for "approach3")."""
+        from .encoding.layout import num_channels
+
+        return num_channels(self.channels)
+
+    @property
+    def channel_names(self) -> tuple[str, ...]:
+        """The ordered channel names of the layout."""
+        from .encoding.layout import channel_names
+
+        return channel_names(self.channels)
 
 
 @dataclass(frozen=True)

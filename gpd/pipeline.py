@@ -169,6 +169,7 @@ def score_candidates(grasps: Grasps, cloud: Cloud, config: Config, scorer, chunk
     with ``keep_images``.
     """
     from .encoding.images import encode_images, unobserved_for
+    from .encoding.layout import needs_unobserved
 
     timing = {"images": 0.0, "score": 0.0}
     if len(grasps) == 0:
@@ -181,7 +182,7 @@ def score_candidates(grasps: Grasps, cloud: Cloud, config: Config, scorer, chunk
         return scored, None, timing
     t = time.perf_counter()
     tree = tree if tree is not None else cKDTree(cloud.points)
-    unobserved = unobserved_for(grasps, cloud, config.image) if config.image.channels == 15 else None
+    unobserved = unobserved_for(grasps, cloud, config.image) if needs_unobserved(config.image.channels) else None
     timing["images"] += time.perf_counter() - t
     scores, kept = [], []
     for c0 in range(0, len(grasps), chunk):

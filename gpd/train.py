@@ -94,7 +94,7 @@ class TrainConfig:
 def _check_data(images, labels, image_config: ImageConfig, what: str) -> tuple[np.ndarray, np.ndarray]:
     images = np.asarray(images)
     labels = np.asarray(labels)
-    want = (image_config.channels, image_config.size, image_config.size)
+    want = (image_config.num_channels, image_config.size, image_config.size)
     if images.ndim != 4 or images.shape[1:] != want:
         raise GpdInputError(f"{what} images: expected shape (M, {want[0]}, {want[1]}, {want[2]}) "
                             f"for the image config, got {images.shape}")
@@ -167,7 +167,7 @@ def _new_model(image_config: ImageConfig, init_seed: int) -> LeNet:
 
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(init_seed)
-        return LeNet(image_config.channels, image_config.size)
+        return LeNet(image_config.num_channels, image_config.size)
 
 
 def _new_optimizer(model: nn.Module, config: TrainConfig) -> torch.optim.Optimizer:
@@ -689,14 +689,15 @@ def _counting(batches, progress):
         progress.advance(len(y))
 
 
-def train_on_dataset(dataset_dir, image_channels: int | None, config: TrainConfig, out_path, by: str = "view",
+def train_on_dataset(dataset_dir, image_channels: int | str | None, config: TrainConfig, out_path, by: str = "view",
                      resume=None, log: Callable[[str], None] | None = None, progress=True,
                      rng: np.random.Generator | None = None, threads: int | None = None) -> tuple[LeNet, dict]:
     """Train a :class:`LeNet` on the ``train`` part of a dataset directory, validating on its
     ``val`` part after every epoch, streaming the images (:mod:`gpd.training_data`).
 
-    image_channels: 15, 12, 3 or 1 (a subset of the dataset's channels, picked by name), None for
-        the dataset's own.
+    image_channels: the channel layout: 15, 12, 3, 1 or "approach3" (channels the dataset holds,
+        picked by name, or derives from them: :class:`gpd.training_data.DatasetIndex`), None
+        for the dataset's own.
     config: the :class:`TrainConfig` (``val_fraction`` is unused: the manifest's split decides).
     out_path: the checkpoint of the best validation accuracy (the earliest on ties; the last
         epoch without validation exemplars); ``<stem>.last.pt`` and ``<stem>.curves.png`` beside
@@ -772,7 +773,8 @@ def add_train_parser(subparsers):
                     "and <stem>.curves.png beside it.")
     p.add_argument("dataset", metavar="DATASET", help="dataset directory (manifest.json + shards/)")
     p.add_argument("-o", "--output", required=True, metavar="MODEL.pt", help="checkpoint to write")
-    p.add_argument("--channels", type=int, help="image channels: 15, 12, 3 or 1 (default: the dataset's)")
+    p.add_argument("--channels", metavar="LAYOUT", help="image channel layout: 15, 12, 3, 1 or approach3 "
+                                                        "(default: the dataset's)")
     p.add_argument("--epochs", type=int, help=f"passes over the training part (default {_DEFAULTS['epochs']}; "
                                               "with --resume, the new total)")
     p.add_argument("--batch", type=int, help=f"minibatch size (default {_DEFAULTS['batch']})")
@@ -800,6 +802,18 @@ def _positive(flag: str, v, zero_ok: bool = False):
         raise GpdInputError(f"{flag}: must be {'>= 0' if zero_ok else 'positive'}, got {v}")
 
 
+def _layout_flag(v):
+    """The canonical layout of ``--channels`` (None when not given); GpdInputError when unknown."""
+    from .encoding.layout import CHANNEL_LAYOUTS, layout_key
+
+    if v is None:
+        return None
+    try:
+        return layout_key(v)
+    except ValueError:
+        raise GpdInputError(f"--channels: must be one of {', '.join(CHANNEL_LAYOUTS)}, got {v}") from None
+
+
 def _config_from_args(args, stored: dict | None) -> tuple[TrainConfig, str]:
     """The TrainConfig and split from the flags; with a resumed run, unset flags take its values."""
     for flag, v, zero in (("--epochs", args.epochs, False), ("--batch", args.batch, False),
@@ -808,10 +822,7 @@ def _config_from_args(args, stored: dict | None) -> tuple[TrainConfig, str]:
         _positive(flag, v, zero_ok=zero)
     if args.seed is not None and args.seed < 0:
         raise GpdInputError(f"--seed: must be >= 0, got {args.seed}")
-    if args.channels is not None:
-        from .encoding.layout import CHANNEL_LAYOUTS
-        if args.channels not in CHANNEL_LAYOUTS:
-            raise GpdInputError(f"--channels: must be one of {sorted(CHANNEL_LAYOUTS)}, got {args.channels}")
+    _layout_flag(args.channels)
     src = dict(_DEFAULTS)
     if stored is not None:
         cfg = stored.get("config") or {}
@@ -846,7 +857,7 @@ def cmd_train(args) -> int:
     if not os.path.isdir(args.dataset):
         raise GpdInputError(f"{args.dataset}: no such dataset directory")
     stored = resume = None
-    channels = args.channels
+    channels = _layout_flag(args.channels)
     if args.resume:
         resume = _load_resume(args.resume)
         ck, stored = resume[0], resume[0].training
@@ -868,7 +879,7 @@ def cmd_train(args) -> int:
     tc, vc = plan.train.counts, plan.val.counts
     print(f"{args.dataset}: {len(plan.train)} training exemplars ({tc['positive']} positive), "
           f"{len(plan.val)} validation ({vc['positive']} positive), {split} split, "
-          f"{plan.train.channels}-channel {plan.train.size} px images")
+          f"{plan.train.channels} layout ({plan.train.num_channels} channels), {plan.train.size} px images")
     if len(plan.val) == 0:
         print(f"note: no validation exemplars under the {split} split; keeping the last epoch", file=sys.stderr)
     if plan.resume is not None:

@@ -7,9 +7,11 @@ index) to decide which rows of which shard belong to a split part, and :func:`it
 reads the images in whole HDF5 chunks (the shards store 64 exemplars per gzip chunk, so reading
 fewer rows than a chunk costs as much as reading all of it).
 
-Channel subsets: a dataset of one channel layout serves training with any layout whose channel
-names it holds (:data:`gpd.encoding.layout.CHANNEL_LAYOUTS`; the 12, 3 and 1-channel layouts are
-subsets of the 15), the channels being picked by name.
+Channel subsets: a dataset of one channel layout serves training with any layout whose channels
+it holds or can derive (:data:`gpd.encoding.layout.CHANNEL_LAYOUTS`; the "12", "3" and "1" layouts
+are subsets of the "15", and "approach3" is two of its channels plus their per-pixel max), the
+channels being picked by name or derived by :func:`gpd.encoding.layout.select_channels`, the
+function the encoder uses too.
 """
 from __future__ import annotations
 
@@ -23,7 +25,7 @@ import numpy as np
 
 from .config import Config, ImageConfig
 from .dataset.manifest import done_objects, manifest_path, read_manifest, split_mask
-from .encoding.layout import CHANNEL_LAYOUTS
+from .encoding.layout import CHANNEL_LAYOUTS, can_serve, layout_key, select_channels
 from .errors import GpdInputError
 from .types import HandGeometry
 
@@ -50,22 +52,32 @@ class DatasetIndex:
     "all") of the split ``by`` ("view": the manifest's ``val_views`` of every object are held
     out; "object": its ``val_objects`` are held out whole), and which channels to serve.
 
-    channels: the channel count to serve (15, 12, 3 or 1), None for the dataset's own; when it
-    differs from the dataset's, the channels are selected by name (:attr:`channel_index`), and a
-    layout the dataset lacks (e.g. 15 from a 12-channel set) is a GpdInputError.
+    channels: the channel layout to serve (15, 12, 3, 1 or "approach3"; see
+    :class:`~gpd.config.ImageConfig`), None for the dataset's own; when it differs from the
+    dataset's, the channels are picked by name (:attr:`channel_index`) or derived
+    (:meth:`select`), and a layout the dataset can neither pick nor derive (e.g. 15 from a
+    12-channel set) is a GpdInputError.
+
+    objects: when given, only the shards of these object names are kept (an object subset, e.g. one
+    mesh collection); a name the dataset lacks is a GpdInputError. The split still applies.
+    By default every done object is kept.
 
     Only the manifest and each shard's labels and view indices are read. Every problem (no
     manifest, a missing or unreadable shard, shapes that disagree with the manifest) is a
     one-line GpdInputError naming the file.
 
     Attributes: ``dataset_dir``, ``manifest``, ``part``, ``by``, ``shards`` (:class:`ShardPart`
-    per done object, manifest order), ``dataset_channels``, ``channels``, ``channel_names``,
-    ``channel_index`` (positions in the stored images of the served channels; None when all are
-    served in order), ``image_config`` (the dataset's image settings with the served channel
-    count), ``hand`` (the dataset's hand geometry), ``size`` (image edge, px).
+    per done object, manifest order), ``dataset_channels`` (the stored layout), ``channels`` (the
+    served layout, canonical as in :class:`~gpd.config.ImageConfig`), ``layout`` (its name),
+    ``num_channels``, ``channel_names``, ``stored_channel_names``, ``channel_index`` (positions in
+    the stored images of the served channels when they are a reordered or smaller subset; None
+    when all are served in order or when some are derived), ``derived`` (whether some are),
+    ``image_config`` (the dataset's image settings with the served layout), ``hand`` (the
+    dataset's hand geometry), ``size`` (image edge, px).
     """
 
-    def __init__(self, dataset_dir, part: str = "train", by: str = "view", channels: int | None = None):
+    def __init__(self, dataset_dir, part: str = "train", by: str = "view", channels: int | str | None = None,
+                 objects=None):
         import h5py
 
         if part not in PARTS:
@@ -84,31 +96,50 @@ class DatasetIndex:
 
         config = Config.from_dict(manifest.get("config") or {}, source=f"{mpath}: config")
         stored = manifest.get("channels", config.image.channels)
-        if stored not in CHANNEL_LAYOUTS:
-            raise GpdInputError(f"{mpath}: unsupported channel count {stored!r}")
+        try:
+            stored = layout_key(stored)
+        except ValueError:
+            raise GpdInputError(f"{mpath}: unsupported channel layout {stored!r}") from None
         stored_names = list(manifest.get("channel_names") or CHANNEL_LAYOUTS[stored])
-        if len(stored_names) != stored:
-            raise GpdInputError(f"{mpath}: {len(stored_names)} channel names for {stored} channels")
-        want = stored if channels is None else channels
-        if isinstance(want, bool) or want not in CHANNEL_LAYOUTS:
-            raise GpdInputError(f"channels: must be one of {sorted(CHANNEL_LAYOUTS)}, got {channels!r}")
+        if len(stored_names) != len(CHANNEL_LAYOUTS[stored]):
+            raise GpdInputError(f"{mpath}: {len(stored_names)} channel names for the {stored} layout "
+                                f"({len(CHANNEL_LAYOUTS[stored])} channels)")
+        try:
+            want = stored if channels is None else layout_key(channels)
+        except ValueError:
+            raise GpdInputError(f"channels: must be one of {', '.join(CHANNEL_LAYOUTS)}, got {channels!r}") from None
         names = CHANNEL_LAYOUTS[want]
-        missing = [n for n in names if n not in stored_names]
+        missing = can_serve(stored_names, names)
         if missing:
-            raise GpdInputError(f"{dataset_dir}: a {stored}-channel dataset cannot serve {want}-channel "
+            raise GpdInputError(f"{dataset_dir}: a {_words(stored)} dataset cannot serve {_words(want)} "
                                 f"images (it lacks {', '.join(missing)})")
-        index = tuple(stored_names.index(n) for n in names)
-        self.dataset_channels = int(stored)
-        self.channels = int(want)
+        self.dataset_channels = stored
+        self.channels = want
+        self.layout = str(want)
+        self.num_channels = len(names)
         self.channel_names = tuple(names)
-        self.channel_index = None if index == tuple(range(stored)) else index
+        self.stored_channel_names = tuple(stored_names)
+        self.derived = any(n not in stored_names for n in names)
+        index = None if self.derived else tuple(stored_names.index(n) for n in names)
+        self.channel_index = None if index == tuple(range(len(stored_names))) else index
         self.hand: HandGeometry = config.hand
         self.size = int(config.image.size)
         self.image_config: ImageConfig = dataclasses.replace(config.image, channels=self.channels)
+        keep = None
+        if objects is not None:
+            keep = {str(o) for o in objects}
+            known = {str(e.get("object")) for e in done_objects(manifest)}
+            unknown = sorted(keep - known)
+            if unknown:
+                raise GpdInputError(f"{dataset_dir}: no object(s) {', '.join(unknown[:5])}"
+                                    f"{' ...' if len(unknown) > 5 else ''} among its done objects")
+        self.objects = None if keep is None else frozenset(keep)
 
         shards = []
         for entry in done_objects(manifest):
             obj = str(entry.get("object"))
+            if keep is not None and obj not in keep:
+                continue
             rel = entry.get("shard")
             if not isinstance(rel, str) or not rel:
                 raise GpdInputError(f"{mpath}: object {obj!r} has no shard")
@@ -130,9 +161,10 @@ class DatasetIndex:
             m = int(labels.shape[0])
             if m == 0:
                 continue
-            if len(shape) != 4 or shape[0] != m or shape[1] != stored or shape[2] != self.size or shape[3] != self.size:
+            c = len(stored_names)
+            if len(shape) != 4 or shape[0] != m or shape[1] != c or shape[2] != self.size or shape[3] != self.size:
                 raise GpdInputError(f"{path}: images of shape {tuple(shape)}, the manifest says "
-                                    f"({m}, {stored}, {self.size}, {self.size})")
+                                    f"({m}, {c}, {self.size}, {self.size})")
             if view.shape != (m,):
                 raise GpdInputError(f"{path}: {view.shape[0]} view indices for {m} labels")
             if not np.isin(labels, (0, 1)).all():
@@ -145,6 +177,21 @@ class DatasetIndex:
 
     def __len__(self) -> int:
         return int(sum(len(s.rows) for s in self.shards))
+
+    def select(self, images: np.ndarray) -> np.ndarray:
+        """The served channels of stored images (B, stored C, S, S) uint8: (B, C, S, S)."""
+        if self.channel_index is None and not self.derived:
+            return images
+        if not self.derived:
+            return images[:, self.channel_index]
+        return select_channels(images, self.stored_channel_names, self.channel_names)
+
+    @property
+    def objects_in_order(self) -> np.ndarray:
+        """(N,) str: the object of each exemplar, in the order of :attr:`labels`."""
+        if not self.shards:
+            return np.zeros(0, dtype=str)
+        return np.repeat(np.array([s.object for s in self.shards]), [len(s.rows) for s in self.shards])
 
     @property
     def labels(self) -> np.ndarray:
@@ -164,14 +211,22 @@ class DatasetIndex:
         """What identifies the dataset in a training summary: its path and the manifest's
         ``code_version``, ``seed``, ``channels`` and total counts."""
         m = self.manifest
-        return {"path": os.path.abspath(self.dataset_dir), "code_version": m.get("code_version"),
-                "seed": m.get("seed"), "channels": self.dataset_channels,
-                "counts": dict(m.get("counts") or {})}
+        out = {"path": os.path.abspath(self.dataset_dir), "code_version": m.get("code_version"),
+               "seed": m.get("seed"), "channels": self.dataset_channels,
+               "counts": dict(m.get("counts") or {})}
+        if self.objects is not None:
+            out["objects"] = sorted(self.objects)
+        return out
 
     def __repr__(self) -> str:
         c = self.counts
         return (f"DatasetIndex({self.dataset_dir!r}, part={self.part!r}, by={self.by!r}, "
                 f"channels={self.channels}: {len(self)} exemplars, {c['positive']} positive)")
+
+
+def _words(layout) -> str:
+    """``"15-channel"`` for a count-named layout, ``"approach3-layout"`` for the others."""
+    return f"{layout}-channel" if isinstance(layout, int) else f"{layout}-layout"
 
 
 def _blocks(index: DatasetIndex, chunk: int) -> list[tuple[int, int, int, np.ndarray | None]]:
@@ -264,10 +319,9 @@ def iterate_batches(index: DatasetIndex, batch_size: int, rng: np.random.Generat
             raise GpdInputError(f"{name}: must be a positive integer, got {v!r}")
     blocks = _blocks(index, int(chunk))
     order = np.arange(len(blocks)) if rng is None else rng.permutation(len(blocks))
-    sel = index.channel_index
     reader = _Reader(index)
     try:
-        shape = (index.channels, index.size, index.size)
+        shape = (index.num_channels, index.size, index.size)
         carry_x, carry_y = np.zeros((0,) + shape, np.uint8), np.zeros(0, np.int8)
         for g in range(0, len(blocks), buffer_chunks):
             group = [blocks[b] for b in order[g:g + buffer_chunks]]
@@ -281,7 +335,7 @@ def iterate_batches(index: DatasetIndex, batch_size: int, rng: np.random.Generat
                 block = reader.read(si, start, stop)
                 if keep is not None:
                     block = block[keep]
-                x[at:at + size] = block if sel is None else block[:, sel]
+                x[at:at + size] = index.select(block)
                 sh = index.shards[si]
                 y[at:at + size] = sh.labels[np.searchsorted(sh.rows, start):np.searchsorted(sh.rows, stop)]
                 at += size

@@ -8,7 +8,8 @@ import pytest
 from fixtures import cylinder_cloud, plate_cloud
 from gpd.config import Config, ImageConfig, PreprocessConfig
 from gpd.encoding.images import encode_images, image_volume
-from gpd.encoding.layout import CHANNEL_LAYOUTS, channel_names
+from gpd.encoding.layout import (CHANNEL_LAYOUTS, channel_names, layout_key, layout_name, needs_unobserved,
+                                num_channels, select_channels)
 from gpd.encoding.unobserved import unobserved_volume
 from gpd.pipeline import find_candidates
 from gpd.transforms import random_rigid
@@ -46,6 +47,67 @@ def test_channel_layout_constant():
     assert CHANNEL_LAYOUTS[3] == CHANNEL_LAYOUTS[15][:3] and CHANNEL_LAYOUTS[1] == ("p0_occupied",)
     with pytest.raises(ValueError):
         channel_names(7)
+
+
+def test_layouts_are_keyed_by_name_and_the_old_counts_still_work():
+    assert list(CHANNEL_LAYOUTS) == ["15", "12", "3", "1", "approach3"]
+    for c in (15, 12, 3, 1):
+        assert CHANNEL_LAYOUTS[c] == CHANNEL_LAYOUTS[str(c)] and c in CHANNEL_LAYOUTS
+        assert layout_key(str(c)) == c and layout_key(c) == c and layout_name(c) == str(c)
+        assert num_channels(c) == c
+    assert CHANNEL_LAYOUTS["approach3"] == ("p1_occupied", "p1_unobserved", "p1_union")
+    assert layout_key("approach3") == "approach3" and num_channels("approach3") == 3
+    assert needs_unobserved("approach3") and needs_unobserved(15) and not needs_unobserved(12)
+    assert ImageConfig(channels="15").channels == 15 and ImageConfig(channels="approach3").num_channels == 3
+    assert ImageConfig(channels="approach3").layout == "approach3" and ImageConfig().layout == "15"
+    for bad in (7, "approach4", True, 3.0, None):
+        with pytest.raises(ValueError, match="image.channels"):
+            ImageConfig(channels=bad)
+    with pytest.raises(ValueError, match="unknown channel layout"):
+        layout_name("p1")
+
+
+def test_union_channel_of_a_hand_built_image():
+    """p1_union is the per-pixel max of p1_occupied and p1_unobserved: 0 where both are empty,
+    the one value where only one is set, the larger (nearer the palm) where both are."""
+    img = np.zeros((1, 15, 4, 4), np.uint8)
+    occ, un = img[0, C15["p1_occupied"]], img[0, C15["p1_unobserved"]]
+    occ[0, :] = (0, 10, 0, 200)
+    un[0, :] = (0, 0, 30, 100)
+    occ[1, :] = (50, 51, 52, 255)
+    un[1, :] = (60, 51, 1, 0)
+    img[0, C15["p0_occupied"]] = 99  # other channels do not leak in
+    img[0, C15["p2_unobserved"]] = 250
+    out = select_channels(img, CHANNEL_LAYOUTS[15], CHANNEL_LAYOUTS["approach3"])
+    assert out.shape == (1, 3, 4, 4) and out.dtype == np.uint8
+    assert out[0, 2, 0].tolist() == [0, 10, 30, 200]
+    assert out[0, 2, 1].tolist() == [60, 51, 52, 255]
+    assert np.all(out[0, 2, 2:] == 0)
+    assert np.array_equal(out[0, 0], occ) and np.array_equal(out[0, 1], un)
+    # a dataset of approach3 images serves itself; a 12-channel one has no unobserved channel
+    assert select_channels(out, CHANNEL_LAYOUTS["approach3"], CHANNEL_LAYOUTS["approach3"]) is out
+    with pytest.raises(ValueError, match="p1_unobserved, p1_union"):
+        select_channels(img[:, [C15[n] for n in CHANNEL_LAYOUTS[12]]], CHANNEL_LAYOUTS[12],
+                        CHANNEL_LAYOUTS["approach3"])
+
+
+@pytest.mark.parametrize("camera_z, nearer", [(0.5, "occupied"), (-0.5, "unobserved")])
+def test_union_channel_of_a_face_seen_from_either_side(camera_z, nearer):
+    """The top face, the hand 45.5 mm above it approaching down. Seen from above, the unobserved
+    volume lies under the face, farther from the palm: the union is the face's own value
+    1 + round(254 * (1 - 0.0455 / 0.06)) = 62. Seen from below, it fills the space between the
+    face and the palm: the union is the unobserved heightmap, brighter than the face."""
+    face, hands = _top_face()
+    cloud = Cloud.from_points(face.points, camera_position=(0, 0, camera_z),
+                              normals=face.normals * np.sign(camera_z))
+    for dilate in (False, True):
+        full = encode_images(hands, cloud, ImageConfig(dilate=dilate))
+        a3 = encode_images(hands, cloud, ImageConfig(channels="approach3", dilate=dilate))
+        occ, un = full[0, C15["p1_occupied"]], full[0, C15["p1_unobserved"]]
+        assert np.all(occ == 62) and np.all(un > 0)
+        assert np.array_equal(a3[0, 0], occ) and np.array_equal(a3[0, 1], un)
+        assert np.array_equal(a3[0, 2], occ if nearer == "occupied" else un)
+        assert np.all(a3[0, 2] > 62) == (nearer == "unobserved")
 
 
 def test_face_seen_from_above_has_the_analytic_channels():
@@ -129,6 +191,21 @@ def test_variants_are_subsets_of_the_15_channels():
         part = encode_images(grasps, cloud, ImageConfig(channels=c))
         assert np.array_equal(part, full[:, [C15[n] for n in CHANNEL_LAYOUTS[c]]])
     assert full[:, C15["p1_occupied"]].any(axis=(1, 2)).all()  # every hand sees the surface
+
+
+def test_approach3_from_the_15_stored_channels_equals_the_encoders_output():
+    """Training sets store 15-channel images and derive approach3 from them; the detector encodes
+    approach3 directly: the same bytes, dilated or not, on hands where the union differs from
+    both of its sources."""
+    cloud, grasps = _cylinder_candidates()
+    for dilate in (True, False):
+        full = encode_images(grasps, cloud, ImageConfig(dilate=dilate))
+        direct = encode_images(grasps, cloud, ImageConfig(channels="approach3", dilate=dilate))
+        derived = select_channels(full, CHANNEL_LAYOUTS[15], CHANNEL_LAYOUTS["approach3"])
+        assert direct.shape == (len(grasps), 3, 60, 60) and np.array_equal(direct, derived)
+        union, occ, un = direct[:, 2].astype(int), direct[:, 0].astype(int), direct[:, 1].astype(int)
+        assert np.any(union > occ) and np.any(union > un)  # neither source alone
+    assert encode_images(grasps[:0], cloud, ImageConfig(channels="approach3")).shape == (0, 3, 60, 60)
 
 
 def test_images_are_unchanged_by_a_rigid_motion_of_everything():

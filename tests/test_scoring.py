@@ -31,7 +31,7 @@ def _saved(tmp_path, channels=15, image=None, hand=None, name="model.pt"):
     image = image or ImageConfig(channels=channels)
     hand = hand or HandGeometry()
     path = tmp_path / name
-    save_checkpoint(path, _model(image.channels, image.size), image, hand, training={"epochs": 3, "n": np.int64(5)})
+    save_checkpoint(path, _model(image.num_channels, image.size), image, hand, training={"epochs": 3, "n": np.int64(5)})
     return path
 
 
@@ -120,6 +120,58 @@ def test_checkpoint_round_trip_gives_identical_scores(tmp_path):
     assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
 
 
+SHIPPED = os.path.join(os.path.dirname(__file__), "..", "models", "gpd_lenet_15.pt")
+GOLDEN_IMAGES = os.path.join(os.path.dirname(__file__), "golden", "images_cylinder.npz")
+#: The shipped model's scores of the 12 golden images, with 1 thread, made by the code before
+#: layouts had names (commit e609f17).
+SHIPPED_GOLDEN_SCORES = [0.9835310578346252, 0.8920919299125671, 0.9971760511398315, 0.9882651567459106,
+                         0.9113917350769043, 0.996991753578186, 0.9837014079093933, 0.8992041349411011,
+                         0.9974237680435181, 0.9832921624183655, 0.8887410163879395, 0.997273862361908]
+
+
+def test_shipped_checkpoint_without_a_layout_name_loads_and_scores_as_before():
+    raw = torch.load(SHIPPED, weights_only=True)
+    assert "layout" not in raw and raw["image"]["channels"] == 15  # written before layouts had names
+    ck = load_checkpoint(SHIPPED)
+    assert ck.image_config.channels == 15 and ck.layout == "15" and ck.channel_names == CHANNEL_LAYOUTS["15"]
+    assert ck.describe() == "15-channel 60 px images"
+    images = np.load(GOLDEN_IMAGES)["images"]
+    p = LeNetScorer(ck, threads=1).score_images(images)
+    np.testing.assert_allclose(p, SHIPPED_GOLDEN_SCORES, rtol=1e-6, atol=1e-7)
+    by_hand = LeNet(**raw["model_args"]).eval()  # the raw weights, no checkpoint code involved
+    by_hand.load_state_dict(raw["state_dict"])
+    hand_p = LeNetScorer(Checkpoint(by_hand, ImageConfig(), HandGeometry(), raw["input_scale"]), threads=1)
+    assert hand_p.score_images(images).tobytes() == p.tobytes()
+
+
+def test_approach3_checkpoint_records_its_layout_and_is_rebuilt_from_it(tmp_path):
+    rng = np.random.default_rng(8)
+    image = ImageConfig(channels="approach3")
+    model = _model(3)
+    path = tmp_path / "a3.pt"
+    save_checkpoint(path, model, image, HandGeometry())
+    raw = torch.load(path, weights_only=True)
+    assert raw["layout"] == "approach3" and raw["image"]["channels"] == "approach3"
+    assert raw["channel_names"] == ["p1_occupied", "p1_unobserved", "p1_union"]
+    ck = load_checkpoint(path)
+    assert ck.image_config == image and ck.layout == "approach3" and ck.model.in_channels == 3
+    assert ck.describe() == "approach3-layout 3-channel 60 px images"
+    images = _images(rng, 70, 3)
+    before = LeNetScorer(Checkpoint(model, image, HandGeometry(), 1 / 255)).score_images(images)
+    assert LeNetScorer(ck).score_images(images).tobytes() == before.tobytes()
+    # the same channel count, another layout: refused both ways
+    with pytest.raises(GpdInputError, match="trained on approach3-layout 3-channel 60 px images, but the "
+                                            "encoder makes 3-channel images"):
+        ck.check_compatible(ImageConfig(channels=3), HandGeometry())
+    with pytest.raises(GpdInputError, match="encoder makes approach3-layout 3-channel images"):
+        load_checkpoint(_saved(tmp_path, 3)).check_compatible(image, HandGeometry())
+    ck.check_compatible(ImageConfig(channels="approach3"), HandGeometry())
+    with pytest.raises(GpdInputError, match="unobserved_voxel"):  # approach3 has unobserved channels
+        ck.check_compatible(ImageConfig(channels="approach3", unobserved_voxel=0.002), HandGeometry())
+    with pytest.raises(ValueError, match="approach3-layout 3-channel"):
+        save_checkpoint(tmp_path / "x.pt", _model(15), image, HandGeometry())
+
+
 def test_checkpoint_overwrite_is_atomic_replace(tmp_path):
     path = _saved(tmp_path)
     inode = os.stat(path).st_ino
@@ -206,6 +258,9 @@ def _tampered(tmp_path, change, name="bad.pt"):
     (lambda d: d["state_dict"]["conv1.weight"].fill_(float("nan")), "not finite"),
     (lambda d: d.update(channel_names=list(reversed(d["channel_names"]))), "layout"),
     (lambda d: d["image"].update(channels=12), "layout"),
+    (lambda d: d.update(layout="approach3"), "layout 'approach3' disagrees"),
+    (lambda d: d.update(layout="approach9"), "unknown channel layout"),
+    (lambda d: d["image"].update(channels="approach3"), "disagrees"),
     (lambda d: d["image"].update(size=50), "60 px"),
     (lambda d: d["image"].update(channels=7), "invalid 'image'"),
     (lambda d: d["image"].update(colour=1), "unknown 'image'"),

@@ -10,7 +10,10 @@ The steps follow the paper (section IV.B) and the original's ``image_15_channels
 4. for the 15-channel image, sample the volume on a lattice with the unobserved voxel's spacing,
    look each lattice point up in the unobserved volume (built once for all hands) and average the
    unobserved points' heightmap the same way;
-5. dilate every channel 3x3 (grey dilation) and store it as uint8.
+5. dilate every channel 3x3 (grey dilation) and store it as uint8;
+6. make the layout's derived channels (``p1_union`` of "approach3") from the dilated ones with
+   :func:`gpd.encoding.layout.select_channels`, the function that derives them from stored
+   15-channel dataset images too, so both give the same bytes.
 
 Decisions where the original has quirks (``../shared/docs/gpd-reference.md``):
 
@@ -32,7 +35,7 @@ from scipy.spatial import cKDTree
 from ..config import ImageConfig
 from ..neighbours import points_in_hand_box
 from ..types import Cloud, Grasps
-from .layout import PROJECTION_AXES, VIEW_FROM_POSITIVE, channel_names
+from .layout import PROJECTION_AXES, VIEW_FROM_POSITIVE, channel_names, primitive_channels, select_channels
 from .unobserved import UnobservedVolume, unobserved_volume
 
 
@@ -113,20 +116,22 @@ def encode_images(grasps: Grasps, cloud: Cloud, cfg: ImageConfig = ImageConfig()
         cloud: the preprocessed cloud, with normals, cameras and ``seen_by``.
         cfg: channels, size and imaged volume.
         tree: a cKDTree of ``cloud.points`` to reuse.
-        unobserved: a prebuilt unobserved volume (15 channels only); built when None.
+        unobserved: a prebuilt unobserved volume (used by layouts with unobserved channels:
+            "15", "approach3"); built when None.
         chunk: hands per batch of the unobserved lookup (bounds memory).
 
     Returns:
         (M, C, size, size) uint8 images, channels in the order of
-        ``CHANNEL_LAYOUTS[cfg.channels]``.
+        ``CHANNEL_LAYOUTS[cfg.channels]`` (C = ``cfg.num_channels``).
     """
     if cloud.normals is None:
         raise ValueError("grasp images need a cloud with normals")
-    names = channel_names(cfg.channels)
+    layout_names = channel_names(cfg.channels)
+    names = primitive_channels(layout_names)  # what steps 1-5 compute; step 6 derives the rest
     m, s = len(grasps), cfg.size
     out = np.zeros((m, len(names), s, s), dtype=np.uint8)
     if m == 0:
-        return out
+        return np.zeros((m, len(layout_names), s, s), dtype=np.uint8)
     lo, hi = image_volume(cfg)
     extent = hi - lo
     wanted = {p for p in ("p0", "p1", "p2") if any(n.startswith(p) for n in names)}
@@ -194,4 +199,6 @@ def encode_images(grasps: Grasps, cloud: Cloud, cfg: ImageConfig = ImageConfig()
                 cols = np.minimum(((np.arange(s) + 0.5) / s * n[a_v]).astype(np.int64), n[a_v] - 1)
                 out[c0:c0 + chunk, column[f"{proj}_unobserved"]] = small[:, rows][:, :, cols]
     # Step 5: dilation.
-    return _dilate3(out) if cfg.dilate else out
+    out = _dilate3(out) if cfg.dilate else out
+    # Step 6: derived channels (a per-pixel max commutes with the dilation's 3x3 max).
+    return select_channels(out, names, layout_names)

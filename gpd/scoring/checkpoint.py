@@ -7,7 +7,10 @@ File contents (a plain dict, readable with ``torch.load(weights_only=True)``):
 * ``model_class``: ``"LeNet"``; ``model_args``: its constructor arguments;
 * ``image``: the :class:`~gpd.config.ImageConfig` the training images were encoded with, as a dict;
 * ``hand``: the :class:`~gpd.types.HandGeometry` of the training candidates, as a dict;
-* ``channel_names``: the channel layout (:data:`gpd.encoding.layout.CHANNEL_LAYOUTS`) of the images;
+* ``layout``: the channel layout's name (:data:`gpd.encoding.layout.CHANNEL_LAYOUTS`, e.g. "15" or
+  "approach3"; files written before layouts had names lack it and take ``image["channels"]``);
+  the image config's ``channels`` holds the same layout;
+* ``channel_names``: the layout's channel names, checked against this version's on loading;
 * ``input_scale``: the factor the uint8 images are multiplied by before the network (1/255);
 * ``training``: a summary of the training run (exemplar counts, epochs, accuracy, ...): plain
   numbers, strings, lists and dicts;
@@ -31,7 +34,7 @@ import numpy as np
 import torch
 
 from ..config import ImageConfig
-from ..encoding.layout import CHANNEL_LAYOUTS
+from ..encoding.layout import channel_names, layout_name
 from ..errors import GpdInputError
 from ..types import HandGeometry
 from .lenet import LeNet
@@ -59,21 +62,26 @@ class Checkpoint:
 
     @property
     def channel_names(self) -> tuple[str, ...]:
-        return CHANNEL_LAYOUTS[self.image_config.channels]
+        return channel_names(self.image_config.channels)
+
+    @property
+    def layout(self) -> str:
+        """The channel layout's name, e.g. "15" or "approach3"."""
+        return self.image_config.layout
 
     def describe(self) -> str:
-        """e.g. ``"15-channel 60 px images"``."""
-        return f"{self.image_config.channels}-channel {self.image_config.size} px images"
+        """e.g. ``"15-channel 60 px images"``, ``"approach3-layout 3-channel 60 px images"``."""
+        return f"{_layout_words(self.image_config)} {self.image_config.size} px images"
 
     def check_compatible(self, image_config: ImageConfig, hand: HandGeometry) -> None:
         """GpdInputError when images made with ``image_config`` for hands ``hand`` differ from the
-        training images: channel count or size, the imaged volume (and, for layouts with the
+        training images: channel layout or size, the imaged volume (and, for layouts with the
         unobserved channels, its settings), the dilation, or the hand geometry."""
         mine, theirs = self.image_config, image_config
         if (mine.channels, mine.size) != (theirs.channels, theirs.size):
             what = []
             if mine.channels != theirs.channels:
-                what.append(f"{theirs.channels}-channel")
+                what.append(_layout_words(theirs))
             if mine.size != theirs.size:
                 what.append(f"{theirs.size} px")
             raise GpdInputError(f"{self.path}: trained on {self.describe()}, but the encoder makes "
@@ -89,6 +97,13 @@ class Checkpoint:
         if diffs:
             raise GpdInputError(f"{self.path}: trained for a different hand geometry: "
                                 f"{'; '.join(f'hand.{d}' for d in diffs)}")
+
+
+def _layout_words(image: ImageConfig) -> str:
+    """``"15-channel"`` for the count-named layouts, ``"approach3-layout 3-channel"`` for others."""
+    if image.layout == str(image.num_channels):
+        return f"{image.num_channels}-channel"
+    return f"{image.layout}-layout {image.num_channels}-channel"
 
 
 def _same(a, b) -> bool:
@@ -196,10 +211,10 @@ def save_checkpoint(path, model: torch.nn.Module, image_config: ImageConfig, han
     if MODEL_CLASSES.get(cls) is not type(model):
         raise TypeError(f"save_checkpoint: unsupported model class {cls}")
     args = dict(model.model_args)
-    if args.get("in_channels") != image_config.channels or args.get("image_size") != image_config.size:
+    if args.get("in_channels") != image_config.num_channels or args.get("image_size") != image_config.size:
         raise ValueError(f"save_checkpoint: the model takes {args.get('in_channels')}-channel "
                          f"{args.get('image_size')} px images, the image config says "
-                         f"{image_config.channels}-channel {image_config.size} px")
+                         f"{_layout_words(image_config)} {image_config.size} px")
     if not (math.isfinite(input_scale) and input_scale > 0):
         raise ValueError(f"save_checkpoint: input_scale must be positive, got {input_scale}")
     payload = {
@@ -209,7 +224,8 @@ def save_checkpoint(path, model: torch.nn.Module, image_config: ImageConfig, han
         "model_args": args,
         "image": plain_data(image_config, "image"),
         "hand": plain_data(hand, "hand"),
-        "channel_names": list(CHANNEL_LAYOUTS[image_config.channels]),
+        "layout": image_config.layout,
+        "channel_names": list(image_config.channel_names),
         "input_scale": float(input_scale),
         "training": plain_data(dict(training or {})),
         "state_dict": {k: v.detach().to("cpu").contiguous().clone() for k, v in model.state_dict().items()},
@@ -222,8 +238,9 @@ def load_checkpoint(path) -> Checkpoint:
 
     GpdInputError (one line, naming the file) for a missing or unreadable file, a file that is
     not a PyTorch file or is truncated, one of another format or a newer version, missing keys,
-    weights that do not fit the stored network shape, or a channel layout other than this
-    version's for the stored channel count.
+    weights that do not fit the stored network shape, a layout name that disagrees with the image
+    config, or channel names other than this version's for the layout. The network is rebuilt
+    from ``model_args`` and must take the layout's channel count.
     """
     path = os.fspath(path)
     data = read_payload(path)
@@ -232,11 +249,19 @@ def load_checkpoint(path) -> Checkpoint:
     image_config = build_dataclass(path, "image", ImageConfig, data["image"])
     hand = build_dataclass(path, "hand", HandGeometry, data["hand"])
 
-    expected_names = list(CHANNEL_LAYOUTS[image_config.channels])
+    if "layout" in data:  # absent from files written before layouts had names
+        try:
+            stored_layout = layout_name(data["layout"])
+        except ValueError:
+            raise GpdInputError(f"{path}: unknown channel layout {data['layout']!r}") from None
+        if stored_layout != image_config.layout:
+            raise GpdInputError(f"{path}: its layout {stored_layout!r} disagrees with its image config's "
+                                f"channels {image_config.layout!r}")
+    expected_names = list(image_config.channel_names)
     stored_names = data["channel_names"]
     if not isinstance(stored_names, (list, tuple)) or list(stored_names) != expected_names:
         if not isinstance(stored_names, (list, tuple)) or len(stored_names) != len(expected_names):
-            raise GpdInputError(f"{path}: its channel layout ({len(stored_names) if isinstance(stored_names, (list, tuple)) else '?'} names) does not fit {image_config.channels}-channel images")
+            raise GpdInputError(f"{path}: its channel layout ({len(stored_names) if isinstance(stored_names, (list, tuple)) else '?'} names) does not fit {_layout_words(image_config)} images")
         i = next(i for i, (a, b) in enumerate(zip(stored_names, expected_names)) if a != b)
         raise GpdInputError(f"{path}: made with another channel layout: channel {i} is {stored_names[i]!r}, "
                             f"this version's is {expected_names[i]!r}")
@@ -252,10 +277,10 @@ def load_checkpoint(path) -> Checkpoint:
             model = cls(**args)
     except (TypeError, ValueError) as e:
         raise GpdInputError(f"{path}: invalid model_args ({_one_line(e)})") from None
-    if (model.model_args["in_channels"], model.model_args["image_size"]) != (image_config.channels, image_config.size):
+    if (model.model_args["in_channels"], model.model_args["image_size"]) != (image_config.num_channels, image_config.size):
         raise GpdInputError(f"{path}: the network takes {model.model_args['in_channels']}-channel "
                             f"{model.model_args['image_size']} px images but the checkpoint's image config "
-                            f"is {image_config.channels}-channel {image_config.size} px")
+                            f"is {_layout_words(image_config)} {image_config.size} px")
 
     load_state(path, model, data["state_dict"])
     model.eval()

@@ -112,7 +112,7 @@ class LeNetScorer(Scorer):
     def _check_images(self, images) -> np.ndarray:
         images = np.asarray(images)
         cfg = self.image_config
-        want = (cfg.channels, cfg.size, cfg.size)
+        want = (cfg.num_channels, cfg.size, cfg.size)
         if images.ndim != 4 or images.shape[1:] != want:
             raise GpdInputError(f"{self.checkpoint.path}: expects images of shape (M, {want[0]}, {want[1]}, "
                                 f"{want[2]}), got {images.shape}")
