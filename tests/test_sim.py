@@ -216,8 +216,19 @@ def test_round_ends_on_same_failure_three_times_paper():
     assert log["end"] == "same_failure"
     assert len(log["attempts"]) == 3 and [a["target"] for a in log["attempts"]] == ["box0"] * 3
     assert len({a["failure"] for a in log["attempts"]}) == 1
-    # air grasps have no target object: that rule never fires, the attempt limit ends the round
+    # grasps on no object count as one target: three misses there end the round too
     log = _round(AirPlanner(), upright, k=1)
+    assert log["end"] == "same_failure" and [a["target"] for a in log["attempts"]] == [None] * 3
+    # the attempt limit: failures that alternate between two classes never repeat three times
+    class Alternating:
+        def __init__(self):
+            self.k = 0
+
+        def __call__(self, obs):
+            self.k += 1
+            return (BesideBox() if self.k % 2 else AirPlanner())(obs)
+
+    log = _round(Alternating(), upright, k=1)
     assert log["end"] == "attempt_limit" and len(log["attempts"]) == upright.max_attempts
 
 
@@ -322,6 +333,17 @@ def test_sim_modules_import_without_loading_pybullet():
             "assert 'pybullet' not in sys.modules, 'pybullet loaded at import time'\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert r.returncode == 0, r.stderr
+
+
+def test_closing_region_holding_a_wall_is_detected():
+    from gpd.sim.planners import obstacle_between_fingers
+
+    wall = trimesh.creation.box(extents=(0.01, 0.3, 0.04), transform=np.array(
+        [[1, 0, 0, 0.155], [0, 1, 0, 0], [0, 0, 1, 0.02], [0, 0, 0, 1.0]]))
+    across = top_grasp(0.155, 0.0, 0.045, closing=(1.0, 0.0, 0.0))  # fingers either side of the wall
+    inside = top_grasp(0.0, 0.0, 0.045, closing=(1.0, 0.0, 0.0))    # 15 cm away from it
+    got = obstacle_between_fingers(np.stack([across, inside]), [wall], HandGeometry())
+    assert got.tolist() == [True, False]
 
 
 def test_cloud_has_objects_counts_points_above_the_table():

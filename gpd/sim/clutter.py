@@ -9,8 +9,8 @@ until a stopping rule fires. Two protocols:
   failures. Metrics per seed: GSR = successes / attempts, DR = objects removed / objects present.
 * ``paper`` (the dense-clutter paper, section V.A): 10 objects poured into a tray; a round ends
   when the tray is empty, when the planner has found no grasp 3 times in a row, or when the same
-  failure happens on the same object 3 times in a row. Reported: objects, attempts, successes,
-  % success, % cleared.
+  failure happens on the same object 3 times in a row (grasps on no object count as one object).
+  Reported: objects, attempts, successes, % success, % cleared.
 
 Objects knocked out of the workspace (or the tray) during a round are removed and counted as not
 cleared ("fell out").
@@ -145,7 +145,7 @@ def run_round(planner: Callable[[Observation], object], meshes: Sequence, names:
         cams = camera_poses(protocol.cameras, target)
         failures_in_row = 0
         no_grasp_in_row = 0
-        same = (None, None, 0)  # (target, failure, count)
+        same = ("", "", 0)  # (target, failure, count); a target of None (no object) counts as one
         while True:
             if not world.objects:
                 log.end = "cleared"
@@ -183,7 +183,7 @@ def run_round(planner: Callable[[Observation], object], meshes: Sequence, names:
             if res.success:
                 log.removed += res.lifted
                 failures_in_row = 0
-                same = (None, None, 0)
+                same = ("", "", 0)
             else:
                 failures_in_row += 1
                 key = (res.target, res.failure)
@@ -195,7 +195,7 @@ def run_round(planner: Callable[[Observation], object], meshes: Sequence, names:
             if protocol.max_consecutive_failures is not None and failures_in_row >= protocol.max_consecutive_failures:
                 log.end = "consecutive_failures"
                 break
-            if protocol.same_failure_limit is not None and same[0] is not None and same[2] >= protocol.same_failure_limit:
+            if protocol.same_failure_limit is not None and same[2] >= protocol.same_failure_limit:
                 log.end = "same_failure"
                 break
     log.seconds = time.perf_counter() - t0

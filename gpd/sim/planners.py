@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import Config
+from ..roi import RegionOfInterest
 from ..types import Cloud, Grasps
 
 
@@ -58,6 +59,45 @@ def sim_config(base: Config = Config(), max_width: float = PANDA_MAX_WIDTH, appr
     return base.replace(search=search, selection=selection, table_plane=table)
 
 
+def obstacle_between_fingers(T_cloud_hand: np.ndarray, obstacles, hand, spacing: float = 0.004) -> np.ndarray:
+    """(M,) bool: whether the closing region of each hand (M, 4, 4) holds a point of an obstacle's
+    surface (meshes, same frame), the surfaces sampled on a deterministic grid of about
+    ``spacing`` metres (:func:`gpd.sampling.collision.points_in_hand` with the closing region as
+    the only box)."""
+    from ..types import HandGeometry
+
+    pts = np.concatenate([_surface_grid(m, spacing) for m in obstacles]) if len(obstacles) else np.zeros((0, 3))
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    out = np.zeros(len(T), dtype=bool)
+    if not len(pts) or not len(T):
+        return out
+    lo, hi = hand.closing_region() if isinstance(hand, HandGeometry) else hand
+    from scipy.spatial import cKDTree
+
+    centre = (lo + hi) / 2
+    reach = float(np.linalg.norm(hi - centre)) + 1e-6
+    near = cKDTree(pts).query_ball_point(T[:, :3, 3] + np.einsum("mij,j->mi", T[:, :3, :3], centre), reach)
+    for m, idx in enumerate(near):
+        if idx:
+            p = (pts[idx] - T[m, :3, 3]) @ T[m, :3, :3]
+            out[m] = bool(np.any(np.all((p >= lo) & (p <= hi), axis=1)))
+    return out
+
+
+def _surface_grid(mesh, spacing: float) -> np.ndarray:
+    """Points on the triangles of ``mesh`` (vertices, faces), a barycentric grid per triangle with
+    edges at most ``spacing`` metres apart: deterministic, no random draw."""
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    out = []
+    for a, b, c in v[np.asarray(mesh.faces)]:
+        n = max(1, int(np.ceil(max(np.linalg.norm(b - a), np.linalg.norm(c - a), np.linalg.norm(c - b)) / spacing)))
+        i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+        keep = i + j <= n
+        u, w = i[keep] / n, j[keep] / n
+        out.append(a + u[:, None] * (b - a) + w[:, None] * (c - a))
+    return np.concatenate(out) if out else np.zeros((0, 3))
+
+
 class GpdPlanner:
     """``gpd detect`` as a planner.
 
@@ -72,15 +112,19 @@ class GpdPlanner:
         panda_check: drop the scored candidates where the open Panda hand, or its way in from the
             pre-grasp, would hold cloud points (:func:`gpd.sim.hand.panda_collision_free`), before
             selection: the detector's own collision test uses GPD's smaller box hand.
+        roi_inset: samples are drawn only inside the workspace shrunk by this many metres (the
+            region of interest), so that none lies on a tray's walls; and a grasp whose closing
+            region holds part of a known obstacle (a wall between the fingers) is dropped.
     """
 
     def __init__(self, scorer, config: Config, rng: np.random.Generator, strategy: str = "select",
-                 margin: float = 0.02, panda_check: bool = True):
+                 margin: float = 0.02, panda_check: bool = True, roi_inset: float = 0.01):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
         self.strategy, self.margin = strategy, float(margin)
         self.panda_check = bool(panda_check)
+        self.roi_inset = float(roi_inset)
         self.last: dict | None = None  #: counts of the last call: candidates, Panda-feasible, selection
 
     def __call__(self, obs: Observation) -> Grasps:
@@ -94,8 +138,14 @@ class GpdPlanner:
             cfg = cfg.replace(selection=dataclasses.replace(cfg.selection, top_k=10 ** 9, height_weight=0.0,
                                                             top_weight=0.0, cluster=False))
         # Algorithm 1 as gpd detect runs it, with the robot's own check between scoring and selection
-        cand = find_candidates(obs.cloud, cfg, self.rng, label=not self.scorer.needs_images)
-        scored, _, _ = score_candidates(cand.grasps, cand.cloud, cfg, self.scorer, tree=cand.tree)
+        x0, x1, y0, y1, z0, z1 = obs.workspace
+        d = self.roi_inset
+        roi = RegionOfInterest.from_box((x0 + d, x1 - d, y0 + d, y1 - d, z0, z1))
+        cand = find_candidates(obs.cloud, cfg, self.rng, roi=roi, label=not self.scorer.needs_images)
+        grasps = cand.grasps
+        if obs.obstacles and len(grasps):
+            grasps = grasps[~obstacle_between_fingers(grasps.T_cloud_hand, obs.obstacles, cfg.hand)]
+        scored, _, _ = score_candidates(grasps, cand.cloud, cfg, self.scorer, tree=cand.tree)
         if self.panda_check and len(scored):
             scored = scored[panda_collision_free(scored.T_cloud_hand, cand.cloud.points)]
         selection = select_grasps(scored, cand.cloud, cfg.hand, cfg.selection, cand.table_plane, list(obs.obstacles))
@@ -135,4 +185,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["GpdPlanner", "Observation", "PANDA_MAX_WIDTH", "planner_from_name", "sim_config", "workspace_box"]
+__all__ = ["GpdPlanner", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "sim_config", "workspace_box"]
