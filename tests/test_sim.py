@@ -319,7 +319,7 @@ def test_gpd_planner_with_the_shipped_model_respects_the_panda_limits():
     assert len(grasps) >= 1 and grasps.frame == cloud.frame
     assert np.all(grasps.width <= PANDA_MAX_WIDTH)
     down = np.degrees(np.arccos(np.clip(grasps.approach @ [0.0, 0.0, -1.0], -1, 1)))
-    assert np.all(down <= 80.0 + 1e-6)
+    assert np.all(down <= 60.0 + 1e-6)
     assert np.all(panda_collision_free(grasps.T_cloud_hand, cloud.points))
     assert np.all((grasps.score >= 0.5) & (grasps.score <= 1))  # accepted by the network (min_score 0.5)
 

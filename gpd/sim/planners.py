@@ -37,12 +37,16 @@ class Observation:
     obstacles: tuple = ()
 
 
-#: Widest object the simulated Panda (0.08 m opening) is asked to grasp, metres.
-PANDA_MAX_WIDTH = 0.075
+#: Widest object the simulated Panda (0.08 m opening) is asked to grasp, metres: 1.5 cm of margin,
+#: because a single view sees only the near side of an object, so the width measured between the
+#: fingers is often less than the true one. In the first diagnostic runs (10 VGN pile rounds with
+#: 0.075 and approaches up to 80 degrees from vertical), 5 of 26 attempts wider than 0.06 m
+#: succeeded, and 9 of 38 approaching 30-60 degrees from vertical, against 47 of 86 top grasps.
+PANDA_MAX_WIDTH = 0.065
 
 
-def sim_config(base: Config = Config(), max_width: float = PANDA_MAX_WIDTH, approach_max_angle_deg: float = 80.0,
-               height_weight: float = 0.25, top_weight: float = 0.25, min_score: float = 0.5) -> Config:
+def sim_config(base: Config = Config(), max_width: float = PANDA_MAX_WIDTH, approach_max_angle_deg: float = 60.0,
+               height_weight: float = 0.25, top_weight: float = 0.5, min_score: float = 0.5) -> Config:
     """``base`` adapted to the simulated Panda over a table: the table plane fitted and only points
     above it sampled; objects at most ``max_width`` metres wide (search and selection); approaches
     within ``approach_max_angle_deg`` of straight down (world -z; nothing from under the table);
