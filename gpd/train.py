@@ -620,7 +620,7 @@ def _write_outputs(plan: _Plan, model: LeNet, opt, best: _Best, history: dict, s
     viz.write_curves_png(paths["curves"], curves, title=os.path.basename(plan.out_path))
 
 
-def _run(plan: _Plan, rng: np.random.Generator | None, log, progress) -> tuple[LeNet, dict]:
+def _run(plan: _Plan, rng: np.random.Generator | None, log, progress, init=None) -> tuple[LeNet, dict]:
     from .training_data import iterate_batches
 
     config, train, val = plan.config, plan.train, plan.val
@@ -637,6 +637,10 @@ def _run(plan: _Plan, rng: np.random.Generator | None, log, progress) -> tuple[L
             rng = np.random.default_rng(config.seed)
         seeds = tuple(int(s) for s in rng.integers(0, 2**63 - 1, size=2))
         model = _new_model(image, seeds[0])
+        if init is not None:  # (checkpoint, path): fine-tune its weights instead of random ones
+            init[0].check_compatible(image, train.hand)
+            model.load_state_dict(init[0].model.state_dict())
+            summary_extra["init"] = os.path.abspath(init[1])
         opt = _new_optimizer(model, config)
         first = 1
     else:
@@ -785,6 +789,8 @@ def add_train_parser(subparsers):
     p.add_argument("--split", choices=("view", "object"),
                    help="hold out the manifest's validation views of every object (default) or its validation objects")
     p.add_argument("--resume", metavar="CKPT", help="continue the run of CKPT (its .last.pt) up to --epochs")
+    p.add_argument("--init", metavar="CKPT", help="start from the weights of CKPT (fine-tuning; same channels, "
+                                                  "image settings and hand) instead of random ones")
     p.add_argument("--test", metavar="DATASET", help="at the end, evaluate the best checkpoint on all of this "
                                                      "dataset and record the figures in the checkpoint")
     p.add_argument("--threads", type=int, help="CPU threads for torch (default: all)")
@@ -858,6 +864,12 @@ def cmd_train(args) -> int:
         raise GpdInputError(f"{args.dataset}: no such dataset directory")
     stored = resume = None
     channels = _layout_flag(args.channels)
+    init = None
+    if getattr(args, "init", None):
+        if args.resume:
+            raise GpdInputError("--init: not with --resume (a resumed run keeps its own weights)")
+        init = (load_checkpoint(args.init), args.init)
+        channels = channels if channels is not None else init[0].image_config.channels
     if args.resume:
         resume = _load_resume(args.resume)
         ck, stored = resume[0], resume[0].training
@@ -885,7 +897,10 @@ def cmd_train(args) -> int:
     if plan.resume is not None:
         print(f"resuming {plan.resume[2]} after epoch {plan.resume[1]['epoch']}")
     progress = {"auto": True, "always": "always", "never": False}[args.progress]
-    model, summary = _run(plan, None, lambda line: print(line, flush=True), progress)
+    if init is not None:
+        init[0].check_compatible(plan.train.image_config, plan.train.hand)
+        print(f"starting from the weights of {init[1]}")
+    model, summary = _run(plan, None, lambda line: print(line, flush=True), progress, init)
     paths = side_paths(plan.out_path)
     line = f"wrote {plan.out_path} (best epoch {summary['best_epoch']}"
     if summary.get("val_accuracy") is not None:

@@ -120,7 +120,9 @@ def test_checkpoint_round_trip_gives_identical_scores(tmp_path):
     assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
 
 
-SHIPPED = os.path.join(os.path.dirname(__file__), "..", "models", "gpd_lenet_15.pt")
+#: The model shipped until commit e609f17 (written before layouts had names), kept as
+#: models/gpd_lenet_15_isolated.pt when gpd_lenet_15.pt was fine-tuned on table scenes.
+SHIPPED = os.path.join(os.path.dirname(__file__), "..", "models", "gpd_lenet_15_isolated.pt")
 GOLDEN_IMAGES = os.path.join(os.path.dirname(__file__), "golden", "images_cylinder.npz")
 #: The shipped model's scores of the 12 golden images, with 1 thread, made by the code before
 #: layouts had names (commit e609f17).

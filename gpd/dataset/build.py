@@ -36,6 +36,12 @@ from .shards import Shard, read_shard, shard_checksum, shard_path, write_shard
 
 log = logging.getLogger(__name__)
 
+#: The scene modes of ``gpd dataset build --scene``.
+SCENES = ("isolated", "table", "pile")
+#: The BuildConfig fields of the scene modes with the values of a build made before they existed
+#: (an isolated build): a manifest without them is read as holding these.
+SCENE_DEFAULTS = {"scene": "isolated", "objects_per_scene": 1, "scene_margin": 0.04, "tilt_deg": [30.0, 60.0]}
+
 
 @dataclass(frozen=True)
 class BuildConfig:
@@ -48,6 +54,16 @@ class BuildConfig:
     distance: (min, max) camera distance from the object's centre, metres.
     val_view_fraction: the last ceil(fraction * views) view indices are the held-out views.
     val_object_fraction: objects held out whole, chosen from the seed and their sha256.
+    scene: what each view shows (see :mod:`gpd.dataset.scenes`): "isolated" (the mesh alone,
+        cameras all around it), "table" (the mesh resting on a table, settled with pybullet) or
+        "pile" (the mesh dropped onto the table with ``objects_per_scene - 1`` other meshes of the
+        build's list); the camera is then ``distance`` from the object's centre and ``tilt_deg``
+        (min, max) degrees from looking straight down.
+    objects_per_scene: objects per scene: 1 for "isolated" and "table", at least 2 for "pile".
+    scene_margin: table and pile views: candidates are searched in the points whose x and y lie
+        within this many metres of the object's bounding box (the table and the neighbours
+        around it included), metres.
+    tilt_deg: table and pile views: (min, max) angle of the optical axis from straight down, degrees.
     """
 
     views_per_object: int = 20
@@ -57,6 +73,10 @@ class BuildConfig:
     distance: tuple[float, float] = (0.5, 0.7)
     val_view_fraction: float = 0.15
     val_object_fraction: float = 0.15
+    scene: str = "isolated"
+    objects_per_scene: int = 1
+    scene_margin: float = 0.04
+    tilt_deg: tuple[float, float] = (30.0, 60.0)
 
     def __post_init__(self):
         for name in ("views_per_object", "samples_per_view", "max_per_class"):
@@ -72,6 +92,21 @@ class BuildConfig:
         for name in ("val_view_fraction", "val_object_fraction"):
             if not 0 <= getattr(self, name) < 1:
                 raise GpdInputError(f"{name}: must lie in [0, 1)")
+        if self.scene not in SCENES:
+            raise GpdInputError(f"--scene: must be one of {', '.join(SCENES)}, got {self.scene!r}")
+        k = self.objects_per_scene
+        if not (isinstance(k, int) and k >= 1):
+            raise GpdInputError(f"--objects-per-scene: must be an integer >= 1, got {k!r}")
+        if self.scene == "pile" and k < 2:
+            raise GpdInputError(f"--objects-per-scene: a pile needs at least 2 objects, got {k}")
+        if self.scene != "pile" and k != 1:
+            raise GpdInputError(f"--objects-per-scene {k}: only with --scene pile ({self.scene} scenes hold one object)")
+        if not (math.isfinite(self.scene_margin) and self.scene_margin > 0):
+            raise GpdInputError(f"--scene-margin: must be a positive number of metres, got {self.scene_margin}")
+        t = tuple(float(x) for x in self.tilt_deg)
+        if len(t) != 2 or not 0 <= t[0] <= t[1] <= 90:
+            raise GpdInputError(f"tilt_deg: needs 0 <= min <= max <= 90 degrees, got {list(self.tilt_deg)}")
+        object.__setattr__(self, "tilt_deg", t)
 
 
 def detection_config(channels: int = 15, samples: int = 200) -> Config:
@@ -109,8 +144,12 @@ class ObjectResult:
     seconds: float = 0.0
 
 
-def build_object(path: str, build: BuildConfig, config: Config, seed: int) -> ObjectResult:
-    """All the exemplars of one mesh (runs in a worker)."""
+def build_object(path: str, build: BuildConfig, config: Config, seed: int, pool: tuple = ()) -> ObjectResult:
+    """All the exemplars of one mesh (runs in a worker).
+
+    pool: every mesh path of the build, in list order (a pile's neighbours are drawn from it,
+    excluding ``path``); unused by isolated and table scenes.
+    """
     from .exemplars import exemplars_from_view
     from .meshes import MeshSkipped, load_mesh
     from .render import render_view, views_around
@@ -123,6 +162,10 @@ def build_object(path: str, build: BuildConfig, config: Config, seed: int) -> Ob
         sha = shard_checksum(path) if os.path.isfile(path) else ""
         return ObjectResult(path, name, sha, None, reason=str(e), seconds=time.perf_counter() - t0)
     rng = np.random.default_rng(object_seed(seed, loaded.sha256))
+    if build.scene != "isolated":
+        from .scenes import scene_object_result
+
+        return scene_object_result(path, loaded, build, config, rng, pool, t0)
     poses = views_around(np.zeros(3), rng, build.views_per_object, distance=build.distance)
     parts = {k: [] for k in ("images", "labels", "T", "width", "view")}
     points = []
@@ -174,6 +217,15 @@ def _settings(build: BuildConfig, config: Config, seed: int) -> dict:
     return {"seed": int(seed), "build": dataclasses.asdict(build), "config": config.to_dict()}
 
 
+def _stored_settings(manifest: dict) -> dict:
+    """The settings a manifest was built with, the scene fields filled in with
+    :data:`SCENE_DEFAULTS` when it predates them (an isolated build)."""
+    out = {k: manifest.get(k) for k in ("seed", "build", "config")}
+    if isinstance(out["build"], dict):
+        out["build"] = {**SCENE_DEFAULTS, **out["build"]}
+    return out
+
+
 def _entry(out: str, res: ObjectResult, seed: int, build: BuildConfig) -> dict:
     e = {"object": res.name, "mesh_path": os.path.abspath(res.path), "mesh_sha256": res.sha256}
     if res.shard is None:
@@ -201,6 +253,7 @@ def write_manifest(out: str, build: BuildConfig, config: Config, seed: int, entr
         "format": FORMAT, "version": VERSION, "code_version": versions[-1], "code_versions": list(versions),
         **_settings(build, config, seed),
         "channels": config.image.channels, "channel_names": list(channel_names(config.image.channels)),
+        "scene": {"mode": build.scene, "objects_per_scene": build.objects_per_scene},
         "objects": sorted(entries, key=lambda e: e["object"]),
         "split": {"val_objects": sorted(e["object"] for e in done if e.get("val_object")),
                   "val_views": val_views(build)},
@@ -227,7 +280,9 @@ def build_dataset(meshes: list[str], out: str, build: BuildConfig = BuildConfig(
                   seed: int = 0, workers: int = 1, backend: str = "local", address: str | None = None,
                   progress: bool = True) -> dict:
     """Build (or finish building) the dataset of ``meshes`` in directory ``out``; returns the
-    manifest. A rerun with the same settings skips the objects already done."""
+    manifest. A rerun with the same settings skips the objects already done. In pile scenes the
+    neighbours are drawn from ``meshes`` (in this order), so a resumed pile build needs the same
+    list."""
     config = detection_config(channels, build.samples_per_view)
     os.makedirs(os.path.join(out, "shards"), exist_ok=True)
     for stale in os.listdir(os.path.join(out, "shards")):  # shards a killed build left half-written
@@ -236,7 +291,7 @@ def build_dataset(meshes: list[str], out: str, build: BuildConfig = BuildConfig(
     versions = [code_version()]  # taken once, when the build starts
     if os.path.isfile(manifest_path(out)):
         old = read_manifest(out)
-        if {k: old.get(k) for k in ("seed", "build", "config")} != json.loads(json.dumps(_settings(build, config, seed))):
+        if _stored_settings(old) != json.loads(json.dumps(_settings(build, config, seed))):
             raise GpdInputError(f"{out}: holds a dataset built with other settings or seed; use a new directory")
         previous = old.get("code_versions") or [old.get("code_version", "unknown")]
         versions = previous + [v for v in versions if v != previous[-1]]
@@ -259,7 +314,8 @@ def build_dataset(meshes: list[str], out: str, build: BuildConfig = BuildConfig(
     runner = _run_ray if backend == "ray" else _run_local
     bar = _Progress(len(meshes), len(entries), enabled=progress)
     try:
-        for res in runner(todo, build, config, seed, workers, address):
+        pool = tuple(meshes) if build.scene == "pile" else ()
+        for res in runner(todo, build, config, seed, workers, address, pool):
             if res.shard is not None:
                 write_shard(shard_path(out, res.name), res.shard)
             for w in res.warnings:
@@ -278,17 +334,17 @@ def _task(args):
     return build_object(*args)
 
 
-def _run_local(todo, build, config, seed, workers, address):
+def _run_local(todo, build, config, seed, workers, address, pool=()):
     if workers <= 1:
         for path in todo:
-            yield build_object(path, build, config, seed)
+            yield build_object(path, build, config, seed, pool)
         return
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                             initializer=_worker_init) as pool:
-        futures = [pool.submit(_task, (p, build, config, seed)) for p in todo]
+                             initializer=_worker_init) as executor:
+        futures = [executor.submit(_task, (p, build, config, seed, pool)) for p in todo]
         for fut in as_completed(futures):
             yield fut.result()
 
@@ -298,7 +354,7 @@ def _worker_init():
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
-def _run_ray(todo, build, config, seed, workers, address):
+def _run_ray(todo, build, config, seed, workers, address, pool=()):
     try:
         import ray
     except ImportError:
@@ -309,7 +365,7 @@ def _run_ray(todo, build, config, seed, workers, address):
         ray.init(include_dashboard=False, log_to_driver=False, logging_level="WARNING", **kwargs)
     try:
         remote = ray.remote(num_cpus=1)(build_object)
-        pending = [remote.remote(p, build, config, seed) for p in todo]
+        pending = [remote.remote(p, build, config, seed, pool) for p in todo]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             yield ray.get(ready[0])
@@ -391,6 +447,14 @@ def add_dataset_parser(sub) -> None:
     b.add_argument("--backend", choices=("local", "ray"), default="local")
     b.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
     b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--scene", choices=SCENES, default="isolated",
+                   help="isolated: the mesh alone, views all around (default); table: resting on a table "
+                        "(pybullet), views from above; pile: dropped with other meshes of the list onto the table")
+    b.add_argument("--objects-per-scene", type=int,
+                   help="objects in a pile, the mesh itself included (default 4; only with --scene pile)")
+    b.add_argument("--scene-margin", type=float, default=BuildConfig.scene_margin,
+                   help="table and pile views: search candidates up to this many metres around the object "
+                        f"in x and y (default {BuildConfig.scene_margin})")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
     b.set_defaults(func=cmd_dataset_build)
     v = dsub.add_parser("verify", help="check a dataset's shards against its manifest")
@@ -403,8 +467,12 @@ def cmd_dataset_build(args) -> int:
 
     if args.workers < 1:
         raise GpdInputError(f"--workers: must be >= 1, got {args.workers}")
+    k = args.objects_per_scene if args.objects_per_scene is not None else (4 if args.scene == "pile" else 1)
+    if args.scene == "isolated" and args.scene_margin != BuildConfig.scene_margin:
+        raise GpdInputError("--scene-margin: only with --scene table or pile")
     build = BuildConfig(views_per_object=args.views_per_object, samples_per_view=args.samples_per_view,
-                        max_per_class=args.max_per_class, scale=args.scale)
+                        max_per_class=args.max_per_class, scale=args.scale, scene=args.scene,
+                        objects_per_scene=k, scene_margin=args.scene_margin)
     meshes = mesh_list(args.meshes)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise GpdInputError(f"{args.out}: exists and is not a directory")
