@@ -26,10 +26,10 @@ def main() -> None:
     from gpd.sim import cameras
     from gpd.sim.clutter import camera_poses, draw_objects
     from gpd.sim.execute import execute_grasp
-    from gpd.sim.hand import PandaHand
+    from gpd.sim.hand import PandaHand, PandaParams
     from gpd.sim.planners import PANDA_MAX_WIDTH, sim_config
     from gpd.sim.scenes import SCENES
-    from gpd.sim.world import SimWorld
+    from gpd.sim.world import ObjectPhysics, SimWorld
     import dataclasses
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -40,10 +40,14 @@ def main() -> None:
     ap.add_argument("--per-class", type=int, default=10, help="trials per label and scene")
     ap.add_argument("--samples", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--finger-force", type=float, default=None, help="N per finger (default: PandaParams')")
+    ap.add_argument("--friction", type=float, default=None, help="objects' lateral friction (default: ObjectPhysics')")
     ap.add_argument("--json")
     args = ap.parse_args()
 
     pool = object_pool(mesh_list(args.objects))
+    physics = ObjectPhysics() if args.friction is None else ObjectPhysics(lateral_friction=args.friction)
+    panda = PandaParams() if args.finger_force is None else PandaParams(finger_force=args.finger_force)
     cfg = sim_config()
     cfg = cfg.replace(search=dataclasses.replace(cfg.search, num_samples=args.samples))
     cfg = cfg.replace(preprocess=dataclasses.replace(cfg.preprocess, workspace=(-0.17, 0.17, -0.17, 0.17, -0.02, 0.32)))
@@ -51,8 +55,8 @@ def main() -> None:
     t0 = time.perf_counter()
     for s, rng in enumerate(np.random.default_rng(args.seed).spawn(args.scenes)):
         chosen = draw_objects(pool, args.objects_per_scene, rng)
-        with SimWorld() as world:
-            hand = PandaHand(world)
+        with SimWorld(physics=physics) as world:
+            hand = PandaHand(world, panda)
             hand.park()
             SCENES[args.scene](world, [m for _, m in chosen], [n for n, _ in chosen], rng)
             if not world.objects:

@@ -13,11 +13,12 @@ Steps, for a grasp ``T_world_hand`` (GPD hand frame, :mod:`gpd.types`):
 
 A failure is classified by what went wrong first: "collision_at_pregrasp"; "collision_on_approach"
 (the hand touched the table, a wall or an object other than the target before reaching the grasp,
-and the grasp then failed); "missed" (the fingers closed on nothing:
-no object touches the fingers right after closing); "slipped" (an object was between the
-fingers after closing, but after the retreat nothing was held with the fingers opened more than
-the threshold). A success that lifts another object than the target is
-flagged ``wrong_object`` (it still counts as a success, as in VGN's protocol).
+and the grasp then failed); "missed" (nothing was between the fingers: they closed to the
+success threshold or less, on air, or the object was pushed away or squeezed out while they
+closed); "slipped" (an object was between the fingers after closing, but after the retreat
+nothing was held with the fingers opened more than the threshold). A success that lifts another
+object than the target is flagged ``wrong_object`` (it still counts as a success, as in VGN's
+protocol).
 
 The target is the object nearest to the middle of the grasp's closing region (within 3 cm).
 """
@@ -125,7 +126,7 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     touched_names = sorted({_name(world, b) for b in touched})
     others = [n for n in touched_names if n != target_name]
     opening = panda.close()
-    between = any(world.object_by_body(b) is not None for b in panda.finger_contacts())
+    between = opening > params.min_opening_fraction * panda.params.max_opening
     # retreat
     angle = math.acos(float(np.clip(np.dot(approach, [0.0, 0.0, -1.0]), -1.0, 1.0)))
     T_ret = panda.pose()
