@@ -256,9 +256,15 @@ def test_benchmark_takes_any_planner_and_is_reproducible():
     pool = list(zip(names, meshes))
     runs = [clutter.run_benchmark(lambda rng: OraclePlanner(), pool, clutter.vgn_protocol("packed", objects=2),
                                   rounds=1, seeds=[0, 1]) for _ in range(2)]
-    assert runs[0]["overall"] == runs[1]["overall"] or \
-        {k: v for k, v in runs[0]["overall"].items() if "seconds" not in k} == \
-        {k: v for k, v in runs[1]["overall"].items() if "seconds" not in k}
+    def timeless(run):
+        return {k: v for k, v in run["overall"].items() if "seconds" not in k}
+
+    assert timeless(runs[0]) == timeless(runs[1])
+    def attempts(run):
+        return [{k: v for k, v in a.items() if k not in ("seconds", "plan_s")}
+                for p in run["per_seed"] for r in p["rounds"] for a in r["attempts"]]
+
+    assert attempts(runs[0]) == attempts(runs[1]) and len(attempts(runs[0])) == 4
     o = runs[0]["overall"]
     assert o["rounds"] == 2 and o["objects"] == 4 and o["gsr_mean"] == 1.0 and o["gsr_std"] == 0.0
 

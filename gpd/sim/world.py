@@ -114,8 +114,14 @@ _DECOMPOSITION_DIR: list[str] = []
 
 
 def _cache_dir() -> str:
+    """This process's folder of collision files, made on first use and removed at exit."""
     if not _DECOMPOSITION_DIR:
-        _DECOMPOSITION_DIR.append(tempfile.mkdtemp(prefix="gpd-sim-"))
+        import atexit
+        import shutil
+
+        path = tempfile.mkdtemp(prefix="gpd-sim-")
+        atexit.register(shutil.rmtree, path, True)
+        _DECOMPOSITION_DIR.append(path)
     return _DECOMPOSITION_DIR[0]
 
 
