@@ -22,9 +22,8 @@ import logging
 import math
 import os
 import subprocess
-import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -167,7 +166,7 @@ def build_object(path: str, build: BuildConfig, config: Config, seed: int, pool:
 
         return scene_object_result(path, loaded, build, config, rng, pool, t0)
     poses = views_around(np.zeros(3), rng, build.views_per_object, distance=build.distance)
-    parts = {k: [] for k in ("images", "labels", "T", "width", "view")}
+    parts = new_parts()
     points = []
     for v, T_world_camera in enumerate(poses):
         view = render_view([loaded.mesh], T_world_camera, rng)
@@ -177,25 +176,47 @@ def build_object(path: str, build: BuildConfig, config: Config, seed: int, pool:
         ex = exemplars_from_view(view.cloud, [loaded.mesh], config, rng, build.max_per_class)
         if len(ex.labels) == 0:
             continue
-        parts["images"].append(ex.images)
-        parts["labels"].append(ex.labels)
-        parts["T"].append(ex.grasps.T_cloud_hand)
-        parts["width"].append(ex.grasps.width)
-        parts["view"].append(np.full(len(ex.labels), v, dtype=np.int16))
+        add_exemplars(parts, ex, v)
+    shard = assemble_shard(path, loaded, config, parts, poses, points)
+    return ObjectResult(path, loaded.name, loaded.sha256, shard, warnings=tuple(loaded.warnings),
+                        seconds=time.perf_counter() - t0)
+
+
+def new_parts() -> dict:
+    """Empty per-view lists of a shard's arrays, filled by :func:`add_exemplars`."""
+    return {k: [] for k in ("images", "labels", "T", "width", "view")}
+
+
+def add_exemplars(parts: dict, ex, view: int, T_object_cloud: np.ndarray | None = None) -> None:
+    """Append one view's exemplars ``ex`` (:func:`gpd.dataset.exemplars.exemplars_from_view`) to
+    ``parts``; the hand poses are moved into the object's frame by ``T_object_cloud`` (4, 4)
+    when given (views rendered in a scene frame)."""
+    parts["images"].append(ex.images)
+    parts["labels"].append(ex.labels)
+    T = ex.grasps.T_cloud_hand
+    parts["T"].append(T if T_object_cloud is None else np.asarray(T_object_cloud)[None] @ T)
+    parts["width"].append(ex.grasps.width)
+    parts["view"].append(np.full(len(ex.labels), view, dtype=np.int16))
+
+
+def assemble_shard(path: str, loaded, config: Config, parts: dict, views_T, points, extra_attrs: dict | None = None) -> Shard:
+    """The object's :class:`Shard` from its ``parts`` (empty arrays of the right shapes when no
+    view gave an exemplar), the views' poses (V, 4, 4) and point counts (V,), and its attributes
+    (``extra_attrs`` after the common ones)."""
     c, s = config.image.channels, config.image.size
     cat = {k: (np.concatenate(v) if v else None) for k, v in parts.items()}
-    shard = Shard(
+    attrs = {"mesh_path": os.path.abspath(path), "mesh_sha256": loaded.sha256, "channels": c,
+             "image": dataclasses.asdict(config.image), "watertight": int(loaded.watertight)}
+    attrs.update(extra_attrs or {})
+    return Shard(
         object=loaded.name,
         images=cat["images"] if cat["images"] is not None else np.zeros((0, c, s, s), np.uint8),
         labels=cat["labels"] if cat["labels"] is not None else np.zeros(0, np.int8),
         T_cloud_hand=cat["T"] if cat["T"] is not None else np.zeros((0, 4, 4)),
         width=cat["width"] if cat["width"] is not None else np.zeros(0),
         view=cat["view"] if cat["view"] is not None else np.zeros(0, np.int16),
-        views_T=np.asarray(poses), views_points=np.asarray(points, dtype=np.int32),
-        attrs={"mesh_path": os.path.abspath(path), "mesh_sha256": loaded.sha256, "channels": c,
-               "image": dataclasses.asdict(config.image), "watertight": int(loaded.watertight)})
-    return ObjectResult(path, loaded.name, loaded.sha256, shard, warnings=tuple(loaded.warnings),
-                        seconds=time.perf_counter() - t0)
+        views_T=np.asarray(views_T).reshape(-1, 4, 4), views_points=np.asarray(points, dtype=np.int32),
+        attrs=attrs)
 
 
 def code_version() -> str:

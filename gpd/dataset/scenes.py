@@ -30,7 +30,6 @@ scene can be rebuilt. Every random choice comes from the object's generator, in 
 """
 from __future__ import annotations
 
-import dataclasses
 import os
 import time
 from typing import Sequence
@@ -109,15 +108,14 @@ def scene_object_result(path: str, loaded, build, config, rng: np.random.Generat
     module doc); ``loaded`` is the object's LoadedMesh, ``rng`` its generator, ``pool`` the build's
     mesh list (pile neighbours), ``t0`` when the object's work began (``time.perf_counter``)."""
     from ..bench.scenes import VIEW_TABLE_HALF, label_table, table_mesh, transformed_mesh
-    from .build import ObjectResult
+    from .build import ObjectResult, add_exemplars, assemble_shard, new_parts
     from .exemplars import exemplars_from_view
     from .render import MeshScene, render_view, views_around
-    from .shards import Shard
 
     cache = _NEIGHBOURS.setdefault(float(build.scale), _Meshes(build.scale))
     view_table = table_mesh(VIEW_TABLE_HALF)
     lo_tilt, hi_tilt = build.tilt_deg
-    parts = {k: [] for k in ("images", "labels", "T", "width", "view")}
+    parts = new_parts()
     points, views_T, scene_views = [], [], []
     for v in range(build.views_per_object):
         names = pick_neighbours(path, pool, build.objects_per_scene - 1, rng) if build.scene == "pile" else []
@@ -142,25 +140,10 @@ def scene_object_result(path: str, loaded, build, config, rng: np.random.Generat
         ex = exemplars_from_view(cloud, world + [label_table(world)], config, rng, build.max_per_class)
         if len(ex.labels) == 0:
             continue
-        parts["images"].append(ex.images)
-        parts["labels"].append(ex.labels)
-        parts["T"].append(T_object_world[None] @ ex.grasps.T_cloud_hand)
-        parts["width"].append(ex.grasps.width)
-        parts["view"].append(np.full(len(ex.labels), v, dtype=np.int16))
-    c, s = config.image.channels, config.image.size
-    cat = {k: (np.concatenate(x) if x else None) for k, x in parts.items()}
-    shard = Shard(
-        object=loaded.name,
-        images=cat["images"] if cat["images"] is not None else np.zeros((0, c, s, s), np.uint8),
-        labels=cat["labels"] if cat["labels"] is not None else np.zeros(0, np.int8),
-        T_cloud_hand=cat["T"] if cat["T"] is not None else np.zeros((0, 4, 4)),
-        width=cat["width"] if cat["width"] is not None else np.zeros(0),
-        view=cat["view"] if cat["view"] is not None else np.zeros(0, np.int16),
-        views_T=np.asarray(views_T).reshape(-1, 4, 4), views_points=np.asarray(points, dtype=np.int32),
-        attrs={"mesh_path": os.path.abspath(path), "mesh_sha256": loaded.sha256, "channels": c,
-               "image": dataclasses.asdict(config.image), "watertight": int(loaded.watertight),
-               "scene": build.scene, "objects_per_scene": int(build.objects_per_scene),
-               "scene_views": scene_views})
+        add_exemplars(parts, ex, v, T_object_world)
+    shard = assemble_shard(path, loaded, config, parts, views_T, points,
+                           {"scene": build.scene, "objects_per_scene": int(build.objects_per_scene),
+                            "scene_views": scene_views})
     return ObjectResult(path, loaded.name, loaded.sha256, shard, warnings=tuple(loaded.warnings),
                         seconds=time.perf_counter() - t0)
 
