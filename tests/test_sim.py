@@ -331,13 +331,14 @@ def test_gpd_planner_with_the_shipped_model_respects_the_panda_limits():
     assert np.all((grasps.score >= 0.5) & (grasps.score <= 1))  # accepted by the network (min_score 0.5)
 
 
-def test_sim_modules_import_without_loading_pybullet():
+def test_sim_modules_and_the_parser_load_neither_pybullet_nor_torch():
     code = ("import sys\n"
             "import gpd.sim.world, gpd.sim.hand, gpd.sim.cameras, gpd.sim.execute, gpd.sim.scenes, gpd.sim.clutter, "
             "gpd.sim.planners, gpd.bench.clutter\n"
             "from gpd.cli import build_parser\n"
             "build_parser().parse_args(['bench', 'clutter', '--objects', 'x'])\n"
-            "assert 'pybullet' not in sys.modules, 'pybullet loaded at import time'\n")
+            "assert 'pybullet' not in sys.modules, 'pybullet loaded at import time'\n"
+            "assert 'torch' not in sys.modules, 'building the parser loaded torch'\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert r.returncode == 0, r.stderr
 

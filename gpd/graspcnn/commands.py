@@ -118,7 +118,7 @@ def cmd_train_circles(args) -> int:
 
 
 def add_graspcnn_parsers(sub) -> None:
-    from .train import CircleTrainConfig
+    from .config import CircleTrainConfig
 
     d = CircleTrainConfig()
     p = sub.add_parser("circles", help="detect GraspCNN oriented diameter circles in an RGB image")

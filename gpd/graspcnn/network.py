@@ -20,6 +20,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 from scipy import ndimage
+
+from .config import GraspCNNArgs, InputScaling  # noqa: F401  (re-exported: their home was here)
 from torch import nn
 
 from .circles import wrap_angle
@@ -27,32 +29,6 @@ from .circles import wrap_angle
 STRIDE = 32
 D_SCALE = 160.0  # pixels: the largest Cornell circle diameter; td = d / D_SCALE
 OUTPUTS = ("p", "tx", "ty", "td", "sin2t", "cos2t")
-
-
-@dataclass(frozen=True)
-class GraspCNNArgs:
-    """The network's shape: ``widths`` of the five stride-2 layers; ``fusion`` the
-    (1x1, 3x3, 1x1) widths of conv6 and conv7; ``conv8`` the reduction width."""
-
-    widths: tuple[int, ...] = (16, 32, 64, 128, 512)
-    fusion: tuple[int, int, int] = (128, 256, 512)
-    conv8: int = 256
-
-    def __post_init__(self):
-        object.__setattr__(self, "widths", tuple(int(w) for w in self.widths))
-        object.__setattr__(self, "fusion", tuple(int(w) for w in self.fusion))
-        object.__setattr__(self, "conv8", int(self.conv8))
-        if len(self.widths) != 5 or len(self.fusion) != 3 or min(self.widths + self.fusion + (self.conv8,)) < 1:
-            raise ValueError(f"GraspCNN needs 5 positive widths, 3 fusion widths and conv8 >= 1, got {self}")
-
-
-@dataclass(frozen=True)
-class InputScaling:
-    """How an RGB uint8 image becomes the network input: ``(rgb / 255 - mean) / std`` per
-    channel."""
-
-    mean: tuple[float, float, float] = (0.5, 0.5, 0.5)
-    std: tuple[float, float, float] = (0.25, 0.25, 0.25)
 
 
 def _conv(cin: int, cout: int, k: int, stride: int = 1) -> list[nn.Module]:

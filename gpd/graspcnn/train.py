@@ -5,51 +5,17 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
 
+from .config import CircleTrainConfig  # noqa: F401  (re-exported: its home was here)
 from .cornell import CROP, CornellImage, augment, split_images
 from .evaluate import evaluate_circles
-from .network import STRIDE, CircleDetector, GraspCNN, GraspCNNArgs, InputScaling, circle_loss, encode_targets, to_input
+from .network import STRIDE, CircleDetector, GraspCNN, InputScaling, circle_loss, encode_targets, to_input
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class CircleTrainConfig:
-    """Training settings. The paper's are SGD, momentum 0.9, ``lr`` 1e-4, weight decay 1e-4 and
-    plain sum-squared error (``no_object_weight`` = ``coord_weight`` = 1); ``optimizer`` "adam"
-    is offered because 85 images give far fewer steps than the paper's 885; ``schedule``
-    "cosine" anneals the learning rate to 0 over the epochs. Augmentation:
-    translation up to ``max_shift_px`` pixels, rotation up to ``max_rotation`` radians."""
-
-    epochs: int = 150
-    batch: int = 8
-    optimizer: str = "sgd"
-    lr: float = 1e-4
-    momentum: float = 0.9
-    weight_decay: float = 1e-4
-    no_object_weight: float = 1.0
-    coord_weight: float = 1.0
-    max_shift_px: float = 50.0
-    max_rotation: float = math.pi
-    test_fraction: float = 0.15
-    split_seed: int = 0
-    seed: int = 0
-    eval_every: int = 10
-    schedule: str = "constant"
-    eval_train: bool = False
-    model: GraspCNNArgs = field(default_factory=GraspCNNArgs)
-
-    def __post_init__(self):
-        if self.schedule not in ("constant", "cosine"):
-            raise ValueError(f"schedule must be 'constant' or 'cosine', got {self.schedule!r}")
-        if self.optimizer not in ("sgd", "adam"):
-            raise ValueError(f"optimizer must be 'sgd' or 'adam', got {self.optimizer!r}")
-        if self.epochs < 1 or self.batch < 1 or not self.lr > 0:
-            raise ValueError("epochs and batch must be >= 1 and lr > 0")
 
 
 @dataclass
