@@ -13,6 +13,15 @@ from ..io.atomic import check_output
 DEFAULT_HELP = os.path.join("..", "shared", "data", "cornell")
 
 
+def write_results(path: str | None, res: dict) -> None:
+    """Write a benchmark's results to ``path`` atomically and say so; nothing when ``path`` is None."""
+    if path:
+        from ..io.grasps import write_json_atomic
+
+        write_json_atomic(path, res)
+        print(f"wrote {path}")
+
+
 def cmd_bench_circles(args) -> int:
     import torch
 
@@ -36,10 +45,7 @@ def cmd_bench_circles(args) -> int:
     print(f"  rectangle metric {100 * res['rectangle_accuracy']:5.1f} %   (angle < 30 deg, IoU > 0.25)")
     print(f"  speed            {res['fps']['median_fps']:5.1f} fps at {res['fps']['image'][1]}x{res['fps']['image'][0]}, "
           f"{res['threads']} threads (best {res['fps']['best_fps']:.1f})")
-    if args.json:
-        from ..io.grasps import write_json_atomic
-        write_json_atomic(args.json, res)
-        print(f"wrote {args.json}")
+    write_results(args.json, res)
     return 0
 
 
@@ -71,10 +77,7 @@ def cmd_bench_recall(args) -> int:
                          title=f"RA{pct.rstrip('%')}P {ra:.3f}",
                          marks={os.path.basename(args.model): (ra, args.precision)} if ra > 0 else None)
         print(f"wrote {args.plot}")
-    if args.json:
-        from ..io.grasps import write_json_atomic
-        write_json_atomic(args.json, res)
-        print(f"wrote {args.json}")
+    write_results(args.json, res)
     return 0
 
 
@@ -165,11 +168,7 @@ def cmd_bench_clutter(args) -> int:
     print(format_table(res, label))
     print(f"failures: {o['failures']}; round endings: {o['ends']}; objects fallen out: {o['fell_out']}; "
           f"wrong object lifted: {o['wrong_object']}; {o['seconds_per_round']:.1f} s per round")
-    if args.json:
-        from ..io.grasps import write_json_atomic
-
-        write_json_atomic(args.json, res)
-        print(f"wrote {args.json}")
+    write_results(args.json, res)
     return 0
 
 

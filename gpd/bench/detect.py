@@ -371,11 +371,9 @@ def cmd_bench_detect(args) -> int:
     print("P@k: mean over the scenes with a grasp; obj w/ pos: objects with a positive grasp among the selected; "
           "off obj, hit tbl: fraction of the selected grasps on no object, touching the table")
     print(f"total {time.perf_counter() - t:.1f} s")
-    if args.json:
-        from ..io.grasps import write_json_atomic
+    from .commands import write_results
 
-        write_json_atomic(args.json, res)
-        print(f"wrote {args.json}")
+    write_results(args.json, res)
     return 0
 
 

@@ -2,7 +2,8 @@
 
 Two implementations of the same question, tested to agree:
 
-* :func:`points_in_hand`: vectorised numpy points-in-boxes, the fast path for clouds;
+* :func:`points_in_hand`: vectorised numpy points-in-boxes (:func:`points_in_boxes`), the fast
+  path for clouds;
 * :class:`FclHandChecker`: python-fcl, the hand boxes against the cloud (tiny spheres in a dynamic
   AABB tree) and against obstacle meshes (BVH models: a bin, a table).
 
@@ -25,18 +26,22 @@ def hand_bounding_radius(hand: HandGeometry) -> float:
     return float(np.max(np.linalg.norm(np.abs(corners).max(axis=0))))
 
 
-def points_in_hand(T_cloud_hand: np.ndarray, points: np.ndarray, hand: HandGeometry,
-                   tree: cKDTree | None = None, margin: float = 0.0) -> np.ndarray:
-    """(M,) bool: whether any of ``points`` (N, 3, cloud frame, metres) lies inside a finger or the
-    palm of each hand ``T_cloud_hand`` (M, 4, 4), the boxes grown by ``margin`` metres."""
+def points_in_boxes(T_cloud_hand: np.ndarray, points: np.ndarray, boxes: Sequence[tuple[np.ndarray, np.ndarray]],
+                    tree: cKDTree | None = None) -> np.ndarray:
+    """(M,) bool: whether any of ``points`` (N, 3, cloud frame, metres) lies in one of ``boxes``
+    (closed, ``(min (3,), max (3,))`` in the hand frame) of each hand ``T_cloud_hand`` (M, 4, 4).
+    Only the points within the boxes' bounding sphere are transformed (a KD-tree query, ``tree``
+    built on ``points`` when not given)."""
     T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
     out = np.zeros(len(T), dtype=bool)
-    if len(T) == 0 or len(points) == 0:
+    if len(T) == 0 or len(points) == 0 or not len(boxes):
         return out
     tree = tree or cKDTree(points)
-    radius = hand_bounding_radius(hand) + 2 * margin + 1e-9
-    boxes = [(lo - margin, hi + margin) for lo, hi in hand.boxes().values()]
-    near = tree.query_ball_point(T[:, :3, 3], radius, workers=-1)
+    lo_all = np.min([np.asarray(lo, dtype=np.float64) for lo, _ in boxes], axis=0)
+    hi_all = np.max([np.asarray(hi, dtype=np.float64) for _, hi in boxes], axis=0)
+    centre = (lo_all + hi_all) / 2  # of the boxes' bounding box; its half diagonal reaches every box
+    radius = float(np.linalg.norm(hi_all - centre)) + 1e-9
+    near = tree.query_ball_point(T[:, :3, 3] + T[:, :3, :3] @ centre, radius, workers=-1)
     T_hand_cloud = invert(T)
     for m, idx in enumerate(near):
         if not idx:
@@ -47,6 +52,14 @@ def points_in_hand(T_cloud_hand: np.ndarray, points: np.ndarray, hand: HandGeome
                 out[m] = True
                 break
     return out
+
+
+def points_in_hand(T_cloud_hand: np.ndarray, points: np.ndarray, hand: HandGeometry,
+                   tree: cKDTree | None = None, margin: float = 0.0) -> np.ndarray:
+    """(M,) bool: whether any of ``points`` (N, 3, cloud frame, metres) lies inside a finger or the
+    palm of each hand ``T_cloud_hand`` (M, 4, 4), the boxes grown by ``margin`` metres."""
+    boxes = [(lo - margin, hi + margin) for lo, hi in hand.boxes().values()]
+    return points_in_boxes(T_cloud_hand, points, boxes, tree)
 
 
 def _fcl_transform(T: np.ndarray):

@@ -109,30 +109,10 @@ def panda_collision_free(T_cloud_hand: np.ndarray, points: np.ndarray, pregrasp:
     way in from ``pregrasp`` metres back, holds none of ``points`` (N, 3, same frame, metres):
     :func:`panda_boxes` grown by ``margin``. The robot's own feasibility check against the
     observed cloud (the paper prunes grasps "in collision" for its robot)."""
-    from scipy.spatial import cKDTree
+    from ..sampling.collision import points_in_boxes
 
-    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
-    ok = np.ones(len(T), dtype=bool)
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    if not len(T) or not len(points):
-        return ok
-    boxes = panda_boxes(pregrasp, margin)
-    lo_all = np.min([lo for lo, _ in boxes], axis=0)
-    hi_all = np.max([hi for _, hi in boxes], axis=0)
-    centre = (lo_all + hi_all) / 2  # of the boxes' bounding box; its half diagonal reaches every box
-    reach = float(np.linalg.norm(hi_all - centre)) + 1e-6
-    centres = T[:, :3, 3] + np.einsum("mij,j->mi", T[:, :3, :3], centre)
-    near = cKDTree(points).query_ball_point(centres, reach, workers=-1)
-    for m, idx in enumerate(near):
-        if not idx:
-            continue
-        R, t = T[m, :3, :3], T[m, :3, 3]
-        p = (points[idx] - t) @ R  # into the hand frame
-        for lo, hi in boxes:
-            if np.any(np.all((p >= lo) & (p <= hi), axis=1)):
-                ok[m] = False
-                break
-    return ok
+    return ~points_in_boxes(T_cloud_hand, points, panda_boxes(pregrasp, margin))
 
 
 class PandaHand:

@@ -64,28 +64,14 @@ def sim_config(base: Config = Config(), max_width: float = PANDA_MAX_WIDTH, appr
 
 
 def obstacle_between_fingers(T_cloud_hand: np.ndarray, obstacles, hand, spacing: float = 0.004) -> np.ndarray:
-    """(M,) bool: whether the closing region of each hand (M, 4, 4) holds a point of an obstacle's
-    surface (meshes, same frame), the surfaces sampled on a deterministic grid of about
-    ``spacing`` metres (:func:`gpd.sampling.collision.points_in_hand` with the closing region as
-    the only box)."""
-    from ..types import HandGeometry
+    """(M,) bool: whether the closing region of each hand (M, 4, 4; ``hand`` a
+    :class:`~gpd.types.HandGeometry`) holds a point of an obstacle's surface (meshes, same frame),
+    the surfaces sampled on a deterministic grid of about ``spacing`` metres
+    (:func:`gpd.sampling.collision.points_in_boxes` with the closing region as the only box)."""
+    from ..sampling.collision import points_in_boxes
 
     pts = np.concatenate([_surface_grid(m, spacing) for m in obstacles]) if len(obstacles) else np.zeros((0, 3))
-    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
-    out = np.zeros(len(T), dtype=bool)
-    if not len(pts) or not len(T):
-        return out
-    lo, hi = hand.closing_region() if isinstance(hand, HandGeometry) else hand
-    from scipy.spatial import cKDTree
-
-    centre = (lo + hi) / 2
-    reach = float(np.linalg.norm(hi - centre)) + 1e-6
-    near = cKDTree(pts).query_ball_point(T[:, :3, 3] + np.einsum("mij,j->mi", T[:, :3, :3], centre), reach)
-    for m, idx in enumerate(near):
-        if idx:
-            p = (pts[idx] - T[m, :3, 3]) @ T[m, :3, :3]
-            out[m] = bool(np.any(np.all((p >= lo) & (p <= hi), axis=1)))
-    return out
+    return points_in_boxes(T_cloud_hand, pts, [hand.closing_region()])
 
 
 def _surface_grid(mesh, spacing: float) -> np.ndarray:
