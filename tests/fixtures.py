@@ -1,4 +1,8 @@
-"""Analytic scenes shared by the geometry tests (made here, no external data)."""
+"""Analytic scenes shared by the geometry tests (made here, no external data), and the way tests
+run the command line."""
+import subprocess
+import sys
+
 import numpy as np
 
 from gpd.types import Cloud
@@ -29,3 +33,9 @@ def cylinder_cloud(radius=0.03, height=0.16, n_around=120, n_along=60, axis=(0, 
     radial = np.cos(P.ravel())[:, None] * e1 + np.sin(P.ravel())[:, None] * e2
     pts = radius * radial + H.ravel()[:, None] * axis
     return Cloud.from_points(pts, camera_position=(0.5, 0, 0), normals=radial), axis
+
+
+def run_gpd(*args, cwd, timeout):
+    """``python -m gpd.cli ARGS`` in ``cwd``, output captured as text, killed after ``timeout`` s."""
+    return subprocess.run([sys.executable, "-m", "gpd.cli", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout)

@@ -1,4 +1,5 @@
 """`gpd dataset build` / `verify`: shards, manifest, resuming after a kill, Ray = local."""
+import functools
 import json
 import os
 import signal
@@ -9,15 +10,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fixtures import run_gpd
 
 MESHES = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
 KIT = ["Amicelli", "BakingSoda", "BathDetergent"]
 SMALL = ["--views-per-object", "2", "--samples-per-view", "25", "--max-per-class", "40", "--no-progress"]
 
 
-def _gpd(*args, cwd, timeout=600):
-    return subprocess.run([sys.executable, "-m", "gpd.cli", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=timeout)
+_gpd = functools.partial(run_gpd, timeout=600)
 
 
 @pytest.fixture(scope="module")

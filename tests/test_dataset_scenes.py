@@ -1,14 +1,14 @@
 """`gpd dataset build --scene table|pile`: objects on a table (alone or in a pybullet pile) in the
 training views, labelled against every mesh of the scene and the table."""
+import functools
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from gpd.errors import GpdInputError
+from fixtures import run_gpd
 
 MESHES = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
 KIT = ["Amicelli", "BakingSoda"]
@@ -17,9 +17,7 @@ SMALL = ["--views-per-object", "2", "--samples-per-view", "40", "--max-per-class
 pytest.importorskip("pybullet")
 
 
-def _gpd(*args, cwd, timeout=600):
-    return subprocess.run([sys.executable, "-m", "gpd.cli", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=timeout)
+_gpd = functools.partial(run_gpd, timeout=600)
 
 
 @pytest.fixture(scope="module")

@@ -1,17 +1,15 @@
 """End to end: `gpd demo` on the built-in synthetic scene and `gpd candidates` on a real cloud."""
+import functools
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
+from fixtures import run_gpd
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "clouds"
 
 
-def _gpd(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "gpd.cli", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=300)
+_gpd = functools.partial(run_gpd, timeout=300)
 
 
 def test_demo_detects_grasps_reproducibly(tmp_path):

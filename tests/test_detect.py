@@ -1,8 +1,7 @@
 """`gpd detect` and `gpd.detect` end to end, with a small LeNet trained here on grasps labelled
 on the meshes of random synthetic scenes (until the shipped model exists)."""
+import functools
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,15 +10,14 @@ import yaml
 
 from gpd.config import Config, ImageConfig, PreprocessConfig, SearchConfig, TablePlaneConfig
 from gpd.synthetic import DEMO_WORKSPACE
+from fixtures import run_gpd
 
 CLOUDS = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "clouds"
 TABLE_MUG = CLOUDS / "gpd" / "table_mug.pcd"
 MUG_CAPTURE = CLOUDS / "6dof_graspnet" / "blue_mug.npz"
 
 
-def _gpd(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "gpd.cli", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=300)
+_gpd = functools.partial(run_gpd, timeout=300)
 
 
 def _need(path):
