@@ -146,3 +146,49 @@ def test_search_needs_normals():
 
     with pytest.raises(ValueError):
         search_hands(Cloud.from_points(np.zeros((5, 3))), np.arange(5))
+
+
+def test_free_advance_on_analytic_points():
+    from gpd.sampling.collision import free_advance
+
+    box = [(np.array([-0.01, -0.01, -0.01]), np.array([0.0, 0.01, 0.01]))]  # front face at x = 0
+    T = np.eye(4)[None]
+    wall = np.array([[0.03, y, z] for y in (-0.005, 0.0, 0.005) for z in (-0.005, 0.005)])
+    assert free_advance(T, wall, box, 0.05)[0] == pytest.approx(0.03, abs=1e-12)
+    assert free_advance(T, wall, box, 0.02)[0] == pytest.approx(0.02, abs=1e-12)  # capped
+    beside = np.array([[0.03, 0.02, 0.0]])      # outside the box's y-z footprint: no limit
+    behind = np.array([[-0.02, 0.0, 0.0]])      # behind the box: moving forward never meets it
+    inside = np.array([[-0.005, 0.0, 0.0]])     # already in the box: no advance
+    assert free_advance(T, beside, box, 0.05)[0] == pytest.approx(0.05)
+    assert free_advance(T, behind, box, 0.05)[0] == pytest.approx(0.05)
+    assert free_advance(T, inside, box, 0.05)[0] == 0.0
+
+
+def test_free_advance_is_invariant_under_rigid_transforms():
+    from gpd.sampling.collision import free_advance
+
+    rng = np.random.default_rng(4)
+    box = [(np.array([-0.02, -0.01, -0.01]), np.array([0.0, 0.01, 0.01])),
+           (np.array([0.0, 0.03, -0.01]), np.array([0.04, 0.04, 0.01]))]
+    points = rng.uniform(-0.06, 0.1, size=(120, 3))
+    T = np.stack([random_rigid(rng, 0.02) for _ in range(16)])
+    before = free_advance(T, points, box, 0.08)
+    for _ in range(3):
+        G = random_rigid(rng, 1.0)
+        after = free_advance(G[None] @ T, points @ G[:3, :3].T + G[:3, 3], box, 0.08)
+        np.testing.assert_allclose(after, before, atol=1e-9)
+    # a hand free where it is, moved forward by its advance, is still free; a hair further, one
+    # that stopped short of the limit is not
+    from gpd.sampling.collision import points_in_boxes
+
+    free = ~points_in_boxes(T, points, box)
+    assert free.sum() >= 4
+    assert np.all(before[~free] == 0.0)
+    T, before = T[free], before[free]
+    moved = T.copy()
+    moved[:, :3, 3] += (before - 1e-9)[:, None] * T[:, :3, 0]
+    assert not points_in_boxes(moved, points, box).any()
+    stopped = before < 0.08
+    assert stopped.any()
+    moved[:, :3, 3] += 2e-9 * T[:, :3, 0]
+    assert points_in_boxes(moved[stopped], points, [(lo, hi + [1e-8, 0, 0]) for lo, hi in box]).all()

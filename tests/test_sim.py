@@ -73,6 +73,64 @@ def test_panda_collision_check_on_analytic_points():
     assert palm[1][0] == 0.0
 
 
+def test_panda_advance_pushes_the_palm_to_the_object_and_the_tips_to_the_table():
+    from gpd.sim.hand import FINGER_JOINT_Z, advanced, panda_advance, panda_collision_free
+
+    T = top_grasp(0.0, 0.0, 0.2)  # base at z = 0.2, approaching straight down
+    top = np.array([[0.0, y, 0.17] for y in (-0.01, 0.0, 0.01)])  # an object's top 3 cm below the base
+    assert panda_advance(T[None], top, max_advance=0.04, margin=0.003)[0] == pytest.approx(0.027)
+    assert panda_advance(T[None], top, max_advance=0.01, margin=0.003)[0] == pytest.approx(0.01)
+    tips = 0.0538 + FINGER_JOINT_Z - PALM_Z  # fingertips past the palm's face
+    table = np.array([[0.0, 0.05, 0.2 - tips - 0.012]])  # under the open left finger, 12 mm past its tip
+    # the tip's box grows by the margin, and stops a margin short of the point
+    assert panda_advance(T[None], table, margin=0.002)[0] == pytest.approx(0.008)
+    pushed = advanced(Grasps(T[None], [0.03], [0.9], [[0.0, 0.0, 0.17]], [2]), np.array([0.008]))
+    assert panda_collision_free(pushed.T_cloud_hand, table, pregrasp=0.05, margin=0.002)[0]
+    g = Grasps(T[None], [0.03], [0.9], [[0.0, 0.0, 0.17]], [2])
+    moved = advanced(g, np.array([0.027]))
+    np.testing.assert_allclose(moved.position[0], [0.0, 0.0, 0.173])
+    np.testing.assert_array_equal(moved.T_cloud_hand[0, :3, :3], T[:3, :3])
+    np.testing.assert_allclose(g.position[0], [0.0, 0.0, 0.2])  # the input is unchanged
+    assert moved.score[0] == 0.9 and moved.width[0] == 0.03
+
+
+def test_panda_grip_counts_overlap_and_centre_of_the_points_between_the_fingers():
+    from gpd.sim.hand import FINGER_JOINT_Z, panda_grip
+
+    tips = 0.0538 + FINGER_JOINT_Z - PALM_Z
+    T = top_grasp(0.0, 0.0, 0.2)  # hand x = world -z, hand y = world y
+    inside = np.array([[0.0, y, 0.2 - x] for x in (0.01, 0.02, 0.03) for y in (-0.01, 0.0, 0.02)])
+    beside = np.array([[0.0, 0.05, 0.19], [0.02, 0.0, 0.19], [0.0, 0.0, 0.2 - tips - 0.01]])  # past a finger, off the pads, past the tips
+    count, overlap, offset = panda_grip(T[None], np.concatenate([inside, beside]))
+    assert count[0] == 9
+    assert overlap[0] == pytest.approx(tips - 0.01)
+    assert offset[0] == pytest.approx(0.005)
+    count, overlap, offset = panda_grip(T[None], beside)
+    assert (count[0], overlap[0], offset[0]) == (0, 0.0, 0.0)
+
+
+def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():
+    from gpd.config import Config
+    from gpd.scoring.scorers import AntipodalScorer
+    from gpd.sim.hand import FINGER_JOINT_Z
+    from gpd.sim.planners import GpdPlanner
+
+    tips = 0.0538 + FINGER_JOINT_Z - PALM_Z
+    # a block 2 cm wide (y 0.01-0.03), 1 cm thick (x), its top at z = 0.05, down to the table
+    xs, ys, zs = np.meshgrid([-0.005, 0.0, 0.005], np.linspace(0.01, 0.03, 5), np.linspace(0.0, 0.05, 26), indexing="ij")
+    block = np.stack([xs.ravel(), ys.ravel(), zs.ravel()], axis=1)
+    g = Grasps(top_grasp(0.0, 0.0, 0.08)[None], [0.02], [0.9], [[0.0, 0.02, 0.05]], [2])
+    planner = GpdPlanner(AntipodalScorer(), Config(), np.random.default_rng(0), max_advance=0.04)
+    fitted, overlap = planner._fit_panda(g, block, None)
+    # pushed until the palm is 3 mm over the top, slid along y to the block's middle
+    np.testing.assert_allclose(fitted.position[0], [0.0, 0.02, 0.053], atol=1e-9)
+    assert overlap[0] == pytest.approx(tips - 0.003)
+    capped = GpdPlanner(AntipodalScorer(), Config(), np.random.default_rng(0), max_advance=0.01)._fit_panda(g, block, None)[0]
+    np.testing.assert_allclose(capped.position[0], [0.0, 0.02, 0.07], atol=1e-9)
+    fixed = GpdPlanner(AntipodalScorer(), Config(), np.random.default_rng(0), max_advance=0.0, centre=False)._fit_panda(g, block, None)[0]
+    np.testing.assert_allclose(fixed.T_cloud_hand, g.T_cloud_hand)
+
+
 def test_box_rests_on_table_and_hand_pose_round_trips():
     world, hand, obj = box_world()
     with world:

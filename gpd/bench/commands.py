@@ -113,6 +113,9 @@ def cmd_bench_clutter(args) -> int:
         raise GpdInputError(f"--samples: must be >= 1, got {args.samples}")
     if args.threads is not None and args.threads < 1:
         raise GpdInputError(f"--threads: must be >= 1, got {args.threads}")
+    if not 0 <= args.max_advance_mm <= 100:
+        raise GpdInputError(f"--max-advance-mm: must be within 0-100 mm, got {args.max_advance_mm}")
+    max_advance = args.max_advance_mm / 1000.0
     if args.protocol == "paper":
         if args.scene not in (None, "tray"):
             raise GpdInputError("--scene: the paper's protocol pours the objects into a tray (leave --scene out)")
@@ -144,7 +147,8 @@ def cmd_bench_clutter(args) -> int:
         raise GpdInputError(f"--model {args.model}: no such file")
 
     def factory(rng):
-        return planner_from_name(planner_name, rng, model=args.model, threads=args.threads or 1, samples=args.samples)
+        return planner_from_name(planner_name, rng, model=args.model, threads=args.threads or 1, samples=args.samples,
+                                 max_advance=max_advance)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -162,7 +166,7 @@ def cmd_bench_clutter(args) -> int:
     on_attempt = _snapshot_writer(args.video, HandGeometry()) if args.video else None
     seeds = list(range(args.seed, args.seed + args.seeds))
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
-    res.update(planner=planner_name, model=args.model, samples=args.samples, objects=args.objects,
+    res.update(planner=planner_name, model=args.model, samples=args.samples, max_advance=max_advance, objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
     print(format_table(res, label))
@@ -195,6 +199,9 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--model", metavar="PATH", help="LeNet checkpoint (default: the shipped model)")
     c.add_argument("--samples", type=int, help="points sampled per detection (default: the config's, 500)")
     c.add_argument("--threads", type=int, help="CPU threads for torch (default 1)")
+    c.add_argument("--max-advance-mm", type=float, default=40.0,
+                   help="push each grasp forward until the Panda's palm or fingertips near the cloud, at most this "
+                        "many millimetres (default 40; 0 keeps the detector's poses)")
     c.add_argument("--json", metavar="FILE", help="write every attempt and the summaries here")
     c.add_argument("--video", metavar="DIR", help="write a PNG per attempt: the fused cloud and the chosen grasp")
     c.add_argument("--no-progress", action="store_true", help="no progress lines")

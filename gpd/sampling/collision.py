@@ -54,6 +54,37 @@ def points_in_boxes(T_cloud_hand: np.ndarray, points: np.ndarray, boxes: Sequenc
     return out
 
 
+def free_advance(T_cloud_hand: np.ndarray, points: np.ndarray, boxes: Sequence[tuple[np.ndarray, np.ndarray]],
+                 max_advance: float, tree: cKDTree | None = None) -> np.ndarray:
+    """(M,) metres: how far each hand ``T_cloud_hand`` (M, 4, 4) can move forward along its
+    approach (hand +x) before one of ``boxes`` (``(min (3,), max (3,))``, hand frame) touches one of
+    ``points`` (N, 3, cloud frame, metres), at most ``max_advance``. A box sweeps
+    ``[min_x, max_x + a]`` moving by ``a``, so a point in a box's y-z footprint limits the advance
+    to its x minus the box's ``max_x``; one already inside a box allows none (0)."""
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    out = np.full(len(T), float(max_advance))
+    if len(T) == 0 or len(points) == 0 or not len(boxes) or max_advance <= 0:
+        return np.maximum(out, 0.0)
+    tree = tree or cKDTree(points)
+    lo_all = np.min([np.asarray(lo, dtype=np.float64) for lo, _ in boxes], axis=0)
+    hi_all = np.max([np.asarray(hi, dtype=np.float64) for _, hi in boxes], axis=0)
+    hi_all[0] += max_advance  # the swept boxes
+    centre = (lo_all + hi_all) / 2
+    radius = float(np.linalg.norm(hi_all - centre)) + 1e-9
+    near = tree.query_ball_point(T[:, :3, 3] + T[:, :3, :3] @ centre, radius, workers=-1)
+    T_hand_cloud = invert(T)
+    for m, idx in enumerate(near):
+        if not idx:
+            continue
+        p = points[idx] @ T_hand_cloud[m, :3, :3].T + T_hand_cloud[m, :3, 3]
+        for lo, hi in boxes:
+            lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+            foot = np.all((p[:, 1:] >= lo[1:]) & (p[:, 1:] <= hi[1:]), axis=1) & (p[:, 0] >= lo[0])
+            if foot.any():
+                out[m] = min(out[m], max(0.0, float(np.min(p[foot, 0] - hi[0]))))
+    return out
+
+
 def points_in_hand(T_cloud_hand: np.ndarray, points: np.ndarray, hand: HandGeometry,
                    tree: cKDTree | None = None, margin: float = 0.0) -> np.ndarray:
     """(M,) bool: whether any of ``points`` (N, 3, cloud frame, metres) lies inside a finger or the

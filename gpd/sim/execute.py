@@ -57,7 +57,8 @@ class ExecutionParams:
 @dataclass
 class AttemptResult:
     """What one attempt did. target/lifted/touched are object names ("table", "wall" for the
-    static bodies); opening in metres after closing; seconds of wall time."""
+    static bodies); opening in metres after closing; shortfall: metres along the approach by which
+    the hand stopped short of the grasp pose (a contact on the way in); seconds of wall time."""
 
     success: bool
     failure: str | None
@@ -66,12 +67,14 @@ class AttemptResult:
     touched_on_approach: list[str] = field(default_factory=list)
     wrong_object: bool = False
     opening: float = 0.0
+    shortfall: float = 0.0
     seconds: float = 0.0
 
     def to_dict(self) -> dict:
         return {"success": self.success, "failure": self.failure, "target": self.target, "lifted": list(self.lifted),
                 "touched_on_approach": list(self.touched_on_approach), "wrong_object": self.wrong_object,
-                "opening": round(float(self.opening), 5), "seconds": round(float(self.seconds), 3)}
+                "opening": round(float(self.opening), 5), "shortfall": round(float(self.shortfall), 5),
+                "seconds": round(float(self.seconds), 3)}
 
 
 def _name(world: SimWorld, body: int) -> str:
@@ -123,6 +126,7 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     if panda.touching():
         return done(False, "collision_at_pregrasp")
     _, touched = panda.move_linear(T, abort_on_contact=True)
+    shortfall = max(0.0, float(np.dot(T[:3, 3] - panda.pose()[:3, 3], approach)))
     touched_names = sorted({_name(world, b) for b in touched})
     others = [n for n in touched_names if n != target_name]
     opening = panda.close()
@@ -141,7 +145,7 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     if success:
         names = [_name(world, b) for b in held]
         res = AttemptResult(True, None, target_name, lifted=names, touched_on_approach=touched_names,
-                            wrong_object=target_name not in names, opening=opening)
+                            wrong_object=target_name not in names, opening=opening, shortfall=shortfall)
         if remove:
             world.remove_bodies(held)
             panda.park()
@@ -154,7 +158,7 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
         failure = "missed"
     else:
         failure = "slipped"
-    res = done(False, failure, touched_on_approach=touched_names, opening=opening)
+    res = done(False, failure, touched_on_approach=touched_names, opening=opening, shortfall=shortfall)
     world.step(params.settle_steps)
     return res
 

@@ -115,6 +115,81 @@ def panda_collision_free(T_cloud_hand: np.ndarray, points: np.ndarray, pregrasp:
     return ~points_in_boxes(T_cloud_hand, points, panda_boxes(pregrasp, margin))
 
 
+def panda_advance(T_cloud_hand: np.ndarray, points: np.ndarray, max_advance: float = 0.04,
+                  margin: float = 0.003) -> np.ndarray:
+    """(M,) metres: how far the open Panda at each GPD hand pose ``T_cloud_hand`` (M, 4, 4) can
+    move forward along the approach before its palm or a fingertip comes within ``margin`` of
+    ``points`` (N, 3, same frame, metres), at most ``max_advance``
+    (:func:`gpd.sampling.collision.free_advance` on :func:`panda_boxes` grown by ``margin``, as
+    :func:`panda_collision_free` tests them, so a hand it pushes still passes that test).
+
+    GPD's search pushes its model hand (0.06 m fingers) forward until contact; the Panda's fingers
+    reach 0.046 m past its palm, so at the same pose they hold less of the object (on a box
+    lying on the table, often just the top edge). Pushing the Panda itself forward restores the
+    original's "push until contact" for the robot's own hand."""
+    from ..sampling.collision import free_advance
+
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    # the boxes of panda_collision_free(margin=margin): a hand pushed this far still passes it
+    adv = free_advance(T_cloud_hand, points, panda_boxes(0.0, margin), max_advance + margin)
+    return np.clip(adv - margin, 0.0, max_advance)
+
+
+def panda_closing_region(max_opening: float = 0.08) -> tuple[np.ndarray, np.ndarray]:
+    """The box between the open Panda's fingers in GPD's hand frame (x approach from the palm's
+    face to the fingertips, y closing, z the fingers' thickness), ``(min (3,), max (3,))``."""
+    _, left, _ = panda_boxes()
+    half = max_opening / 2
+    return np.array([0.0, -half, left[0][2]]), np.array([left[1][0], half, left[1][2]])
+
+
+def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float = 0.08):
+    """What the Panda at each GPD hand pose ``T_cloud_hand`` (M, 4, 4) would close on, from
+    ``points`` (N, 3, same frame, metres) in :func:`panda_closing_region`.
+
+    Returns ``(count, overlap, offset)``, each (M,): how many points lie between the fingers; how
+    far along the approach the fingers overlap them (metres from the nearest such point to the
+    fingertips: how much of the object the pads can hold; 0 with no point); and the middle of
+    their extent along the closing direction (metres, hand +y; 0 with no point): an object off
+    the middle is pushed by one finger before the other arrives.
+    """
+    from scipy.spatial import cKDTree
+
+    from ..transforms import invert
+
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    m = len(T)
+    count, overlap, offset = np.zeros(m, dtype=np.int64), np.zeros(m), np.zeros(m)
+    if m == 0 or len(points) == 0:
+        return count, overlap, offset
+    lo, hi = panda_closing_region(max_opening)
+    centre = (lo + hi) / 2
+    near = cKDTree(points).query_ball_point(T[:, :3, 3] + T[:, :3, :3] @ centre,
+                                            float(np.linalg.norm(hi - centre)) + 1e-9, workers=-1)
+    T_hand_cloud = invert(T)
+    for k, idx in enumerate(near):
+        if not idx:
+            continue
+        p = points[idx] @ T_hand_cloud[k, :3, :3].T + T_hand_cloud[k, :3, 3]
+        p = p[np.all((p >= lo) & (p <= hi), axis=1)]
+        if len(p):
+            count[k] = len(p)
+            overlap[k] = hi[0] - p[:, 0].min()
+            offset[k] = (p[:, 1].min() + p[:, 1].max()) / 2
+    return count, overlap, offset
+
+
+def advanced(grasps, advance: np.ndarray):
+    """``grasps`` (:class:`gpd.types.Grasps`) with each hand moved ``advance`` (M,) metres forward
+    along its approach; everything else kept."""
+    from dataclasses import replace
+
+    T = np.array(grasps.T_cloud_hand, dtype=np.float64)
+    T[:, :3, 3] += np.asarray(advance, dtype=np.float64)[:, None] * T[:, :3, 0]
+    return replace(grasps, T_cloud_hand=T)
+
+
 class PandaHand:
     """The hand in ``world``, parked far away until :meth:`reset` puts it somewhere.
 
@@ -260,4 +335,4 @@ class PandaHand:
         return self.opening()
 
 
-__all__ = ["FINGER_JOINT_Z", "PALM_Z", "PandaHand", "panda_boxes", "panda_collision_free", "PandaParams", "T_hand_panda", "panda_mesh_dir"]
+__all__ = ["advanced", "FINGER_JOINT_Z", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PandaHand", "panda_boxes", "panda_collision_free", "PandaParams", "T_hand_panda", "panda_mesh_dir"]

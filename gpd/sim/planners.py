@@ -102,24 +102,69 @@ class GpdPlanner:
         panda_check: drop the scored candidates where the open Panda hand, or its way in from the
             pre-grasp, would hold cloud points (:func:`gpd.sim.hand.panda_collision_free`), before
             selection: the detector's own collision test uses GPD's smaller box hand.
+        max_advance: metres; before that check each scored hand is pushed forward along its
+            approach until the Panda's palm or a fingertip nears the cloud, at most this far
+            (:func:`gpd.sim.hand.panda_advance`; 0 keeps the detector's poses).
+        centre: after the push, slide each hand along its closing direction so that the points
+            between the Panda's fingers lie in the middle (both fingers arrive together instead
+            of one pushing the object), then push again.
+        min_overlap: metres; drop hands whose Panda fingers would overlap the points between
+            them by less than this along the approach (:func:`gpd.sim.hand.panda_grip`; the
+            table's points are left out). Chosen on the train objects
+            (``experiments/sim_selection_study.py``): under 15 mm, 13 of 97 executed candidates
+            succeeded; from 20 mm, 99 of 165.
+        fallback_overlap: metres or None; when no hand with ``min_overlap`` survives selection,
+            selection runs again on the hands overlapping by this much (objects lying flat are
+            often lower than ``min_overlap`` plus the fingertips' clearance over the table).
         roi_inset: samples are drawn only inside the workspace shrunk by this many metres (the
             region of interest), so that none lies on a tray's walls; and a grasp whose closing
             region holds part of a known obstacle (a wall between the fingers) is dropped.
     """
 
     def __init__(self, scorer, config: Config, rng: np.random.Generator, strategy: str = "select",
-                 margin: float = 0.02, panda_check: bool = True, roi_inset: float = 0.01):
+                 margin: float = 0.02, panda_check: bool = True, roi_inset: float = 0.01,
+                 max_advance: float = 0.04, centre: bool = True, min_overlap: float = 0.02,
+                 fallback_overlap: float | None = 0.01):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
         self.strategy, self.margin = strategy, float(margin)
         self.panda_check = bool(panda_check)
         self.roi_inset = float(roi_inset)
+        self.max_advance = float(max_advance)
+        self.centre, self.min_overlap = bool(centre), float(min_overlap)
+        self.fallback_overlap = None if fallback_overlap is None else float(fallback_overlap)
         self.last: dict | None = None  #: counts of the last call: candidates, Panda-feasible, selection
 
     def __call__(self, obs: Observation) -> Grasps:
-        from ..pipeline import find_candidates, score_candidates
         from ..selection import select_grasps
+
+        scored, overlap, cloud, table_plane, cfg, n_candidates = self.feasible(obs)
+        tiers = [self.min_overlap] + ([self.fallback_overlap] if self.fallback_overlap is not None
+                                      and self.fallback_overlap < self.min_overlap else [])
+        for tier in tiers:
+            keep = overlap >= tier
+            selection = select_grasps(scored[keep], cloud, cfg.hand, cfg.selection, table_plane, list(obs.obstacles))
+            if len(selection.grasps):
+                break
+        self.last = {"candidates": n_candidates, "panda_feasible": int(keep.sum()), "min_overlap": tier,
+                     "selection": selection.counts}
+        grasps = selection.grasps
+        if self.strategy == "random" and len(grasps):
+            grasps = grasps[[int(self.rng.integers(len(grasps)))]]
+        return grasps
+
+    def feasible(self, obs: Observation):
+        """Algorithm 1 up to selection, with the robot's own steps between scoring and selection.
+
+        Returns ``(grasps, overlap, cloud, table_plane, config, candidates)``: the scored hands
+        (world frame) the Panda can reach, pushed forward (``max_advance``), centred (``centre``)
+        and collision-free; (M,) how far their fingers overlap the object (metres,
+        :func:`gpd.sim.hand.panda_grip`); the preprocessed cloud; the fitted table plane (or
+        None); the config used (this observation's workspace and, for ``strategy="random"``, no
+        ranking); the number of candidates the search found.
+        """
+        from ..pipeline import find_candidates, score_candidates
         from .hand import panda_collision_free
 
         ws = np.asarray(obs.workspace, dtype=np.float64) + self.margin * np.array([-1, 1, -1, 1, -1, 1])
@@ -136,21 +181,46 @@ class GpdPlanner:
         if obs.obstacles and len(grasps):
             grasps = grasps[~obstacle_between_fingers(grasps.T_cloud_hand, obs.obstacles, cfg.hand)]
         scored, _, _ = score_candidates(grasps, cand.cloud, cfg, self.scorer, tree=cand.tree)
+        scored, overlap = self._fit_panda(scored, cand.cloud.points, cand.table_plane)
         if self.panda_check and len(scored):
-            scored = scored[panda_collision_free(scored.T_cloud_hand, cand.cloud.points)]
-        selection = select_grasps(scored, cand.cloud, cfg.hand, cfg.selection, cand.table_plane, list(obs.obstacles))
-        self.last = {"candidates": len(cand.grasps), "panda_feasible": len(scored), "selection": selection.counts}
-        grasps = selection.grasps
-        if self.strategy == "random" and len(grasps):
-            grasps = grasps[[int(self.rng.integers(len(grasps)))]]
-        return grasps
+            free = panda_collision_free(scored.T_cloud_hand, cand.cloud.points)
+            scored, overlap = scored[free], overlap[free]
+        return scored, overlap, cand.cloud, cand.table_plane, cfg, len(cand.grasps)
+
+
+    def _fit_panda(self, grasps: Grasps, points: np.ndarray, table_plane) -> tuple[Grasps, np.ndarray]:
+        """The robot's own push (``max_advance``) and centring (``centre``) of the scored hands
+        against the cloud ``points`` (N, 3), and their fingers' overlap with what is between
+        them (M,), metres."""
+        from .hand import advanced, panda_advance, panda_grip
+
+        if not len(grasps):
+            return grasps, np.zeros(0)
+        pushed = np.zeros(len(grasps))
+        if self.max_advance > 0:
+            pushed = panda_advance(grasps.T_cloud_hand, points, self.max_advance)
+            grasps = advanced(grasps, pushed)
+        above = points
+        if table_plane is not None:  # the table is not something to hold
+            above = points[points @ table_plane[:3] + table_plane[3] > 0.005]
+        if self.centre:
+            _, _, offset = panda_grip(grasps.T_cloud_hand, above)
+            T = np.array(grasps.T_cloud_hand)
+            T[:, :3, 3] += offset[:, None] * T[:, :3, 1]
+            grasps = dataclasses.replace(grasps, T_cloud_hand=T)
+            if self.max_advance > 0:  # what is ahead changed; the push stays within max_advance in all
+                more = np.minimum(panda_advance(grasps.T_cloud_hand, points, self.max_advance), self.max_advance - pushed)
+                grasps = advanced(grasps, more)
+        _, overlap, _ = panda_grip(grasps.T_cloud_hand, above)
+        return grasps, overlap
 
 
 def planner_from_name(name: str, rng: np.random.Generator, model: str | None = None, threads: int = 1,
-                      samples: int | None = None, base: Config = Config()):
+                      samples: int | None = None, base: Config = Config(), **options):
     """A :class:`GpdPlanner` by contingency name: "gpd" (the LeNet ``model``, default the shipped
     one, with selection), "random" (the same, no selection strategy), "antipodal" (no
-    classification: the antipodal scorer with selection)."""
+    classification: the antipodal scorer with selection). ``options`` go to :class:`GpdPlanner`
+    (e.g. ``max_advance``)."""
     from ..cli import shipped_model_path
     from ..config import ImageConfig
     from ..scoring.scorers import AntipodalScorer, LeNetScorer
@@ -159,14 +229,14 @@ def planner_from_name(name: str, rng: np.random.Generator, model: str | None = N
     if samples is not None:
         cfg = cfg.replace(search=dataclasses.replace(cfg.search, num_samples=int(samples)))
     if name == "antipodal":
-        return GpdPlanner(AntipodalScorer(), cfg, rng)
+        return GpdPlanner(AntipodalScorer(), cfg, rng, **options)
     if name not in ("gpd", "random"):
         raise ValueError(f"unknown planner {name!r}: gpd, random or antipodal")
     scorer = LeNetScorer.from_path(model or shipped_model_path(), threads=threads)
     if cfg.image == ImageConfig():
         cfg = cfg.replace(image=scorer.image_config)
     scorer.check_compatible(cfg.image, cfg.hand)
-    return GpdPlanner(scorer, cfg, rng, strategy="select" if name == "gpd" else "random")
+    return GpdPlanner(scorer, cfg, rng, strategy="select" if name == "gpd" else "random", **options)
 
 
 def workspace_box(half: float, height: float) -> tuple[float, float, float, float, float, float]:

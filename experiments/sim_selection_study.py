@@ -1,0 +1,163 @@
+"""Which of the planner's candidates succeed in the simulator, and which selection rule finds them?
+
+For each scene (a VGN pile or packed scene of ``--objects`` meshes, settled in pybullet), the
+single side view is captured and :class:`gpd.sim.planners.GpdPlanner`'s steps run on it up to
+selection: candidates, the wall check, LeNet scores, the Panda check, and the selection's pruning
+(width, collision, approach cone) but not its score threshold. Each remaining candidate gets its
+features: the LeNet score, the antipodal label on the observed cloud (what the planner can know),
+the label on the true meshes (what it cannot), width, angle from straight down, height.
+
+Then, from the same saved state each time, the simulator executes
+
+* up to ``--random`` candidates drawn uniformly (an unbiased sample: P(success | feature));
+* the first grasp of each selection rule (:data:`RULES`), the rules' answers in the benchmark.
+
+Prints success rates per feature bin and per rule; ``--json`` keeps every trial. Use train objects
+(``experiments/mesh_split.py train``) to choose rules, so that the test objects stay unseen.
+
+    .venv/bin/python experiments/sim_selection_study.py /tmp/train_meshes.txt --scenes 20 --json out.json
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+
+import numpy as np
+
+
+def candidate_features(planner, obs, world, rng):
+    """The planner's pruned candidates (world frame) and a dict of (M,) feature arrays."""
+    from gpd.bench.detect import label_detections
+    from gpd.sampling.antipodal import label_antipodal
+    from gpd.selection import approach_ok, collision_free, up_direction, utility, width_ok
+
+    g, overlap, cloud, table_plane, cfg, _ = planner.feasible(obs)
+    g = g[overlap >= planner.min_overlap]
+    sel = cfg.selection
+    if len(g):
+        g = g[width_ok(g, cfg.hand, sel.min_width, sel.max_width)]
+    if len(g):
+        g = g[collision_free(g, cfg.hand, cloud.points, sel.collision_margin, list(obs.obstacles))]
+    if len(g):
+        g = g[approach_ok(g, sel.approach_direction, sel.approach_max_angle, None)]
+    if not len(g):
+        return g, {}
+    observed = label_antipodal(g, cloud, cfg.hand, cfg.antipodal)
+    true, _ = label_detections(g, world.meshes_in_world(), world.wall_meshes()[0], rng, cfg.hand, cfg.antipodal)
+    up = up_direction(cloud, table_plane, sel.up_direction)
+    angle = np.degrees(np.arccos(np.clip(g.approach @ np.array([0.0, 0.0, -1.0]), -1, 1)))
+    from gpd.sim.hand import panda_grip
+
+    count, overlap, offset = panda_grip(g.T_cloud_hand, cloud.points)
+    feats = {"count": count, "overlap": overlap, "offset": offset, "score": g.score, "observed": observed.astype(int), "true": true.astype(int), "width": g.width,
+             "angle_deg": angle, "height": g.sample[:, 2], "utility": utility(g, up, sel)}
+    return g, feats
+
+
+#: Selection rules: name -> (M,) priority (higher first; -inf = not allowed), from the features.
+RULES = {
+    "utility, score>=0.5 (the planner)": lambda f: np.where(f["score"] >= 0.5, f["utility"], -np.inf),
+    "utility, score>=0.9": lambda f: np.where(f["score"] >= 0.9, f["utility"], -np.inf),
+    "best score": lambda f: f["score"],
+    "utility, score>=0.5, observed FULL": lambda f: np.where((f["score"] >= 0.5) & (f["observed"] == 2), f["utility"], -np.inf),
+    "best score, observed FULL": lambda f: np.where(f["observed"] == 2, f["score"], -np.inf),
+    "oracle: utility, true label": lambda f: np.where(f["true"] == 1, f["utility"], -np.inf),
+}
+
+
+def main() -> None:
+    from gpd.bench.clutter import object_pool
+    from gpd.dataset.meshes import mesh_list
+    from gpd.sim import cameras
+    from gpd.sim.clutter import camera_poses, draw_objects, vgn_protocol
+    from gpd.sim.execute import execute_grasp
+    from gpd.sim.hand import PandaHand
+    from gpd.sim.planners import Observation, planner_from_name, workspace_box
+    from gpd.sim.scenes import SCENES, SceneParams
+    from gpd.sim.world import SimWorld
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("objects", help="meshes: a folder or a list file")
+    ap.add_argument("--scenes", type=int, default=10)
+    ap.add_argument("--scene", choices=("pile", "packed"), default="pile")
+    ap.add_argument("--random", type=int, default=12, help="uniformly drawn candidates executed per scene")
+    ap.add_argument("--model", default=None)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--max-advance", type=float, default=0.04,
+                    help="metres the planner may push the Panda forward (GpdPlanner.max_advance; 0: off)")
+    ap.add_argument("--no-centre", action="store_true", help="no centring of the hands (GpdPlanner.centre)")
+    ap.add_argument("--min-overlap", type=float, default=0.02, help="metres (GpdPlanner.min_overlap; 0: off)")
+    ap.add_argument("--json")
+    args = ap.parse_args()
+
+    pool = object_pool(mesh_list(args.objects))
+    protocol = vgn_protocol(args.scene)
+    ws = workspace_box(protocol.workspace_half, protocol.workspace_height)
+    trials, t0 = [], time.perf_counter()
+    for s, rng in enumerate(np.random.default_rng(args.seed).spawn(args.scenes)):
+        planner = planner_from_name("gpd", rng, model=args.model, max_advance=args.max_advance,
+                                    centre=not args.no_centre, min_overlap=args.min_overlap)
+        chosen = draw_objects(pool, protocol.objects, rng)
+        with SimWorld() as world:
+            hand = PandaHand(world)
+            hand.park()
+            SCENES[args.scene](world, [m for _, m in chosen], [n for n, _ in chosen], rng,
+                               SceneParams(workspace_half=protocol.workspace_half))
+            if not world.objects:
+                continue
+            cams = camera_poses("side", [0.0, 0.0, 0.05])
+            obs = Observation(cameras.capture_world(world, cams, rng), ws, cams,
+                              tuple(world.wall_meshes(include_table=False)))
+            g, f = candidate_features(planner, obs, world, rng)
+            if not len(g):
+                print(f"scene {s}: no candidate", flush=True)
+                continue
+            picks: dict[int, list[str]] = {}
+            for name, rule in RULES.items():
+                p = rule(f)
+                if np.isfinite(p).any():
+                    picks.setdefault(int(np.argmax(p)), []).append(name)
+            for i in rng.permutation(len(g))[:args.random]:
+                picks.setdefault(int(i), []).append("random")
+            state = world.save()
+            for i, why in picks.items():
+                world.restore(state)
+                hand.park()
+                res = execute_grasp(world, hand, g.T_cloud_hand[i], remove=False)
+                trials.append({"scene": s, "picked_by": why, "success": res.success, "failure": res.failure,
+                               "target": res.target, "shortfall": res.shortfall, "opening": res.opening,
+                               "touched": res.touched_on_approach, **{k: float(v[i]) for k, v in f.items()}})
+        print(f"scene {s}: {len(g)} candidates, {len(picks)} executed, {time.perf_counter() - t0:.0f} s", flush=True)
+
+    def rate(rows):
+        return f"{sum(r['success'] for r in rows)}/{len(rows)} ({100 * np.mean([r['success'] for r in rows]):.0f}%)" if rows else "-"
+
+    rand = [t for t in trials if "random" in t["picked_by"]]
+    print(f"\nuniform sample: {rate(rand)}")
+    bins = [("score < 0.5", lambda r: r["score"] < 0.5), ("0.5 <= score < 0.9", lambda r: 0.5 <= r["score"] < 0.9),
+            ("score >= 0.9", lambda r: r["score"] >= 0.9), ("observed NONE", lambda r: r["observed"] == 0),
+            ("observed HALF", lambda r: r["observed"] == 1), ("observed FULL", lambda r: r["observed"] == 2),
+            ("true label 1", lambda r: r["true"] == 1), ("true label 0", lambda r: r["true"] == 0),
+            ("true 1, angle < 30", lambda r: r["true"] == 1 and r["angle_deg"] < 30),
+            ("true 1, angle >= 30", lambda r: r["true"] == 1 and r["angle_deg"] >= 30),
+            ("true 1, width >= 0.05", lambda r: r["true"] == 1 and r["width"] >= 0.05),
+            ("score >= 0.5 and observed FULL", lambda r: r["score"] >= 0.5 and r["observed"] == 2)]
+    for name, keep in bins:
+        print(f"  {name:32s} {rate([r for r in rand if keep(r)])}")
+    print("\nfirst grasp of each rule:")
+    for name in RULES:
+        rows = [t for t in trials if name in t["picked_by"]]
+        fails: dict = {}
+        for r in rows:
+            if not r["success"]:
+                fails[r["failure"]] = fails.get(r["failure"], 0) + 1
+        print(f"  {name:40s} {rate(rows)}  true-positive {sum(r['true'] for r in rows)}/{len(rows)}  failures {fails}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"args": vars(args), "trials": trials}, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
