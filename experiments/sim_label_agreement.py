@@ -24,7 +24,7 @@ def main() -> None:
     from gpd.dataset.meshes import mesh_list
     from gpd.pipeline import find_candidates
     from gpd.sim import cameras
-    from gpd.sim.clutter import camera_poses, draw_objects
+    from gpd.sim.clutter import camera_poses, draw_objects, failure_counts
     from gpd.sim.execute import execute_grasp
     from gpd.sim.hand import PandaHand, PandaParams
     from gpd.sim.planners import PANDA_MAX_WIDTH, sim_config
@@ -85,11 +85,7 @@ def main() -> None:
         if not t:
             continue
         ok = sum(x["success"] for x in t)
-        fails: dict = {}
-        for x in t:
-            if not x["success"]:
-                fails[x["failure"]] = fails.get(x["failure"], 0) + 1
-        print(f"{name}: {ok}/{len(t)} succeed in simulation ({100 * ok / len(t):.1f}%); failures {fails}")
+        print(f"{name}: {ok}/{len(t)} succeed in simulation ({100 * ok / len(t):.1f}%); failures {failure_counts(t)}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"args": vars(args), "trials": trials}, f, indent=1)

@@ -50,7 +50,7 @@ def candidate_features(planner, obs, world, rng):
     angle = np.degrees(np.arccos(np.clip(g.approach @ np.array([0.0, 0.0, -1.0]), -1, 1)))
     from gpd.sim.hand import panda_grip
 
-    count, overlap, offset = panda_grip(g.T_cloud_hand, cloud.points)
+    count, overlap, offset, _ = panda_grip(g.T_cloud_hand, cloud.points)
     feats = {"count": count, "overlap": overlap, "offset": offset, "score": g.score, "observed": observed.astype(int), "true": true.astype(int), "width": g.width,
              "angle_deg": angle, "height": g.sample[:, 2], "utility": utility(g, up, sel)}
     return g, feats
@@ -71,7 +71,7 @@ def main() -> None:
     from gpd.bench.clutter import object_pool
     from gpd.dataset.meshes import mesh_list
     from gpd.sim import cameras
-    from gpd.sim.clutter import camera_poses, draw_objects, vgn_protocol
+    from gpd.sim.clutter import camera_poses, draw_objects, failure_counts, vgn_protocol
     from gpd.sim.execute import execute_grasp
     from gpd.sim.hand import PandaHand
     from gpd.sim.planners import Observation, planner_from_name, workspace_box
@@ -149,11 +149,8 @@ def main() -> None:
     print("\nfirst grasp of each rule:")
     for name in RULES:
         rows = [t for t in trials if name in t["picked_by"]]
-        fails: dict = {}
-        for r in rows:
-            if not r["success"]:
-                fails[r["failure"]] = fails.get(r["failure"], 0) + 1
-        print(f"  {name:40s} {rate(rows)}  true-positive {sum(r['true'] for r in rows)}/{len(rows)}  failures {fails}")
+        print(f"  {name:40s} {rate(rows)}  true-positive {sum(r['true'] for r in rows)}/{len(rows)}  "
+              f"failures {failure_counts(rows)}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"args": vars(args), "trials": trials}, fh, indent=1)

@@ -101,12 +101,26 @@ def test_panda_grip_counts_overlap_and_centre_of_the_points_between_the_fingers(
     T = top_grasp(0.0, 0.0, 0.2)  # hand x = world -z, hand y = world y
     inside = np.array([[0.0, y, 0.2 - x] for x in (0.01, 0.02, 0.03) for y in (-0.01, 0.0, 0.02)])
     beside = np.array([[0.0, 0.05, 0.19], [0.02, 0.0, 0.19], [0.0, 0.0, 0.2 - tips - 0.01]])  # past a finger, off the pads, past the tips
-    count, overlap, offset = panda_grip(T[None], np.concatenate([inside, beside]))
+    count, overlap, offset, _ = panda_grip(T[None], np.concatenate([inside, beside]))
     assert count[0] == 9
     assert overlap[0] == pytest.approx(tips - 0.01)
     assert offset[0] == pytest.approx(0.005)
-    count, overlap, offset = panda_grip(T[None], beside)
+    count, overlap, offset, _ = panda_grip(T[None], beside)
     assert (count[0], overlap[0], offset[0]) == (0, 0.0, 0.0)
+
+
+def test_panda_grip_finds_the_widest_section_of_a_ball_along_the_hand_axis():
+    from gpd.sim.hand import panda_grip
+
+    T = top_grasp(0.0, 0.0, 0.2)  # hand z (axis) = world x
+    ball = trimesh.creation.icosphere(4, 0.03).vertices + [0.008, 0.0, 0.2 - 0.033]  # 8 mm along the axis
+    *_, axis_offset = panda_grip(T[None], ball, contact_band=0.001)
+    assert axis_offset[0] == pytest.approx(0.008, abs=0.001)
+    # a slab with flat faces across the whole reach: no preferred section
+    ys, zs, xs = np.meshgrid([-0.02, 0.02], np.linspace(-0.03, 0.03, 13), np.linspace(0.0, 0.04, 5), indexing="ij")
+    slab = np.stack([zs.ravel(), ys.ravel(), 0.2 - xs.ravel()], axis=1)
+    *_, axis_offset = panda_grip(T[None], slab)
+    assert axis_offset[0] == pytest.approx(0.0, abs=1e-12)
 
 
 def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():

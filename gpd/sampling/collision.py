@@ -26,31 +26,42 @@ def hand_bounding_radius(hand: HandGeometry) -> float:
     return float(np.max(np.linalg.norm(np.abs(corners).max(axis=0))))
 
 
+def hand_local_points(T_cloud_hand: np.ndarray, points: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                      tree: cKDTree | None = None):
+    """For each hand ``T_cloud_hand`` (M, 4, 4) with points near the hand-frame box ``[lo, hi]``,
+    yield ``(m, p)``: its index and those of ``points`` (N, 3, cloud frame, metres) within the
+    box's bounding sphere, in the hand frame (K, 3). One KD-tree query for all hands (``tree``
+    built on ``points`` when not given); only those points are transformed."""
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    if len(T) == 0 or len(points) == 0:
+        return
+    tree = tree or cKDTree(points)
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    centre = (lo + hi) / 2  # its half diagonal reaches every corner
+    near = tree.query_ball_point(T[:, :3, 3] + T[:, :3, :3] @ centre, float(np.linalg.norm(hi - centre)) + 1e-9,
+                                 workers=-1)
+    T_hand_cloud = invert(T)
+    for m, idx in enumerate(near):
+        if idx:
+            yield m, points[idx] @ T_hand_cloud[m, :3, :3].T + T_hand_cloud[m, :3, 3]
+
+
+def _bounds(boxes) -> tuple[np.ndarray, np.ndarray]:
+    return (np.min([np.asarray(lo, dtype=np.float64) for lo, _ in boxes], axis=0),
+            np.max([np.asarray(hi, dtype=np.float64) for _, hi in boxes], axis=0))
+
+
 def points_in_boxes(T_cloud_hand: np.ndarray, points: np.ndarray, boxes: Sequence[tuple[np.ndarray, np.ndarray]],
                     tree: cKDTree | None = None) -> np.ndarray:
     """(M,) bool: whether any of ``points`` (N, 3, cloud frame, metres) lies in one of ``boxes``
     (closed, ``(min (3,), max (3,))`` in the hand frame) of each hand ``T_cloud_hand`` (M, 4, 4).
-    Only the points within the boxes' bounding sphere are transformed (a KD-tree query, ``tree``
-    built on ``points`` when not given)."""
+    Only the points within the boxes' bounding sphere are transformed (:func:`hand_local_points`)."""
     T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
     out = np.zeros(len(T), dtype=bool)
-    if len(T) == 0 or len(points) == 0 or not len(boxes):
+    if not len(boxes):
         return out
-    tree = tree or cKDTree(points)
-    lo_all = np.min([np.asarray(lo, dtype=np.float64) for lo, _ in boxes], axis=0)
-    hi_all = np.max([np.asarray(hi, dtype=np.float64) for _, hi in boxes], axis=0)
-    centre = (lo_all + hi_all) / 2  # of the boxes' bounding box; its half diagonal reaches every box
-    radius = float(np.linalg.norm(hi_all - centre)) + 1e-9
-    near = tree.query_ball_point(T[:, :3, 3] + T[:, :3, :3] @ centre, radius, workers=-1)
-    T_hand_cloud = invert(T)
-    for m, idx in enumerate(near):
-        if not idx:
-            continue
-        p = points[idx] @ T_hand_cloud[m, :3, :3].T + T_hand_cloud[m, :3, 3]
-        for lo, hi in boxes:
-            if np.any(np.all((p >= lo) & (p <= hi), axis=1)):
-                out[m] = True
-                break
+    for m, p in hand_local_points(T, points, *_bounds(boxes), tree):
+        out[m] = any(np.any(np.all((p >= lo) & (p <= hi), axis=1)) for lo, hi in boxes)
     return out
 
 
@@ -62,21 +73,12 @@ def free_advance(T_cloud_hand: np.ndarray, points: np.ndarray, boxes: Sequence[t
     ``[min_x, max_x + a]`` moving by ``a``, so a point in a box's y-z footprint limits the advance
     to its x minus the box's ``max_x``; one already inside a box allows none (0)."""
     T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
-    out = np.full(len(T), float(max_advance))
-    if len(T) == 0 or len(points) == 0 or not len(boxes) or max_advance <= 0:
-        return np.maximum(out, 0.0)
-    tree = tree or cKDTree(points)
-    lo_all = np.min([np.asarray(lo, dtype=np.float64) for lo, _ in boxes], axis=0)
-    hi_all = np.max([np.asarray(hi, dtype=np.float64) for _, hi in boxes], axis=0)
+    out = np.full(len(T), max(0.0, float(max_advance)))
+    if not len(boxes) or max_advance <= 0:
+        return out
+    lo_all, hi_all = _bounds(boxes)
     hi_all[0] += max_advance  # the swept boxes
-    centre = (lo_all + hi_all) / 2
-    radius = float(np.linalg.norm(hi_all - centre)) + 1e-9
-    near = tree.query_ball_point(T[:, :3, 3] + T[:, :3, :3] @ centre, radius, workers=-1)
-    T_hand_cloud = invert(T)
-    for m, idx in enumerate(near):
-        if not idx:
-            continue
-        p = points[idx] @ T_hand_cloud[m, :3, :3].T + T_hand_cloud[m, :3, 3]
+    for m, p in hand_local_points(T, points, lo_all, hi_all, tree):
         for lo, hi in boxes:
             lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
             foot = np.all((p[:, 1:] >= lo[1:]) & (p[:, 1:] <= hi[1:]), axis=1) & (p[:, 0] >= lo[0])

@@ -202,6 +202,16 @@ def run_round(planner: Callable[[Observation], object], meshes: Sequence, names:
     return log
 
 
+def failure_counts(attempts: Sequence[dict]) -> dict[str, int]:
+    """How many of ``attempts`` (dicts with "success" and "failure") failed by each class, sorted
+    by class name."""
+    out: dict[str, int] = {}
+    for a in attempts:
+        if not a["success"]:
+            out[a["failure"]] = out.get(a["failure"], 0) + 1
+    return dict(sorted(out.items()))
+
+
 def summarise(rounds: Sequence[dict]) -> dict:
     """Totals over rounds (their ``to_dict()``): objects (present after setup), attempts
     (executed grasps), successes, success rate, cleared rate (removed by grasps / objects), the
@@ -210,10 +220,7 @@ def summarise(rounds: Sequence[dict]) -> dict:
     attempts = [a for r in rounds for a in r["attempts"] if a.get("planned", True)]
     successes = sum(1 for a in attempts if a["success"])
     removed = sum(len(r["removed"]) for r in rounds)
-    failures: dict[str, int] = {}
-    for a in attempts:
-        if not a["success"]:
-            failures[a["failure"]] = failures.get(a["failure"], 0) + 1
+    failures = failure_counts(attempts)
     ends: dict[str, int] = {}
     for r in rounds:
         ends[r["end"]] = ends.get(r["end"], 0) + 1
@@ -222,7 +229,7 @@ def summarise(rounds: Sequence[dict]) -> dict:
             "cleared_rate": removed / objects if objects else None, "removed": removed,
             "fell_out": sum(len(r["fell_out"]) for r in rounds),
             "wrong_object": sum(1 for a in attempts if a.get("wrong_object")),
-            "failures": dict(sorted(failures.items())), "ends": dict(sorted(ends.items())),
+            "failures": failures, "ends": dict(sorted(ends.items())),
             "seconds_per_round": float(np.mean([r["seconds"] for r in rounds])) if rounds else None}
 
 
@@ -298,5 +305,5 @@ def format_table(result: dict, label: str) -> str:
             f"{pct(o['cleared_rate'])} | {pm(o['gsr_mean'], o['gsr_std'])} | {pm(o['dr_mean'], o['dr_std'])} |")
 
 
-__all__ = ["Protocol", "RoundLog", "camera_poses", "cloud_has_objects", "draw_objects", "format_table", "mean_std",
+__all__ = ["Protocol", "RoundLog", "camera_poses", "cloud_has_objects", "draw_objects", "failure_counts", "format_table", "mean_std",
            "paper_protocol", "run_benchmark", "run_round", "summarise", "vgn_protocol"]

@@ -143,41 +143,45 @@ def panda_closing_region(max_opening: float = 0.08) -> tuple[np.ndarray, np.ndar
     return np.array([0.0, -half, left[0][2]]), np.array([left[1][0], half, left[1][2]])
 
 
-def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float = 0.08):
+def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float = 0.08,
+               axis_reach: float = 0.03, contact_band: float = 0.002):
     """What the Panda at each GPD hand pose ``T_cloud_hand`` (M, 4, 4) would close on, from
     ``points`` (N, 3, same frame, metres) in :func:`panda_closing_region`.
 
-    Returns ``(count, overlap, offset)``, each (M,): how many points lie between the fingers; how
-    far along the approach the fingers overlap them (metres from the nearest such point to the
-    fingertips: how much of the object the pads can hold; 0 with no point); and the middle of
-    their extent along the closing direction (metres, hand +y; 0 with no point): an object off
-    the middle is pushed by one finger before the other arrives.
-    """
-    from scipy.spatial import cKDTree
+    Returns ``(count, overlap, offset, axis_offset)``, each (M,):
 
-    from ..transforms import invert
+    * count: how many points lie between the fingers;
+    * overlap: how far along the approach the fingers overlap them (metres from the nearest such
+      point to the fingertips: how much of the object the pads can hold; 0 with no point);
+    * offset: the middle of their extent along the closing direction (metres, hand +y; 0 with no
+      point): an object off the middle is pushed by one finger before the other arrives;
+    * axis_offset: where along the hand axis (hand z, metres) the pads would touch: the mean z of
+      the points within ``contact_band`` of the extreme y on each side, averaged over the two
+      sides, looking ``axis_reach`` metres either side of the hand (0 with no point). On a ball
+      or a lying cylinder that is its widest section; a hand off it holds the object at a pad's
+      edge, where it slips.
+    """
+    from ..sampling.collision import hand_local_points
 
     T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     m = len(T)
-    count, overlap, offset = np.zeros(m, dtype=np.int64), np.zeros(m), np.zeros(m)
-    if m == 0 or len(points) == 0:
-        return count, overlap, offset
+    count, overlap, offset, axis_offset = np.zeros(m, dtype=np.int64), np.zeros(m), np.zeros(m), np.zeros(m)
     lo, hi = panda_closing_region(max_opening)
-    centre = (lo + hi) / 2
-    near = cKDTree(points).query_ball_point(T[:, :3, 3] + T[:, :3, :3] @ centre,
-                                            float(np.linalg.norm(hi - centre)) + 1e-9, workers=-1)
-    T_hand_cloud = invert(T)
-    for k, idx in enumerate(near):
-        if not idx:
-            continue
-        p = points[idx] @ T_hand_cloud[k, :3, :3].T + T_hand_cloud[k, :3, 3]
-        p = p[np.all((p >= lo) & (p <= hi), axis=1)]
+    wide_lo, wide_hi = lo.copy(), hi.copy()
+    wide_lo[2], wide_hi[2] = -axis_reach, axis_reach
+    for k, p in hand_local_points(T, points, wide_lo, wide_hi):
+        wide = p[np.all((p >= wide_lo) & (p <= wide_hi), axis=1)]
+        p = wide[(wide[:, 2] >= lo[2]) & (wide[:, 2] <= hi[2])]
         if len(p):
             count[k] = len(p)
             overlap[k] = hi[0] - p[:, 0].min()
             offset[k] = (p[:, 1].min() + p[:, 1].max()) / 2
-    return count, overlap, offset
+        if len(wide):
+            y = wide[:, 1]
+            low, high = wide[y <= y.min() + contact_band], wide[y >= y.max() - contact_band]
+            axis_offset[k] = (low[:, 2].mean() + high[:, 2].mean()) / 2
+    return count, overlap, offset, axis_offset
 
 
 def advanced(grasps, advance: np.ndarray):

@@ -9,6 +9,12 @@ benchmarked (:func:`gpd.sim.clutter.run_benchmark`).
 simulated Panda (:func:`sim_config`); with ``strategy="random"`` it skips the ranking of step 6
 (the paper's "no selection strategy" contingency: grasps are still pruned for width, collision,
 approach direction and a low score, and one of the rest is drawn at random).
+
+Between scoring and selection it fits each hand to the robot's own gripper, as the original's
+"push until contact" does for its model hand: the Panda (0.046 m fingers against the model's
+0.06 m) is pushed forward until its palm or fingertips near the cloud, slid along the closing
+direction onto the middle of what lies between its fingers, and kept only when its fingers
+overlap that by enough (``min_overlap``), with a collision-free way in.
 """
 from __future__ import annotations
 
@@ -107,7 +113,9 @@ class GpdPlanner:
             (:func:`gpd.sim.hand.panda_advance`; 0 keeps the detector's poses).
         centre: after the push, slide each hand along its closing direction so that the points
             between the Panda's fingers lie in the middle (both fingers arrive together instead
-            of one pushing the object), then push again.
+            of one pushing the object), and along its hand axis (at most half a pad's width) so
+            that the pads meet the object's widest section there (``axis_offset`` of
+            :func:`gpd.sim.hand.panda_grip`), then push again.
         min_overlap: metres; drop hands whose Panda fingers would overlap the points between
             them by less than this along the approach (:func:`gpd.sim.hand.panda_grip`; the
             table's points are left out). Chosen on the train objects
@@ -192,7 +200,7 @@ class GpdPlanner:
         """The robot's own push (``max_advance``) and centring (``centre``) of the scored hands
         against the cloud ``points`` (N, 3), and their fingers' overlap with what is between
         them (M,), metres."""
-        from .hand import advanced, panda_advance, panda_grip
+        from .hand import advanced, panda_advance, panda_closing_region, panda_grip
 
         if not len(grasps):
             return grasps, np.zeros(0)
@@ -204,14 +212,15 @@ class GpdPlanner:
         if table_plane is not None:  # the table is not something to hold
             above = points[points @ table_plane[:3] + table_plane[3] > 0.005]
         if self.centre:
-            _, _, offset = panda_grip(grasps.T_cloud_hand, above)
+            _, _, offset, axis_offset = panda_grip(grasps.T_cloud_hand, above)
+            half_pad = float(panda_closing_region()[1][2])
             T = np.array(grasps.T_cloud_hand)
-            T[:, :3, 3] += offset[:, None] * T[:, :3, 1]
+            T[:, :3, 3] += offset[:, None] * T[:, :3, 1] + np.clip(axis_offset, -half_pad, half_pad)[:, None] * T[:, :3, 2]
             grasps = dataclasses.replace(grasps, T_cloud_hand=T)
             if self.max_advance > 0:  # what is ahead changed; the push stays within max_advance in all
                 more = np.minimum(panda_advance(grasps.T_cloud_hand, points, self.max_advance), self.max_advance - pushed)
                 grasps = advanced(grasps, more)
-        _, overlap, _ = panda_grip(grasps.T_cloud_hand, above)
+        _, overlap, _, _ = panda_grip(grasps.T_cloud_hand, above)
         return grasps, overlap
 
 
