@@ -50,6 +50,11 @@ class Observation:
 #: succeeded, and 9 of 38 approaching 30-60 degrees from vertical, against 47 of 86 top grasps.
 PANDA_MAX_WIDTH = 0.065
 
+#: Points less than this many metres above the fitted table plane are the table (noise included:
+#: the sensor model's depth noise has a sigma of 1.3 mm at 0.6 m, so this is about 4 sigma), not
+#: an object to hold; the Panda's grip test leaves them out.
+TABLE_CLEARANCE = 0.005
+
 
 def sim_config(base: Config = Config(), max_width: float = PANDA_MAX_WIDTH, approach_max_angle_deg: float = 60.0,
                height_weight: float = 0.25, top_weight: float = 0.5, min_score: float = 0.5) -> Config:
@@ -195,7 +200,6 @@ class GpdPlanner:
             scored, overlap = scored[free], overlap[free]
         return scored, overlap, cand.cloud, cand.table_plane, cfg, len(cand.grasps)
 
-
     def _fit_panda(self, grasps: Grasps, points: np.ndarray, table_plane) -> tuple[Grasps, np.ndarray]:
         """The robot's own push (``max_advance``) and centring (``centre``) of the scored hands
         against the cloud ``points`` (N, 3), and their fingers' overlap with what is between
@@ -210,7 +214,7 @@ class GpdPlanner:
             grasps = advanced(grasps, pushed)
         above = points
         if table_plane is not None:  # the table is not something to hold
-            above = points[points @ table_plane[:3] + table_plane[3] > 0.005]
+            above = points[points @ table_plane[:3] + table_plane[3] > TABLE_CLEARANCE]
         if self.centre:
             _, _, offset, axis_offset = panda_grip(grasps.T_cloud_hand, above)
             half_pad = float(panda_closing_region()[1][2])
@@ -254,4 +258,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["GpdPlanner", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "sim_config", "workspace_box"]
+__all__ = ["GpdPlanner", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box"]
