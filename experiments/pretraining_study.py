@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from study_common import (CurveConfig, load_exemplars, markdown_table, new_lenet, objects_by_collection,  # noqa: E402
-                          train_curve)
+from study_common import (CurveConfig, layout_or_exit, load_exemplars, markdown_table, new_lenet,  # noqa: E402
+                          objects_by_collection, train_curve, view_split)
 
 
 def _first_reaching(curve, name, value):
@@ -72,12 +72,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from gpd import viz
     from gpd.dataset.manifest import read_manifest
-    from gpd.encoding.layout import layout_name, num_channels
+    from gpd.encoding.layout import num_channels
 
-    try:
-        layout = layout_name(args.channels)
-    except ValueError as e:
-        ap.error(str(e))
+    layout = layout_or_exit(ap, args.channels)
     rng = np.random.default_rng(args.seed)
     groups = objects_by_collection(args.train)
     for c in (args.pretrain, args.finetune):
@@ -86,8 +83,7 @@ def main(argv=None) -> int:
     if args.pretrain == args.finetune:
         ap.error("--pretrain and --finetune must be different collections")
     manifest = read_manifest(args.train)
-    val_views = [int(v) for v in manifest["split"]["val_views"]]
-    train_views = [v for v in range(int(manifest["build"]["views_per_object"])) if v not in val_views]
+    val_views, train_views = view_split(manifest)
     size = int(manifest["config"]["image"]["size"])
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()

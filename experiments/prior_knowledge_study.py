@@ -43,8 +43,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from study_common import (CurveConfig, load_exemplars, markdown_table, mean_curve, new_lenet,  # noqa: E402
-                          objects_by_collection, predict, train_curve)
+from study_common import (CurveConfig, layout_or_exit, load_exemplars, markdown_table, mean_curve,  # noqa: E402
+                          new_lenet, objects_by_collection, predict, train_curve, view_split)
 
 _YCB = re.compile(r"^(\d{3})-([a-z])_(.+)$")
 CONDITIONS = ("instance", "category", "other")
@@ -78,17 +78,12 @@ def main(argv=None) -> int:
     from gpd import viz
     from gpd.bench.metrics import classification_metrics
     from gpd.dataset.manifest import read_manifest
-    from gpd.encoding.layout import layout_name, num_channels
+    from gpd.encoding.layout import num_channels
 
-    try:
-        layout = layout_name(args.channels)
-    except ValueError as e:
-        ap.error(str(e))
+    layout = layout_or_exit(ap, args.channels)
     rng = np.random.default_rng(args.seed)
     manifest = read_manifest(args.test)
-    val_views = [int(v) for v in manifest["split"]["val_views"]]
-    views = int(manifest["build"]["views_per_object"])
-    train_views = [v for v in range(views) if v not in val_views]
+    val_views, train_views = view_split(manifest)
     size = int(manifest["config"]["image"]["size"])
     test_names = [o for objs in objects_by_collection(args.test).values() for o in objs]
     groups = {k: v for k, v in ycb_groups(test_names).items() if len(v) >= args.min_members}

@@ -95,6 +95,23 @@ def objects_by_collection(dataset_dir) -> dict[str, list[str]]:
     return out
 
 
+def layout_or_exit(parser, channels) -> str:
+    """The channel layout's name for ``--channels`` (:func:`gpd.encoding.layout.layout_name`), or
+    the parser's usage error naming what is wrong."""
+    from gpd.encoding.layout import layout_name
+
+    try:
+        return layout_name(channels)
+    except ValueError as e:
+        parser.error(str(e))
+
+
+def view_split(manifest: dict) -> tuple[list[int], list[int]]:
+    """``(val_views, train_views)``: a dataset manifest's held-out view indices and the others."""
+    val_views = [int(v) for v in manifest["split"]["val_views"]]
+    return val_views, [v for v in range(int(manifest["build"]["views_per_object"])) if v not in val_views]
+
+
 def load_exemplars(dataset_dir, objects, channels="15", views=None, max_per_object: int | None = None,
                    rng: np.random.Generator | None = None) -> Exemplars:
     """The exemplars of ``objects`` (names) in a dataset, optionally only those seen in ``views``

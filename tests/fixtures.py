@@ -2,6 +2,7 @@
 run the command line."""
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -39,3 +40,18 @@ def run_gpd(*args, cwd, timeout):
     """``python -m gpd.cli ARGS`` in ``cwd``, output captured as text, killed after ``timeout`` s."""
     return subprocess.run([sys.executable, "-m", "gpd.cli", *args], cwd=cwd, capture_output=True, text=True,
                           timeout=timeout)
+
+
+#: The real meshes beside the checkout (``../shared/data/meshes``).
+SHARED_MESHES = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
+
+
+def write_mesh_list(path: Path, names, collection: str = "kit", header: str | None = None) -> Path:
+    """Write a mesh list file at ``path``: the shared meshes ``collection/NAME.obj`` of ``names``,
+    one per line, after ``header`` as a comment line when given. Fails (AssertionError) when a
+    mesh is missing from ``../shared``."""
+    paths = [SHARED_MESHES / collection / f"{n}.obj" for n in names]
+    for p in paths:
+        assert p.exists(), f"shared data missing: {p}"
+    path.write_text((f"# {header}\n" if header else "") + "\n".join(str(p) for p in paths) + "\n")
+    return path

@@ -12,8 +12,9 @@ from gpd.dataset.meshes import NOT_WATERTIGHT, MeshSkipped, load_mesh, mesh_list
 from gpd.dataset.render import DepthSensor, MeshScene, render_view, views_around
 from gpd.errors import GpdInputError
 from gpd.synthetic import look_at
+from fixtures import SHARED_MESHES
 
-MESHES = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
+MESHES = SHARED_MESHES
 EXACT = DepthSensor(noise=False)
 
 

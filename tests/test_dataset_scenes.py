@@ -2,15 +2,14 @@
 training views, labelled against every mesh of the scene and the table."""
 import functools
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from gpd.errors import GpdInputError
-from fixtures import run_gpd
+from fixtures import SHARED_MESHES, run_gpd, write_mesh_list
 
-MESHES = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
+MESHES = SHARED_MESHES
 KIT = ["Amicelli", "BakingSoda"]
 SMALL = ["--views-per-object", "2", "--samples-per-view", "40", "--max-per-class", "30", "--no-progress"]
 
@@ -22,13 +21,7 @@ _gpd = functools.partial(run_gpd, timeout=600)
 
 @pytest.fixture(scope="module")
 def mesh_list(tmp_path_factory):
-    d = tmp_path_factory.mktemp("meshes")
-    paths = [MESHES / "kit" / f"{n}.obj" for n in KIT]
-    for p in paths:
-        assert p.exists(), f"shared data missing: {p}"
-    lst = d / "meshes.txt"
-    lst.write_text("\n".join(str(p) for p in paths) + "\n")
-    return lst
+    return write_mesh_list(tmp_path_factory.mktemp("meshes") / "meshes.txt", KIT)
 
 
 @pytest.fixture(scope="module")
