@@ -26,6 +26,8 @@ import time
 
 import numpy as np
 
+from gpd.sim.planners import MAX_UNSEEN
+
 
 def candidate_features(planner, obs, world, rng):
     """The planner's pruned candidates (world frame) and a dict of (M,) feature arrays."""
@@ -33,8 +35,8 @@ def candidate_features(planner, obs, world, rng):
     from gpd.sampling.antipodal import label_antipodal
     from gpd.selection import approach_ok, collision_free, up_direction, utility, width_ok
 
-    g, overlap, cloud, table_plane, cfg, _ = planner.feasible(obs)
-    g = g[overlap >= planner.min_overlap]
+    f = planner.feasible(obs)
+    g, cloud, table_plane, cfg = f.grasps[f.overlap >= planner.min_overlap], f.cloud, f.table_plane, f.config
     sel = cfg.selection
     if len(g):
         g = g[width_ok(g, cfg.hand, sel.min_width, sel.max_width)]
@@ -48,17 +50,25 @@ def candidate_features(planner, obs, world, rng):
     true, _ = label_detections(g, world.meshes_in_world(), world.wall_meshes()[0], rng, cfg.hand, cfg.antipodal)
     up = up_direction(cloud, table_plane, sel.up_direction)
     angle = np.degrees(np.arccos(np.clip(g.approach @ np.array([0.0, 0.0, -1.0]), -1, 1)))
-    from gpd.sim.hand import panda_grip
+    from gpd.sim.hand import panda_grip, panda_unseen
+    from gpd.sim.planners import workspace_unobserved
 
     count, overlap, offset, _ = panda_grip(g.T_cloud_hand, cloud.points)
+    volume = workspace_unobserved(cloud, obs.workspace)
+    view = g.position - cloud.camera_positions[0]
+    view_cos = np.abs(np.einsum("mi,mi->m", g.T_cloud_hand[:, :3, 1], view / np.linalg.norm(view, axis=1, keepdims=True)))
     feats = {"count": count, "overlap": overlap, "offset": offset, "score": g.score, "observed": observed.astype(int), "true": true.astype(int), "width": g.width,
-             "angle_deg": angle, "height": g.sample[:, 2], "utility": utility(g, up, sel)}
+             "angle_deg": angle, "height": g.sample[:, 2], "utility": utility(g, up, sel),
+             "unseen": panda_unseen(g.T_cloud_hand, volume), "unseen_final": panda_unseen(g.T_cloud_hand, volume, 0.0),
+             "view_cos": view_cos}
     return g, feats
 
 
 #: Selection rules: name -> (M,) priority (higher first; -inf = not allowed), from the features.
 RULES = {
-    "utility, score>=0.5 (the planner)": lambda f: np.where(f["score"] >= 0.5, f["utility"], -np.inf),
+    "utility, score>=0.5, unseen first (the planner)":
+        lambda f: np.where(f["score"] >= 0.5, f["utility"] + 1e3 * (f["unseen"] <= MAX_UNSEEN), -np.inf),
+    "utility, score>=0.5 (no unseen tier)": lambda f: np.where(f["score"] >= 0.5, f["utility"], -np.inf),
     "utility, score>=0.9": lambda f: np.where(f["score"] >= 0.9, f["utility"], -np.inf),
     "best score": lambda f: f["score"],
     "utility, score>=0.5, observed FULL": lambda f: np.where((f["score"] >= 0.5) & (f["observed"] == 2), f["utility"], -np.inf),
@@ -144,8 +154,16 @@ def main() -> None:
             ("true 1, angle >= 30", lambda r: r["true"] == 1 and r["angle_deg"] >= 30),
             ("true 1, width >= 0.05", lambda r: r["true"] == 1 and r["width"] >= 0.05),
             ("score >= 0.5 and observed FULL", lambda r: r["score"] >= 0.5 and r["observed"] == 2)]
+    for lo, hi in ((0, 0.02), (0.02, 0.1), (0.1, 0.3), (0.3, 1.01)):
+        bins.append((f"finger unseen {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: lo <= r["unseen"] < hi))
+    for lo, hi in ((0, 0.02), (0.02, 0.1), (0.1, 0.3), (0.3, 1.01)):
+        bins.append((f"final unseen {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: lo <= r["unseen_final"] < hi))
+    for lo, hi in ((0, 0.3), (0.3, 0.6), (0.6, 0.85), (0.85, 1.01)):
+        bins.append((f"|closing . view| {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: lo <= r["view_cos"] < hi))
     for name, keep in bins:
-        print(f"  {name:32s} {rate([r for r in rand if keep(r)])}")
+        rows = [r for r in rand if keep(r)]
+        short = sum(r["shortfall"] > 0.005 for r in rows)
+        print(f"  {name:32s} {rate(rows)}  stopped > 5 mm short {short}/{len(rows)}")
     print("\nfirst grasp of each rule:")
     for name in RULES:
         rows = [t for t in trials if name in t["picked_by"]]

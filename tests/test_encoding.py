@@ -10,7 +10,7 @@ from gpd.config import Config, ImageConfig, PreprocessConfig
 from gpd.encoding.images import encode_images, image_volume
 from gpd.encoding.layout import (CHANNEL_LAYOUTS, channel_names, layout_key, layout_name, needs_unobserved,
                                 num_channels, select_channels)
-from gpd.encoding.unobserved import unobserved_volume
+from gpd.encoding.unobserved import box_grid, unobserved_fraction, unobserved_volume
 from gpd.pipeline import find_candidates
 from gpd.transforms import random_rigid
 from gpd.types import Cloud, Grasps
@@ -173,6 +173,31 @@ def test_unobserved_volume_is_the_intersection_over_cameras():
     finally:
         U._MAX_DENSE_CELLS = limit
     assert sparse.dense is None and np.array_equal(sparse.contains(q), vol.contains(q))
+
+
+def test_unobserved_fraction_of_boxes_behind_before_and_across_a_face():
+    """A face at z = 1 m seen from the origin hides z in (1.001, 1.1] (the voxel boundary above
+    the face's own voxel). A box behind it is all unobserved, one before it none, and one cut by
+    the boundary through its middle half: exact shares of the grid's cells."""
+    x, y = np.meshgrid(np.arange(-0.1, 0.10001, 0.001), np.arange(-0.1, 0.10001, 0.001), indexing="ij")
+    face = Cloud.from_points(np.stack([x.ravel(), y.ravel(), np.ones(x.size)], 1), camera_position=(0, 0, 0))
+    vol = unobserved_volume(face, (-0.2, -0.2, 0.8), (0.2, 0.2, 1.2), length=0.1, voxel=0.003)
+    boxes = [(np.array([-0.02, -0.02, 1.02]), np.array([0.02, 0.02, 1.08])),   # behind
+             (np.array([-0.02, -0.02, 0.90]), np.array([0.02, 0.02, 0.98])),   # before
+             (np.array([-0.02, -0.02, 0.962]), np.array([0.02, 0.02, 1.042]))]  # 10 of 20 layers behind
+    frac = unobserved_fraction(vol, np.eye(4)[None], boxes, spacing=0.004)
+    assert frac.shape == (1, 3) and np.array_equal(frac[0], [1.0, 0.0, 0.5])
+    # a hand turned about the view axis and moved across it sees the same shares of its boxes;
+    # moved 4 cm towards the camera, its first box is 10 of 15 layers behind, the others before
+    turned, nearer = np.eye(4), np.eye(4)
+    turned[:2, :2] = [[0.0, -1.0], [1.0, 0.0]]
+    turned[:3, 3] = [0.03, -0.02, 0.0]
+    nearer[2, 3] = -0.04
+    moved = unobserved_fraction(vol, np.stack([turned, nearer]), boxes, spacing=0.004)
+    assert np.array_equal(moved[0], frac[0]) and np.allclose(moved[1], [10 / 15, 0.0, 0.0])
+    # the grid's cells tile the box: P cells, centres inside, mean at the box's centre
+    g = box_grid((0, 0, 0), (0.01, 0.02, 0.03), 0.004)
+    assert g.shape == (3 * 5 * 8, 3) and np.allclose(g.mean(axis=0), [0.005, 0.01, 0.015])
 
 
 def _cylinder_candidates(n=40):

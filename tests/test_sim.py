@@ -123,6 +123,30 @@ def test_panda_grip_finds_the_widest_section_of_a_ball_along_the_hand_axis():
     assert axis_offset[0] == pytest.approx(0.0, abs=1e-12)
 
 
+def test_panda_unseen_is_the_far_finger_behind_a_face_seen_from_the_side():
+    """A face 4 cm wide and 5 cm high at x = 0.5 m, seen from the origin, hides z <= x / 10
+    behind it. A hand over it closing along the view puts its far finger there: at the grasp
+    pose (finger from z = 0.0138 to 0.0676, x from 0.56 to 0.586) about (0.0573 - 0.0138) /
+    0.0538 = 0.81 of the finger is hidden, on the way in from 5 cm back less; the near finger is in
+    front of the face. Closing across the view, both fingers pass beside it: nothing hidden."""
+    from gpd.encoding.unobserved import unobserved_fraction, unobserved_volume
+    from gpd.sim.hand import FINGER_JOINT_Z, panda_boxes, panda_unseen
+    from gpd.types import Cloud
+
+    ys, zs = np.meshgrid(np.arange(-0.02, 0.02001, 0.001), np.arange(0.0, 0.05001, 0.001), indexing="ij")
+    face = Cloud.from_points(np.stack([np.full(ys.size, 0.5), ys.ravel(), zs.ravel()], 1), camera_position=(0, 0, 0))
+    vol = unobserved_volume(face, (0.3, -0.2, -0.02), (0.8, 0.2, 0.3))
+    base_z = 0.0138 + FINGER_JOINT_Z - PALM_Z + 0.0538  # the fingertips at z = 0.0138
+    along, back, across = (top_grasp(0.52, 0.0, base_z, closing=c) for c in ((1, 0, 0), (-1, 0, 0), (0, 1, 0)))
+    T = np.stack([along, back, across])
+    final = panda_unseen(T, vol, pregrasp=0.0)
+    assert final[0] == pytest.approx(0.81, abs=0.05) and final[1] == final[0] and final[2] == 0.0
+    swept = panda_unseen(T, vol)
+    assert 0.2 < swept[0] < final[0] and swept[1] == swept[0] and swept[2] == 0.0
+    per_finger = unobserved_fraction(vol, T[:2], panda_boxes(0.05)[1:])  # the +y finger, then the -y one
+    assert per_finger[0, 1] == 0.0 and per_finger[1, 0] == 0.0
+
+
 def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():
     from gpd.config import Config
     from gpd.scoring.scorers import AntipodalScorer
@@ -143,6 +167,46 @@ def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():
     np.testing.assert_allclose(capped.position[0], [0.0, 0.02, 0.07], atol=1e-9)
     fixed = GpdPlanner(AntipodalScorer(), Config(), np.random.default_rng(0), max_advance=0.0, centre=False)._fit_panda(g, block, None)[0]
     np.testing.assert_allclose(fixed.T_cloud_hand, g.T_cloud_hand)
+
+
+def test_gpd_planner_prefers_hands_whose_fingers_go_where_the_camera_saw():
+    """Selection tiers: overlap >= 20 mm and unseen <= max_unseen first, then any unseen share,
+    then the 10 mm overlap fallback in the same order; with max_unseen None the best utility wins."""
+    import dataclasses
+
+    from gpd.config import Config
+    from gpd.scoring.scorers import AntipodalScorer
+    from gpd.sim.planners import FeasibleHands, GpdPlanner, sim_config
+    from gpd.types import Cloud
+
+    cfg = sim_config(Config())
+    cfg = cfg.replace(selection=dataclasses.replace(cfg.selection, cluster=False))
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.1, 0.0, 0.1)])
+    g = Grasps(T, [0.03] * 3, [0.95, 0.6, 0.99], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
+    hidden_best, seen, shallow = 0, 1, 2  # unseen 0.4, 0.0, 0.0; overlap 30, 30, 12 mm
+    overlap, unseen = np.array([0.03, 0.03, 0.012]), np.array([0.4, 0.0, 0.0])
+
+    class Fixed(GpdPlanner):
+        keep = np.ones(3, dtype=bool)
+
+        def feasible(self, obs):
+            k = self.keep
+            return FeasibleHands(g[k], overlap[k], unseen[k], Cloud.from_points(np.array([[0.0, 0.0, -1.0]])),
+                                 None, cfg, 3)
+
+    def first(max_unseen, keep=(0, 1, 2)):
+        planner = Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), max_unseen=max_unseen)
+        planner.keep = np.isin(np.arange(3), keep)
+        out = planner(Observation(Cloud.from_points(np.zeros((1, 3))), (-0.2, 0.2, -0.2, 0.2, 0.0, 0.3), np.eye(4)[None]))
+        return int(np.flatnonzero(np.all(np.isclose(T, out.T_cloud_hand[0]), axis=(1, 2)))[0]), planner.last
+
+    assert first(0.05)[0] == seen
+    assert first(None)[0] == hidden_best
+    assert first(0.05, keep=(hidden_best, shallow))[0] == hidden_best  # any unseen share before 10 mm
+    got, last = first(0.05, keep=(shallow,))
+    assert got == shallow and (last["min_overlap"], last["max_unseen"]) == (0.01, 0.05)
+    assert Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), max_unseen=0.05).tiers() == [
+        (0.02, 0.05), (0.02, None), (0.01, 0.05), (0.01, None)]
 
 
 def test_box_rests_on_table_and_hand_pose_round_trips():

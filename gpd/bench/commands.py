@@ -116,6 +116,9 @@ def cmd_bench_clutter(args) -> int:
     if not 0 <= args.max_advance_mm <= 100:
         raise GpdInputError(f"--max-advance-mm: must be within 0-100 mm, got {args.max_advance_mm}")
     max_advance = args.max_advance_mm / 1000.0
+    if not 0 <= args.max_unseen <= 1:
+        raise GpdInputError(f"--max-unseen: must be a share within 0-1 (1 turns the preference off), got {args.max_unseen}")
+    max_unseen = None if args.max_unseen >= 1 else float(args.max_unseen)
     if args.protocol == "paper":
         if args.scene not in (None, "tray"):
             raise GpdInputError("--scene: the paper's protocol pours the objects into a tray (leave --scene out)")
@@ -148,7 +151,7 @@ def cmd_bench_clutter(args) -> int:
 
     def factory(rng):
         return planner_from_name(planner_name, rng, model=args.model, threads=args.threads or 1, samples=args.samples,
-                                 max_advance=max_advance)
+                                 max_advance=max_advance, max_unseen=max_unseen)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -166,7 +169,8 @@ def cmd_bench_clutter(args) -> int:
     on_attempt = _snapshot_writer(args.video, HandGeometry()) if args.video else None
     seeds = list(range(args.seed, args.seed + args.seeds))
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
-    res.update(planner=planner_name, model=args.model, samples=args.samples, max_advance=max_advance, objects=args.objects,
+    res.update(planner=planner_name, model=args.model, samples=args.samples, max_advance=max_advance, max_unseen=max_unseen,
+               objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
     print(format_table(res, label))
@@ -177,6 +181,7 @@ def cmd_bench_clutter(args) -> int:
 
 
 def _add_bench_clutter_parser(bsub) -> None:
+    from ..sim.planners import MAX_UNSEEN
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -202,6 +207,9 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--max-advance-mm", type=float, default=40.0,
                    help="push each grasp forward until the Panda's palm or fingertips near the cloud, at most this "
                         "many millimetres (default 40; 0 keeps the detector's poses)")
+    c.add_argument("--max-unseen", type=float, default=MAX_UNSEEN,
+                   help="prefer grasps whose fingers pass through at most this share of space no camera saw on "
+                        f"their way in (default {MAX_UNSEEN}; 1 turns the preference off)")
     c.add_argument("--json", metavar="FILE", help="write every attempt and the summaries here")
     c.add_argument("--video", metavar="DIR", help="write a PNG per attempt: the fused cloud and the chosen grasp")
     c.add_argument("--no-progress", action="store_true", help="no progress lines")

@@ -117,3 +117,33 @@ def unobserved_volume(cloud: Cloud, box_min, box_max, length: float = 0.10, voxe
     for other in shadows[1:]:
         keys = np.intersect1d(keys, other, assume_unique=True)
     return UnobservedVolume(box_min, float(voxel), shape, None, keys)
+
+
+def box_grid(lo, hi, spacing: float) -> np.ndarray:
+    """(P, 3) the centres of a regular grid of cells at most ``spacing`` metres on a side that
+    tiles the box ``[lo, hi]`` (same frame as the box): each cell stands for an equal share of
+    the box's volume."""
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    n = np.maximum(np.ceil((hi - lo) / spacing - 1e-9).astype(np.int64), 1)  # 0.08 / 0.004 is 20, not 21
+    axes = [lo[a] + (np.arange(n[a]) + 0.5) * (hi[a] - lo[a]) / n[a] for a in range(3)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def unobserved_fraction(volume: UnobservedVolume, T_cloud_hand: np.ndarray, boxes, spacing: float | None = None,
+                        chunk: int = 2_000_000) -> np.ndarray:
+    """(M, B) float64 in [0, 1]: the share of each box of ``boxes`` (B pairs ``(min (3,), max
+    (3,))``, hand frame, metres) of each hand ``T_cloud_hand`` (M, 4, 4, cloud frame) that lies
+    in ``volume``'s unobserved voxels, from :func:`box_grid` cells of ``spacing`` metres (default
+    the volume's voxel). Space outside the volume's box counts as observed. A hand's part that
+    must go where nothing was seen may meet something the cameras never saw."""
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    spacing = volume.voxel if spacing is None else float(spacing)
+    out = np.zeros((len(T), len(boxes)))
+    for b, (lo, hi) in enumerate(boxes):
+        g = box_grid(lo, hi, spacing)  # (P, 3) hand frame
+        step = max(1, chunk // len(g))
+        for s in range(0, len(T), step):
+            t = T[s:s + step]
+            p = np.einsum("mij,pj->mpi", t[:, :3, :3], g) + t[:, None, :3, 3]  # (m, P, 3) cloud frame
+            out[s:s + step, b] = volume.contains(p).mean(axis=1)
+    return out

@@ -184,6 +184,19 @@ def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float 
     return count, overlap, offset, axis_offset
 
 
+def panda_unseen(T_cloud_hand: np.ndarray, volume, pregrasp: float = 0.05) -> np.ndarray:
+    """(M,) float in [0, 1]: for the open Panda at each GPD hand pose ``T_cloud_hand`` (M, 4, 4),
+    the larger over its two fingers of the share of the finger's swept box (:func:`panda_boxes`,
+    on its way in from ``pregrasp`` metres back) that lies in ``volume``
+    (:class:`gpd.encoding.unobserved.UnobservedVolume`, same frame): where a finger must pass
+    through space no camera saw. From a single view, the finger that closes from behind an
+    object goes down its unseen side, where the object may be wider than it looked."""
+    from ..encoding.unobserved import unobserved_fraction
+
+    fingers = panda_boxes(pregrasp)[1:]
+    return unobserved_fraction(volume, T_cloud_hand, fingers).max(axis=1)
+
+
 def advanced(grasps, advance: np.ndarray):
     """``grasps`` (:class:`gpd.types.Grasps`) with each hand moved ``advance`` (M,) metres forward
     along its approach; everything else kept."""
@@ -339,4 +352,4 @@ class PandaHand:
         return self.opening()
 
 
-__all__ = ["advanced", "FINGER_JOINT_Z", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PandaHand", "panda_boxes", "panda_collision_free", "PandaParams", "T_hand_panda", "panda_mesh_dir"]
+__all__ = ["advanced", "FINGER_JOINT_Z", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PandaHand", "panda_boxes", "panda_collision_free", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]

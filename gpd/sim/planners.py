@@ -50,10 +50,40 @@ class Observation:
 #: succeeded, and 9 of 38 approaching 30-60 degrees from vertical, against 47 of 86 top grasps.
 PANDA_MAX_WIDTH = 0.065
 
+#: Largest share of a Panda finger's way in that may be unobserved in the first selection tier.
+#: Chosen on the train objects (``experiments/sim_selection_study.py``, 20 VGN piles and 20
+#: packed scenes, 600 uniformly drawn candidates in all): below 0.05 the hand stopped more than
+#: 5 mm short of its pose 12 times in 275 and succeeded 228 times (83%); from 0.05 to 0.3, 72 in
+#: 228 and 168 (74%); from 0.3, 73 in 97 and 35 (36%).
+MAX_UNSEEN = 0.05
+
 #: Points less than this many metres above the fitted table plane are the table (noise included:
 #: the sensor model's depth noise has a sigma of 1.3 mm at 0.6 m, so this is about 4 sigma), not
 #: an object to hold; the Panda's grip test leaves them out.
 TABLE_CLEARANCE = 0.005
+
+
+@dataclass(frozen=True, eq=False)
+class FeasibleHands:
+    """What :meth:`GpdPlanner.feasible` found in one observation, before selection.
+
+    grasps: the scored hands the Panda can reach (world frame), fitted to it.
+    overlap: (M,) metres the Panda's fingers overlap the object along the approach
+        (:func:`gpd.sim.hand.panda_grip`).
+    unseen: (M,) the larger share of a finger's way in that no camera saw
+        (:func:`gpd.sim.hand.panda_unseen`; zeros when the planner has no ``max_unseen``).
+    cloud: the preprocessed cloud (world frame); table_plane: the fitted plane (4,) or None.
+    config: the config used (this observation's workspace; for ``strategy="random"`` no ranking).
+    candidates: how many candidates the search found.
+    """
+
+    grasps: Grasps
+    overlap: np.ndarray
+    unseen: np.ndarray
+    cloud: Cloud
+    table_plane: np.ndarray | None
+    config: Config
+    candidates: int
 
 
 def sim_config(base: Config = Config(), max_width: float = PANDA_MAX_WIDTH, approach_max_angle_deg: float = 60.0,
@@ -99,6 +129,17 @@ def _surface_grid(mesh, spacing: float) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros((0, 3))
 
 
+def workspace_unobserved(cloud: Cloud, workspace, margin: float = 0.05, voxel: float = 0.003, length: float = 0.10):
+    """The unobserved volume (:func:`gpd.encoding.unobserved.unobserved_volume`: behind what the
+    cameras saw, ``length`` metres deep, ``voxel`` metres cells) over ``workspace`` (xmin, xmax,
+    ymin, ymax, zmin, zmax, the cloud's frame) grown by ``margin`` metres: where a hand's fingers
+    can go on their way to a grasp."""
+    from ..encoding.unobserved import unobserved_volume
+
+    ws = np.asarray(workspace, dtype=np.float64)
+    return unobserved_volume(cloud, ws[0::2] - margin, ws[1::2] + margin, length, voxel)
+
+
 class GpdPlanner:
     """``gpd detect`` as a planner.
 
@@ -129,6 +170,12 @@ class GpdPlanner:
         fallback_overlap: metres or None; when no hand with ``min_overlap`` survives selection,
             selection runs again on the hands overlapping by this much (objects lying flat are
             often lower than ``min_overlap`` plus the fingertips' clearance over the table).
+        max_unseen: a share in [0, 1] or None; within each overlap tier, selection first keeps
+            only the hands whose fingers, on their way in from the pre-grasp, pass through at most
+            this share of unobserved space (:func:`gpd.sim.hand.panda_unseen`), then, when none
+            is left, all of them. From a single view the far finger of a hand closing along the
+            view goes down an object's unseen side, where it often lands on the object and stops
+            short (:data:`MAX_UNSEEN`).
         roi_inset: samples are drawn only inside the workspace shrunk by this many metres (the
             region of interest), so that none lies on a tray's walls; and a grasp whose closing
             region holds part of a known obstacle (a wall between the fingers) is dropped.
@@ -137,7 +184,7 @@ class GpdPlanner:
     def __init__(self, scorer, config: Config, rng: np.random.Generator, strategy: str = "select",
                  margin: float = 0.02, panda_check: bool = True, roi_inset: float = 0.01,
                  max_advance: float = 0.04, centre: bool = True, min_overlap: float = 0.02,
-                 fallback_overlap: float | None = 0.01):
+                 fallback_overlap: float | None = 0.01, max_unseen: float | None = MAX_UNSEEN):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -147,38 +194,40 @@ class GpdPlanner:
         self.max_advance = float(max_advance)
         self.centre, self.min_overlap = bool(centre), float(min_overlap)
         self.fallback_overlap = None if fallback_overlap is None else float(fallback_overlap)
+        self.max_unseen = None if max_unseen is None else float(max_unseen)
         self.last: dict | None = None  #: counts of the last call: candidates, Panda-feasible, selection
 
     def __call__(self, obs: Observation) -> Grasps:
         from ..selection import select_grasps
 
-        scored, overlap, cloud, table_plane, cfg, n_candidates = self.feasible(obs)
-        tiers = [self.min_overlap] + ([self.fallback_overlap] if self.fallback_overlap is not None
-                                      and self.fallback_overlap < self.min_overlap else [])
-        for tier in tiers:
-            keep = overlap >= tier
-            selection = select_grasps(scored[keep], cloud, cfg.hand, cfg.selection, table_plane, list(obs.obstacles))
+        f = self.feasible(obs)
+        for overlap, unseen in self.tiers():
+            keep = (f.overlap >= overlap) & (f.unseen <= (np.inf if unseen is None else unseen))
+            selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection, f.table_plane,
+                                      list(obs.obstacles))
             if len(selection.grasps):
                 break
-        self.last = {"candidates": n_candidates, "panda_feasible": int(keep.sum()), "min_overlap": tier,
-                     "selection": selection.counts}
+        self.last = {"candidates": f.candidates, "panda_feasible": int(keep.sum()), "min_overlap": overlap,
+                     "max_unseen": unseen, "selection": selection.counts}
         grasps = selection.grasps
         if self.strategy == "random" and len(grasps):
             grasps = grasps[[int(self.rng.integers(len(grasps)))]]
         return grasps
 
-    def feasible(self, obs: Observation):
-        """Algorithm 1 up to selection, with the robot's own steps between scoring and selection.
+    def tiers(self) -> list[tuple[float, float | None]]:
+        """The ``(min_overlap, max_unseen)`` pairs selection tries in turn until one leaves a
+        grasp: the fingers' overlap first, then (within it) their unseen share; None is no limit."""
+        overlaps = [self.min_overlap] + ([self.fallback_overlap] if self.fallback_overlap is not None
+                                         and self.fallback_overlap < self.min_overlap else [])
+        unseen = [None] if self.max_unseen is None else [self.max_unseen, None]
+        return [(o, u) for o in overlaps for u in unseen]
 
-        Returns ``(grasps, overlap, cloud, table_plane, config, candidates)``: the scored hands
-        (world frame) the Panda can reach, pushed forward (``max_advance``), centred (``centre``)
-        and collision-free; (M,) how far their fingers overlap the object (metres,
-        :func:`gpd.sim.hand.panda_grip`); the preprocessed cloud; the fitted table plane (or
-        None); the config used (this observation's workspace and, for ``strategy="random"``, no
-        ranking); the number of candidates the search found.
-        """
+    def feasible(self, obs: Observation) -> "FeasibleHands":
+        """Algorithm 1 up to selection, with the robot's own steps between scoring and selection:
+        the scored hands the Panda can reach, pushed forward (``max_advance``), centred
+        (``centre``) and collision-free, with their fingers' overlap and unseen share."""
         from ..pipeline import find_candidates, score_candidates
-        from .hand import panda_collision_free
+        from .hand import panda_collision_free, panda_unseen
 
         ws = np.asarray(obs.workspace, dtype=np.float64) + self.margin * np.array([-1, 1, -1, 1, -1, 1])
         cfg = self.config.replace(preprocess=dataclasses.replace(self.config.preprocess, workspace=tuple(ws)))
@@ -198,7 +247,10 @@ class GpdPlanner:
         if self.panda_check and len(scored):
             free = panda_collision_free(scored.T_cloud_hand, cand.cloud.points)
             scored, overlap = scored[free], overlap[free]
-        return scored, overlap, cand.cloud, cand.table_plane, cfg, len(cand.grasps)
+        unseen = np.zeros(len(scored))
+        if self.max_unseen is not None and len(scored):
+            unseen = panda_unseen(scored.T_cloud_hand, workspace_unobserved(cand.cloud, obs.workspace))
+        return FeasibleHands(scored, overlap, unseen, cand.cloud, cand.table_plane, cfg, len(cand.grasps))
 
     def _fit_panda(self, grasps: Grasps, points: np.ndarray, table_plane) -> tuple[Grasps, np.ndarray]:
         """The robot's own push (``max_advance``) and centring (``centre``) of the scored hands
@@ -258,4 +310,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["GpdPlanner", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box"]
+__all__ = ["FeasibleHands", "GpdPlanner", "MAX_UNSEEN", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
