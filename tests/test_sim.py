@@ -15,7 +15,7 @@ trimesh = pytest.importorskip("trimesh")
 
 from gpd.sim import clutter  # noqa: E402
 from gpd.sim.execute import ExecutionParams, execute_grasp, target_object  # noqa: E402
-from gpd.sim.hand import PALM_Z, PandaHand, T_hand_panda  # noqa: E402
+from gpd.sim.hand import FINGER_LENGTH, PALM_Z, PandaHand, T_hand_panda  # noqa: E402
 from gpd.sim.planners import Observation  # noqa: E402
 from gpd.sim.world import SimWorld  # noqa: E402
 from gpd.types import Grasps, HandGeometry  # noqa: E402
@@ -68,9 +68,35 @@ def test_panda_collision_check_on_analytic_points():
     assert bool(panda_collision_free(T[None], np.array([swept]), pregrasp=0.0)[0])
     # a point touching the palm's face (the detector's hands rest on the object) is allowed
     assert bool(panda_collision_free(T[None], np.array([[0.0, 0.0, 0.2 - 1e-4]]))[0])
-    palm, left, right = panda_boxes()
-    assert np.isclose(left[0][1], 0.04 - 1e-4) and np.isclose(right[1][1], -0.04 + 1e-4)
-    assert palm[1][0] == 0.0
+    front, back, left, right = panda_boxes()
+    assert np.isclose(left[0][1], 0.04 - 1.4e-4) and np.isclose(right[1][1], -0.04 + 1.4e-4)  # the inner pads
+    assert front[1][0] == 0.0 and back[1][0] == front[0][0]
+
+
+def test_panda_boxes_hold_the_collision_hulls_of_the_open_hand():
+    """The palm's and the open fingers' collision hulls (what pybullet collides), their surfaces
+    sampled every 2 mm, lie in the boxes the planner checks; the palm's front box is thinner than
+    the flange, and a point 1 mm past its side is outside every box."""
+    from gpd.sampling.collision import points_in_boxes
+    from gpd.sim.hand import FINGER_JOINT_Z, panda_boxes, panda_mesh_dir
+    from gpd.sim.planners import _surface_grid
+
+    d = panda_mesh_dir()
+    palm, finger = (trimesh.load(os.path.join(d, f), force="mesh").convex_hull for f in ("hand.obj", "finger.obj"))
+    finger = _surface_grid(finger, 0.002)  # the +y finger at opening 0
+    left = finger + [0.0, 0.04, FINGER_JOINT_Z]
+    right = finger * [-1.0, -1.0, 1.0] + [0.0, -0.04, FINGER_JOINT_Z]  # turned by pi about z
+    T = T_hand_panda()  # Panda frame -> GPD hand frame
+    for part in (_surface_grid(palm, 0.002), left, right):
+        p = part @ T[:3, :3].T + T[:3, 3]
+        inside = np.zeros(len(p), dtype=bool)
+        for lo, hi in panda_boxes(margin=1e-6):
+            inside |= np.all((p >= lo) & (p <= hi), axis=1)
+        assert inside.all()
+    front, back = panda_boxes()[:2]
+    assert front[1][2] < back[1][2]
+    beside = np.array([[front[0][0] / 2, 0.0, front[1][2] + 0.001]])
+    assert not points_in_boxes(np.eye(4)[None], beside, panda_boxes())[0]
 
 
 def test_panda_advance_pushes_the_palm_to_the_object_and_the_tips_to_the_table():
@@ -80,7 +106,7 @@ def test_panda_advance_pushes_the_palm_to_the_object_and_the_tips_to_the_table()
     top = np.array([[0.0, y, 0.17] for y in (-0.01, 0.0, 0.01)])  # an object's top 3 cm below the base
     assert panda_advance(T[None], top, max_advance=0.04, margin=0.003)[0] == pytest.approx(0.027)
     assert panda_advance(T[None], top, max_advance=0.01, margin=0.003)[0] == pytest.approx(0.01)
-    tips = 0.0538 + FINGER_JOINT_Z - PALM_Z  # fingertips past the palm's face
+    tips = FINGER_LENGTH + FINGER_JOINT_Z - PALM_Z  # fingertips past the palm's face
     table = np.array([[0.0, 0.05, 0.2 - tips - 0.012]])  # under the open left finger, 12 mm past its tip
     # the tip's box grows by the margin, and stops a margin short of the point
     assert panda_advance(T[None], table, margin=0.002)[0] == pytest.approx(0.008)
@@ -97,7 +123,7 @@ def test_panda_advance_pushes_the_palm_to_the_object_and_the_tips_to_the_table()
 def test_panda_grip_counts_overlap_and_centre_of_the_points_between_the_fingers():
     from gpd.sim.hand import FINGER_JOINT_Z, panda_grip
 
-    tips = 0.0538 + FINGER_JOINT_Z - PALM_Z
+    tips = FINGER_LENGTH + FINGER_JOINT_Z - PALM_Z
     T = top_grasp(0.0, 0.0, 0.2)  # hand x = world -z, hand y = world y
     inside = np.array([[0.0, y, 0.2 - x] for x in (0.01, 0.02, 0.03) for y in (-0.01, 0.0, 0.02)])
     beside = np.array([[0.0, 0.05, 0.19], [0.02, 0.0, 0.19], [0.0, 0.0, 0.2 - tips - 0.01]])  # past a finger, off the pads, past the tips
@@ -127,23 +153,23 @@ def test_panda_unseen_is_the_far_finger_behind_a_face_seen_from_the_side():
     """A face 4 cm wide and 5 cm high at x = 0.5 m, seen from the origin, hides z <= x / 10
     behind it. A hand over it closing along the view puts its far finger there: at the grasp
     pose (finger from z = 0.0138 to 0.0676, x from 0.56 to 0.586) about (0.0573 - 0.0138) /
-    0.0538 = 0.81 of the finger is hidden, on the way in from 5 cm back less; the near finger is in
+    0.05385 = 0.81 of the finger is hidden, on the way in from 5 cm back less; the near finger is in
     front of the face. Closing across the view, both fingers pass beside it: nothing hidden."""
     from gpd.encoding.unobserved import unobserved_fraction, unobserved_volume
-    from gpd.sim.hand import FINGER_JOINT_Z, panda_boxes, panda_unseen
+    from gpd.sim.hand import FINGER_JOINT_Z, panda_finger_boxes, panda_unseen
     from gpd.types import Cloud
 
     ys, zs = np.meshgrid(np.arange(-0.02, 0.02001, 0.001), np.arange(0.0, 0.05001, 0.001), indexing="ij")
     face = Cloud.from_points(np.stack([np.full(ys.size, 0.5), ys.ravel(), zs.ravel()], 1), camera_position=(0, 0, 0))
     vol = unobserved_volume(face, (0.3, -0.2, -0.02), (0.8, 0.2, 0.3))
-    base_z = 0.0138 + FINGER_JOINT_Z - PALM_Z + 0.0538  # the fingertips at z = 0.0138
+    base_z = 0.0138 + FINGER_JOINT_Z - PALM_Z + FINGER_LENGTH  # the fingertips at z = 0.0138
     along, back, across = (top_grasp(0.52, 0.0, base_z, closing=c) for c in ((1, 0, 0), (-1, 0, 0), (0, 1, 0)))
     T = np.stack([along, back, across])
     final = panda_unseen(T, vol, pregrasp=0.0)
     assert final[0] == pytest.approx(0.81, abs=0.05) and final[1] == final[0] and final[2] == 0.0
     swept = panda_unseen(T, vol)
     assert 0.2 < swept[0] < final[0] and swept[1] == swept[0] and swept[2] == 0.0
-    per_finger = unobserved_fraction(vol, T[:2], panda_boxes(0.05)[1:])  # the +y finger, then the -y one
+    per_finger = unobserved_fraction(vol, T[:2], panda_finger_boxes(0.05))  # the +y finger, then the -y one
     assert per_finger[0, 1] == 0.0 and per_finger[1, 0] == 0.0
 
 
@@ -153,7 +179,7 @@ def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():
     from gpd.sim.hand import FINGER_JOINT_Z
     from gpd.sim.planners import GpdPlanner
 
-    tips = 0.0538 + FINGER_JOINT_Z - PALM_Z
+    tips = FINGER_LENGTH + FINGER_JOINT_Z - PALM_Z
     # a block 2 cm wide (y 0.01-0.03), 1 cm thick (x), its top at z = 0.05, down to the table
     xs, ys, zs = np.meshgrid([-0.005, 0.0, 0.005], np.linspace(0.01, 0.03, 5), np.linspace(0.0, 0.05, 26), indexing="ij")
     block = np.stack([xs.ravel(), ys.ravel(), zs.ravel()], axis=1)

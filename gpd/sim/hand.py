@@ -81,26 +81,52 @@ def T_hand_panda(palm_z: float = PALM_Z) -> np.ndarray:
     return T
 
 
-def panda_boxes(pregrasp: float = 0.0, margin: float = 0.0) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The open Panda hand as axis-aligned boxes in GPD's hand frame (x approach, base at 0), from
-    its collision meshes' extents: the palm and the two fingers fully open. With ``pregrasp`` > 0
-    each box also covers the way in from ``pregrasp`` metres back along the approach (the volume
-    the hand sweeps); every face grows by ``margin`` metres except the palm's front face (x = 0),
-    which the detector's hands touch the object with."""
-    tips = 0.0538 + FINGER_JOINT_Z - PALM_Z
-    roots = FINGER_JOINT_Z - PALM_Z
-    half = 0.04  # each finger fully open
-    boxes = [(np.array([-0.0919, -0.104, -0.0316]), np.array([0.0, 0.1004, 0.0316])),
-             (np.array([roots, half - 1e-4, -0.0105]), np.array([tips, half + 0.0264, 0.0105])),
-             (np.array([roots, -half - 0.0264, -0.0105]), np.array([tips, -half + 1e-4, 0.0105]))]
+#: The palm's collision hull (the convex hull of ``hand.obj``) in GPD's hand frame as two boxes,
+#: ``(min (3,), max (3,))``: the 21 mm behind its face are at most 21.9 mm thick along the hand
+#: axis (the hull tapers from 31.6 mm at the flange), the rest 31.6 mm; 0.104 m along -y and
+#: 0.1004 m along +y.
+_PALM = ((np.array([-0.021, -0.10400, -0.02190]), np.array([0.0, 0.10043, 0.02190])),
+         (np.array([-0.09193, -0.10400, -0.03164]), np.array([-0.021, 0.10043, 0.03164])))
+#: How far the fingers reach past their joints, metres (``finger.obj``).
+FINGER_LENGTH = 0.05385
+
+
+def panda_palm_boxes(pregrasp: float = 0.0, margin: float = 0.0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The Panda's palm as two boxes in GPD's hand frame (x approach, its face at x = 0): the
+    front 21 mm, thinner along the hand axis, and the rest, from the collision hull's extents.
+    With ``pregrasp`` > 0 each also covers the way in from ``pregrasp`` metres back along the
+    approach; every face grows by ``margin`` metres except the face at x = 0, which the
+    detector's hands touch the object with."""
     out = []
-    for k, (lo, hi) in enumerate(boxes):
+    for k, (lo, hi) in enumerate(_PALM):
         lo, hi = lo - margin, hi + margin
         lo[0] -= pregrasp
         if k == 0:
             hi[0] = 0.0
         out.append((lo, hi))
     return out
+
+
+def panda_finger_boxes(pregrasp: float = 0.0, margin: float = 0.0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The two fingers fully open, the +y one first, as boxes in GPD's hand frame, from their
+    collision meshes' extents; ``pregrasp`` and ``margin`` as in :func:`panda_palm_boxes`."""
+    tips = FINGER_LENGTH + FINGER_JOINT_Z - PALM_Z
+    roots = FINGER_JOINT_Z - PALM_Z
+    half = 0.04  # each finger fully open
+    out = []
+    for lo, hi in ((np.array([roots, half - 1.4e-4, -0.0105]), np.array([tips, half + 0.02641, 0.0105])),
+                   (np.array([roots, -half - 0.02641, -0.0105]), np.array([tips, -half + 1.4e-4, 0.0105]))):
+        lo, hi = lo - margin, hi + margin
+        lo[0] -= pregrasp
+        out.append((lo, hi))
+    return out
+
+
+def panda_boxes(pregrasp: float = 0.0, margin: float = 0.0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The open Panda hand as axis-aligned boxes in GPD's hand frame: :func:`panda_palm_boxes`,
+    then :func:`panda_finger_boxes` (the volume it sweeps from ``pregrasp`` metres back, grown by
+    ``margin``)."""
+    return panda_palm_boxes(pregrasp, margin) + panda_finger_boxes(pregrasp, margin)
 
 
 def panda_collision_free(T_cloud_hand: np.ndarray, points: np.ndarray, pregrasp: float = 0.05,
@@ -138,7 +164,7 @@ def panda_advance(T_cloud_hand: np.ndarray, points: np.ndarray, max_advance: flo
 def panda_closing_region(max_opening: float = 0.08) -> tuple[np.ndarray, np.ndarray]:
     """The box between the open Panda's fingers in GPD's hand frame (x approach from the palm's
     face to the fingertips, y closing, z the fingers' thickness), ``(min (3,), max (3,))``."""
-    _, left, _ = panda_boxes()
+    left, _ = panda_finger_boxes()
     half = max_opening / 2
     return np.array([0.0, -half, left[0][2]]), np.array([left[1][0], half, left[1][2]])
 
@@ -186,14 +212,14 @@ def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float 
 
 def panda_unseen(T_cloud_hand: np.ndarray, volume, pregrasp: float = 0.05) -> np.ndarray:
     """(M,) float in [0, 1]: for the open Panda at each GPD hand pose ``T_cloud_hand`` (M, 4, 4),
-    the larger over its two fingers of the share of the finger's swept box (:func:`panda_boxes`,
+    the larger over its two fingers of the share of the finger's swept box (:func:`panda_finger_boxes`,
     on its way in from ``pregrasp`` metres back) that lies in ``volume``
     (:class:`gpd.encoding.unobserved.UnobservedVolume`, same frame): where a finger must pass
     through space no camera saw. From a single view, the finger that closes from behind an
     object goes down its unseen side, where the object may be wider than it looked."""
     from ..encoding.unobserved import unobserved_fraction
 
-    fingers = panda_boxes(pregrasp)[1:]
+    fingers = panda_finger_boxes(pregrasp)
     return unobserved_fraction(volume, T_cloud_hand, fingers).max(axis=1)
 
 
@@ -352,4 +378,4 @@ class PandaHand:
         return self.opening()
 
 
-__all__ = ["advanced", "FINGER_JOINT_Z", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PandaHand", "panda_boxes", "panda_collision_free", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
+__all__ = ["advanced", "FINGER_JOINT_Z", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PandaHand", "panda_boxes", "panda_finger_boxes", "panda_palm_boxes", "panda_collision_free", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
