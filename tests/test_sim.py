@@ -195,9 +195,9 @@ def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():
     np.testing.assert_allclose(fixed.T_cloud_hand, g.T_cloud_hand)
 
 
-def test_gpd_planner_prefers_hands_whose_fingers_go_where_the_camera_saw():
-    """Selection tiers: overlap >= 20 mm and unseen <= max_unseen first, then any unseen share,
-    then the 10 mm overlap fallback in the same order; with max_unseen None the best utility wins."""
+def test_gpd_planner_prefers_narrow_grasps_whose_fingers_go_where_the_camera_saw():
+    """Selection tiers: for overlap >= 20 mm, then the 10 mm fallback: narrow and seen, narrow,
+    seen, any; with neither preference the best utility wins."""
     import dataclasses
 
     from gpd.config import Config
@@ -207,32 +207,41 @@ def test_gpd_planner_prefers_hands_whose_fingers_go_where_the_camera_saw():
 
     cfg = sim_config(Config())
     cfg = cfg.replace(selection=dataclasses.replace(cfg.selection, cluster=False))
-    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.1, 0.0, 0.1)])
-    g = Grasps(T, [0.03] * 3, [0.95, 0.6, 0.99], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
-    hidden_best, seen, shallow = 0, 1, 2  # unseen 0.4, 0.0, 0.0; overlap 30, 30, 12 mm
-    overlap, unseen = np.array([0.03, 0.03, 0.012]), np.array([0.4, 0.0, 0.0])
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.1, -0.05, 0.0, 0.05, 0.1)])
+    # utility follows the score: best first hidden and wide, then hidden, wide, both fine; a shallow one
+    g = Grasps(T, [0.06, 0.03, 0.06, 0.03, 0.03], [0.99, 0.9, 0.8, 0.6, 0.995], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 5)
+    overlap = np.array([0.03, 0.03, 0.03, 0.03, 0.012])
+    unseen = np.array([0.4, 0.4, 0.0, 0.0, 0.0])
+    both_bad, hidden, wide, fine, shallow = range(5)
 
     class Fixed(GpdPlanner):
-        keep = np.ones(3, dtype=bool)
+        keep = np.ones(5, dtype=bool)
 
         def feasible(self, obs):
             k = self.keep
             return FeasibleHands(g[k], overlap[k], unseen[k], Cloud.from_points(np.array([[0.0, 0.0, -1.0]])),
-                                 None, cfg, 3)
+                                 None, cfg, 5)
 
-    def first(max_unseen, keep=(0, 1, 2)):
-        planner = Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), max_unseen=max_unseen)
-        planner.keep = np.isin(np.arange(3), keep)
-        out = planner(Observation(Cloud.from_points(np.zeros((1, 3))), (-0.2, 0.2, -0.2, 0.2, 0.0, 0.3), np.eye(4)[None]))
+    def first(keep=range(5), **prefs):
+        planner = Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), **prefs)
+        planner.keep = np.isin(np.arange(5), list(keep))
+        obs = Observation(Cloud.from_points(np.zeros((1, 3))), (-0.2, 0.2, -0.2, 0.2, 0.0, 0.3), np.eye(4)[None])
+        out = planner(obs)
         return int(np.flatnonzero(np.all(np.isclose(T, out.T_cloud_hand[0]), axis=(1, 2)))[0]), planner.last
 
-    assert first(0.05)[0] == seen
-    assert first(None)[0] == hidden_best
-    assert first(0.05, keep=(hidden_best, shallow))[0] == hidden_best  # any unseen share before 10 mm
-    got, last = first(0.05, keep=(shallow,))
-    assert got == shallow and (last["min_overlap"], last["max_unseen"]) == (0.01, 0.05)
-    assert Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), max_unseen=0.05).tiers() == [
-        (0.02, 0.05), (0.02, None), (0.01, 0.05), (0.01, None)]
+    assert first()[0] == fine
+    assert first(keep=(both_bad, hidden, wide, shallow))[0] == hidden  # narrow before seen
+    assert first(keep=(both_bad, wide, shallow))[0] == wide
+    assert first(keep=(both_bad, shallow))[0] == both_bad  # any 20 mm hand before the 10 mm fallback
+    got, last = first(keep=(shallow,))
+    assert got == shallow and (last["min_overlap"], last["max_unseen"], last["max_width"]) == (0.01, 0.05, 0.05)
+    assert first(keep=range(4), max_unseen=None, prefer_width=None)[0] == both_bad
+    assert first(keep=range(4), prefer_width=None)[0] == wide
+    assert Fixed(AntipodalScorer(), cfg, np.random.default_rng(0)).tiers() == [
+        (0.02, 0.05, 0.05), (0.02, None, 0.05), (0.02, 0.05, None), (0.02, None, None),
+        (0.01, 0.05, 0.05), (0.01, None, 0.05), (0.01, 0.05, None), (0.01, None, None)]
+    assert Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), max_unseen=None, prefer_width=None).tiers() == [
+        (0.02, None, None), (0.01, None, None)]
 
 
 def test_box_rests_on_table_and_hand_pose_round_trips():

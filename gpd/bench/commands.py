@@ -119,6 +119,9 @@ def cmd_bench_clutter(args) -> int:
     if not 0 <= args.max_unseen <= 1:
         raise GpdInputError(f"--max-unseen: must be a share within 0-1 (1 turns the preference off), got {args.max_unseen}")
     max_unseen = None if args.max_unseen >= 1 else float(args.max_unseen)
+    if not 0 <= args.prefer_width_mm <= 80:
+        raise GpdInputError(f"--prefer-width-mm: must be within 0-80 mm (0 turns the preference off), got {args.prefer_width_mm}")
+    prefer_width = None if args.prefer_width_mm == 0 else args.prefer_width_mm / 1000.0
     if args.protocol == "paper":
         if args.scene not in (None, "tray"):
             raise GpdInputError("--scene: the paper's protocol pours the objects into a tray (leave --scene out)")
@@ -151,7 +154,7 @@ def cmd_bench_clutter(args) -> int:
 
     def factory(rng):
         return planner_from_name(planner_name, rng, model=args.model, threads=args.threads or 1, samples=args.samples,
-                                 max_advance=max_advance, max_unseen=max_unseen)
+                                 max_advance=max_advance, max_unseen=max_unseen, prefer_width=prefer_width)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -170,7 +173,7 @@ def cmd_bench_clutter(args) -> int:
     seeds = list(range(args.seed, args.seed + args.seeds))
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
     res.update(planner=planner_name, model=args.model, samples=args.samples, max_advance=max_advance, max_unseen=max_unseen,
-               objects=args.objects,
+               prefer_width=prefer_width,               objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
     print(format_table(res, label))
@@ -181,7 +184,7 @@ def cmd_bench_clutter(args) -> int:
 
 
 def _add_bench_clutter_parser(bsub) -> None:
-    from ..sim.planners import MAX_UNSEEN
+    from ..sim.planners import MAX_UNSEEN, PREFER_WIDTH
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -210,6 +213,9 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--max-unseen", type=float, default=MAX_UNSEEN,
                    help="prefer grasps whose fingers pass through at most this share of space no camera saw on "
                         f"their way in (default {MAX_UNSEEN}; 1 turns the preference off)")
+    c.add_argument("--prefer-width-mm", type=float, default=PREFER_WIDTH * 1000,
+                   help="prefer grasps at most this many millimetres wide, as measured on the cloud "
+                        f"(default {PREFER_WIDTH * 1000:g}; 0 turns the preference off)")
     c.add_argument("--json", metavar="FILE", help="write every attempt and the summaries here")
     c.add_argument("--video", metavar="DIR", help="write a PNG per attempt: the fused cloud and the chosen grasp")
     c.add_argument("--no-progress", action="store_true", help="no progress lines")

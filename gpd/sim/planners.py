@@ -57,6 +57,12 @@ PANDA_MAX_WIDTH = 0.065
 #: 228 and 168 (74%); from 0.3, 73 in 97 and 35 (36%).
 MAX_UNSEEN = 0.05
 
+#: Widest grasp (measured between the points in the closing region, metres) in the preferred
+#: selection tiers. Chosen on the train objects (the same 600 candidates as :data:`MAX_UNSEEN`):
+#: under 0.05 m, 347 of 439 succeeded (79%); from 0.05 m, 84 of 161 (52%), and the hand
+#: stopped more than 5 mm short of its pose 39% of the time against 21%.
+PREFER_WIDTH = 0.05
+
 #: Points less than this many metres above the fitted table plane are the table (noise included:
 #: the sensor model's depth noise has a sigma of 1.3 mm at 0.6 m, so this is about 4 sigma), not
 #: an object to hold; the Panda's grip test leaves them out.
@@ -170,12 +176,15 @@ class GpdPlanner:
         fallback_overlap: metres or None; when no hand with ``min_overlap`` survives selection,
             selection runs again on the hands overlapping by this much (objects lying flat are
             often lower than ``min_overlap`` plus the fingertips' clearance over the table).
-        max_unseen: a share in [0, 1] or None; within each overlap tier, selection first keeps
-            only the hands whose fingers, on their way in from the pre-grasp, pass through at most
-            this share of unobserved space (:func:`gpd.sim.hand.panda_unseen`), then, when none
-            is left, all of them. From a single view the far finger of a hand closing along the
-            view goes down an object's unseen side, where it often lands on the object and stops
-            short (:data:`MAX_UNSEEN`).
+        max_unseen: a share in [0, 1] or None; within each overlap tier, selection prefers the
+            hands whose fingers, on their way in from the pre-grasp, pass through at most this
+            share of unobserved space (:func:`gpd.sim.hand.panda_unseen`). From a single view the
+            far finger of a hand closing along the view goes down an object's unseen side, where
+            it often lands on the object and stops short (:data:`MAX_UNSEEN`).
+        prefer_width: metres or None; within each overlap tier, selection prefers grasps at
+            most this wide (measured on the cloud), which leave the Panda's fingers room for the
+            part of the object the cameras did not see (:data:`PREFER_WIDTH`). The order of the
+            preferences is :meth:`tiers`.
         roi_inset: samples are drawn only inside the workspace shrunk by this many metres (the
             region of interest), so that none lies on a tray's walls; and a grasp whose closing
             region holds part of a known obstacle (a wall between the fingers) is dropped.
@@ -184,7 +193,8 @@ class GpdPlanner:
     def __init__(self, scorer, config: Config, rng: np.random.Generator, strategy: str = "select",
                  margin: float = 0.02, panda_check: bool = True, roi_inset: float = 0.01,
                  max_advance: float = 0.04, centre: bool = True, min_overlap: float = 0.02,
-                 fallback_overlap: float | None = 0.01, max_unseen: float | None = MAX_UNSEEN):
+                 fallback_overlap: float | None = 0.01, max_unseen: float | None = MAX_UNSEEN,
+                 prefer_width: float | None = PREFER_WIDTH):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -195,32 +205,41 @@ class GpdPlanner:
         self.centre, self.min_overlap = bool(centre), float(min_overlap)
         self.fallback_overlap = None if fallback_overlap is None else float(fallback_overlap)
         self.max_unseen = None if max_unseen is None else float(max_unseen)
+        self.prefer_width = None if prefer_width is None else float(prefer_width)
         self.last: dict | None = None  #: counts of the last call: candidates, Panda-feasible, selection
 
     def __call__(self, obs: Observation) -> Grasps:
         from ..selection import select_grasps
 
         f = self.feasible(obs)
-        for overlap, unseen in self.tiers():
-            keep = (f.overlap >= overlap) & (f.unseen <= (np.inf if unseen is None else unseen))
+        for overlap, unseen, width in self.tiers():
+            keep = ((f.overlap >= overlap) & (f.unseen <= (np.inf if unseen is None else unseen))
+                    & (f.grasps.width <= (np.inf if width is None else width)))
             selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection, f.table_plane,
                                       list(obs.obstacles))
             if len(selection.grasps):
                 break
         self.last = {"candidates": f.candidates, "panda_feasible": int(keep.sum()), "min_overlap": overlap,
-                     "max_unseen": unseen, "selection": selection.counts}
+                     "max_unseen": unseen, "max_width": width, "selection": selection.counts}
         grasps = selection.grasps
         if self.strategy == "random" and len(grasps):
             grasps = grasps[[int(self.rng.integers(len(grasps)))]]
         return grasps
 
-    def tiers(self) -> list[tuple[float, float | None]]:
-        """The ``(min_overlap, max_unseen)`` pairs selection tries in turn until one leaves a
-        grasp: the fingers' overlap first, then (within it) their unseen share; None is no limit."""
+    def tiers(self) -> list[tuple[float, float | None, float | None]]:
+        """The ``(min_overlap, max_unseen, max_width)`` limits selection tries in turn until one
+        leaves a grasp (None: no limit). For each overlap (``min_overlap``, then
+        ``fallback_overlap``): narrow and seen, narrow, seen, then any (``prefer_width``,
+        ``max_unseen``). On the train objects, uniformly drawn candidates succeeded in that order
+        91%, 70%, 64% and 39% of the time (:data:`PREFER_WIDTH`)."""
         overlaps = [self.min_overlap] + ([self.fallback_overlap] if self.fallback_overlap is not None
                                          and self.fallback_overlap < self.min_overlap else [])
-        unseen = [None] if self.max_unseen is None else [self.max_unseen, None]
-        return [(o, u) for o in overlaps for u in unseen]
+        prefs = []
+        for unseen, width in ((self.max_unseen, self.prefer_width), (None, self.prefer_width),
+                              (self.max_unseen, None), (None, None)):
+            if (unseen, width) not in prefs:
+                prefs.append((unseen, width))
+        return [(o, u, w) for o in overlaps for u, w in prefs]
 
     def feasible(self, obs: Observation) -> "FeasibleHands":
         """Algorithm 1 up to selection, with the robot's own steps between scoring and selection:
@@ -310,4 +329,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["FeasibleHands", "GpdPlanner", "MAX_UNSEEN", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["FeasibleHands", "GpdPlanner", "MAX_UNSEEN", "PREFER_WIDTH", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
