@@ -5,7 +5,10 @@ single side view is captured and :class:`gpd.sim.planners.GpdPlanner`'s steps ru
 selection: candidates, the wall check, LeNet scores, the Panda check, and the selection's pruning
 (width, collision, approach cone) but not its score threshold. Each remaining candidate gets its
 features: the LeNet score, the antipodal label on the observed cloud (what the planner can know),
-the label on the true meshes (what it cannot), width, angle from straight down, height.
+the label on the true meshes (what it cannot), width, angle from straight down, height, the
+fingers' overlap with the object, and how much of a finger's way in no camera saw (``unseen``,
+swept from the pre-grasp, and ``unseen_final``, at the pose; :func:`gpd.sim.hand.panda_unseen`)
+with the closing direction's angle to the view (``view_cos``).
 
 Then, from the same saved state each time, the simulator executes
 
