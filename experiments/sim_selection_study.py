@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from gpd.sim.planners import MAX_UNSEEN, PREFER_WIDTH
+from gpd.sim.planners import MAX_UNSEEN
 
 
 def candidate_features(planner, obs, world, rng):
@@ -69,9 +69,11 @@ def candidate_features(planner, obs, world, rng):
 
 #: Selection rules: name -> (M,) priority (higher first; -inf = not allowed), from the features.
 RULES = {
-    "utility, score>=0.5, narrow and seen first (the planner)": lambda f: np.where(
-        f["score"] >= 0.5, f["utility"] + 2e3 * (f["width"] <= PREFER_WIDTH) + 1e3 * (f["unseen"] <= MAX_UNSEEN), -np.inf),
-    "utility, score>=0.5 (no width or unseen tiers)": lambda f: np.where(f["score"] >= 0.5, f["utility"], -np.inf),
+    "utility, score>=0.5, seen first (the planner)":
+        lambda f: np.where(f["score"] >= 0.5, f["utility"] + 1e3 * (f["unseen"] <= MAX_UNSEEN), -np.inf),
+    "utility, score>=0.5, narrow (< 0.05 m) and seen first": lambda f: np.where(
+        f["score"] >= 0.5, f["utility"] + 2e3 * (f["width"] <= 0.05) + 1e3 * (f["unseen"] <= MAX_UNSEEN), -np.inf),
+    "utility, score>=0.5 (no preference)": lambda f: np.where(f["score"] >= 0.5, f["utility"], -np.inf),
     "utility, score>=0.9": lambda f: np.where(f["score"] >= 0.9, f["utility"], -np.inf),
     "best score": lambda f: f["score"],
     "utility, score>=0.5, observed FULL": lambda f: np.where((f["score"] >= 0.5) & (f["observed"] == 2), f["utility"], -np.inf),

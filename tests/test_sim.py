@@ -223,7 +223,7 @@ def test_gpd_planner_prefers_narrow_grasps_whose_fingers_go_where_the_camera_saw
                                  None, cfg, 5)
 
     def first(keep=range(5), **prefs):
-        planner = Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), **prefs)
+        planner = Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), **{"prefer_width": 0.05, **prefs})
         planner.keep = np.isin(np.arange(5), list(keep))
         obs = Observation(Cloud.from_points(np.zeros((1, 3))), (-0.2, 0.2, -0.2, 0.2, 0.0, 0.3), np.eye(4)[None])
         out = planner(obs)
@@ -237,9 +237,12 @@ def test_gpd_planner_prefers_narrow_grasps_whose_fingers_go_where_the_camera_saw
     assert got == shallow and (last["min_overlap"], last["max_unseen"], last["max_width"]) == (0.01, 0.05, 0.05)
     assert first(keep=range(4), max_unseen=None, prefer_width=None)[0] == both_bad
     assert first(keep=range(4), prefer_width=None)[0] == wide
-    assert Fixed(AntipodalScorer(), cfg, np.random.default_rng(0)).tiers() == [
+    assert Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), prefer_width=0.05).tiers() == [
         (0.02, 0.05, 0.05), (0.02, None, 0.05), (0.02, 0.05, None), (0.02, None, None),
         (0.01, 0.05, 0.05), (0.01, None, 0.05), (0.01, 0.05, None), (0.01, None, None)]
+    # the defaults: seen first, no width preference
+    assert Fixed(AntipodalScorer(), cfg, np.random.default_rng(0)).tiers() == [
+        (0.02, 0.05, None), (0.02, None, None), (0.01, 0.05, None), (0.01, None, None)]
     assert Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), max_unseen=None, prefer_width=None).tiers() == [
         (0.02, None, None), (0.01, None, None)]
 

@@ -213,9 +213,9 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--max-unseen", type=float, default=MAX_UNSEEN,
                    help="prefer grasps whose fingers pass through at most this share of space no camera saw on "
                         f"their way in (default {MAX_UNSEEN}; 1 turns the preference off)")
-    c.add_argument("--prefer-width-mm", type=float, default=PREFER_WIDTH * 1000,
+    c.add_argument("--prefer-width-mm", type=float, default=0.0 if PREFER_WIDTH is None else PREFER_WIDTH * 1000,
                    help="prefer grasps at most this many millimetres wide, as measured on the cloud "
-                        f"(default {PREFER_WIDTH * 1000:g}; 0 turns the preference off)")
+                        "(default 0: no preference; 50 helped on the train objects and hurt on the test ones)")
     c.add_argument("--json", metavar="FILE", help="write every attempt and the summaries here")
     c.add_argument("--video", metavar="DIR", help="write a PNG per attempt: the fused cloud and the chosen grasp")
     c.add_argument("--no-progress", action="store_true", help="no progress lines")

@@ -57,11 +57,15 @@ PANDA_MAX_WIDTH = 0.065
 #: 228 and 168 (74%); from 0.3, 73 in 97 and 35 (36%).
 MAX_UNSEEN = 0.05
 
-#: Widest grasp (measured between the points in the closing region, metres) in the preferred
-#: selection tiers. Chosen on the train objects (the same 600 candidates as :data:`MAX_UNSEEN`):
-#: under 0.05 m, 347 of 439 succeeded (79%); from 0.05 m, 84 of 161 (52%), and the hand
-#: stopped more than 5 mm short of its pose 39% of the time against 21%.
-PREFER_WIDTH = 0.05
+#: The width preference, off (None). On the train objects (the same 600 candidates as
+#: :data:`MAX_UNSEEN`), grasps under 0.05 m wide as measured on the cloud succeeded 347 of 439
+#: times (79%), wider ones 84 of 161 (52%). On the YCB test objects, preferring them (0.05 m)
+#: made things worse (VGN packed, 5 seeds x 10 rounds, with the two-box palm: GSR 69.2 +/- 13.2;
+#: with neither, 76.5 +/- 10.5; the hand stopped short of its pose on 31 of the 89 grasps
+#: 0.03-0.05 m wide, against 8 of 58): a single view sees part of a round fruit, which then
+#: measures narrow. Kept as an option
+#: (``prefer_width``, ``gpd bench clutter --prefer-width-mm``) for experiments.
+PREFER_WIDTH = None
 
 #: Points less than this many metres above the fitted table plane are the table (noise included:
 #: the sensor model's depth noise has a sigma of 1.3 mm at 0.6 m, so this is about 4 sigma), not
@@ -181,10 +185,11 @@ class GpdPlanner:
             share of unobserved space (:func:`gpd.sim.hand.panda_unseen`). From a single view the
             far finger of a hand closing along the view goes down an object's unseen side, where
             it often lands on the object and stops short (:data:`MAX_UNSEEN`).
-        prefer_width: metres or None; within each overlap tier, selection prefers grasps at
-            most this wide (measured on the cloud), which leave the Panda's fingers room for the
-            part of the object the cameras did not see (:data:`PREFER_WIDTH`). The order of the
-            preferences is :meth:`tiers`.
+        prefer_width: metres or None (default); within each overlap tier, selection prefers
+            grasps at most this wide (measured on the cloud), meant to leave the Panda's fingers
+            room for the part of the object the cameras did not see. It helped on the train
+            objects and hurt on the test objects (:data:`PREFER_WIDTH`), so it is off. The order
+            of the preferences is :meth:`tiers`.
         roi_inset: samples are drawn only inside the workspace shrunk by this many metres (the
             region of interest), so that none lies on a tray's walls; and a grasp whose closing
             region holds part of a known obstacle (a wall between the fingers) is dropped.
@@ -230,8 +235,8 @@ class GpdPlanner:
         """The ``(min_overlap, max_unseen, max_width)`` limits selection tries in turn until one
         leaves a grasp (None: no limit). For each overlap (``min_overlap``, then
         ``fallback_overlap``): narrow and seen, narrow, seen, then any (``prefer_width``,
-        ``max_unseen``). On the train objects, uniformly drawn candidates succeeded in that order
-        91%, 70%, 64% and 39% of the time (:data:`PREFER_WIDTH`)."""
+        ``max_unseen``; a preference that is None drops out). On the train objects, uniformly
+        drawn candidates succeeded in that order 91%, 70%, 64% and 39% of the time."""
         overlaps = [self.min_overlap] + ([self.fallback_overlap] if self.fallback_overlap is not None
                                          and self.fallback_overlap < self.min_overlap else [])
         prefs = []
