@@ -68,15 +68,16 @@ def test_panda_collision_check_on_analytic_points():
     assert bool(panda_collision_free(T[None], np.array([swept]), pregrasp=0.0)[0])
     # a point touching the palm's face (the detector's hands rest on the object) is allowed
     assert bool(panda_collision_free(T[None], np.array([[0.0, 0.0, 0.2 - 1e-4]]))[0])
-    front, back, left, right = panda_boxes()
+    palm, left, right = panda_boxes()
     assert np.isclose(left[0][1], 0.04 - 1.4e-4) and np.isclose(right[1][1], -0.04 + 1.4e-4)  # the inner pads
-    assert front[1][0] == 0.0 and back[1][0] == front[0][0]
+    front, back = panda_boxes(tapered=True)[:2]
+    assert palm[1][0] == front[1][0] == 0.0 and back[1][0] == front[0][0] and back[0][0] == palm[0][0]
 
 
 def test_panda_boxes_hold_the_collision_hulls_of_the_open_hand():
     """The palm's and the open fingers' collision hulls (what pybullet collides), their surfaces
-    sampled every 2 mm, lie in the boxes the planner checks; the palm's front box is thinner than
-    the flange, and a point 1 mm past its side is outside every box."""
+    sampled every 2 mm, lie in the boxes the planner checks, and in the tapered palm's; that
+    one's front box is thinner than the flange, and a point 1 mm past its side is outside it."""
     from gpd.sampling.collision import points_in_boxes
     from gpd.sim.hand import FINGER_JOINT_Z, panda_boxes, panda_mesh_dir
     from gpd.sim.planners import _surface_grid
@@ -87,16 +88,18 @@ def test_panda_boxes_hold_the_collision_hulls_of_the_open_hand():
     left = finger + [0.0, 0.04, FINGER_JOINT_Z]
     right = finger * [-1.0, -1.0, 1.0] + [0.0, -0.04, FINGER_JOINT_Z]  # turned by pi about z
     T = T_hand_panda()  # Panda frame -> GPD hand frame
-    for part in (_surface_grid(palm, 0.002), left, right):
-        p = part @ T[:3, :3].T + T[:3, 3]
-        inside = np.zeros(len(p), dtype=bool)
-        for lo, hi in panda_boxes(margin=1e-6):
-            inside |= np.all((p >= lo) & (p <= hi), axis=1)
-        assert inside.all()
-    front, back = panda_boxes()[:2]
+    for tapered in (False, True):
+        for part in (_surface_grid(palm, 0.002), left, right):
+            p = part @ T[:3, :3].T + T[:3, 3]
+            inside = np.zeros(len(p), dtype=bool)
+            for lo, hi in panda_boxes(margin=1e-6, tapered=tapered):
+                inside |= np.all((p >= lo) & (p <= hi), axis=1)
+            assert inside.all()
+    front, back = panda_boxes(tapered=True)[:2]
     assert front[1][2] < back[1][2]
     beside = np.array([[front[0][0] / 2, 0.0, front[1][2] + 0.001]])
-    assert not points_in_boxes(np.eye(4)[None], beside, panda_boxes())[0]
+    assert not points_in_boxes(np.eye(4)[None], beside, panda_boxes(tapered=True))[0]
+    assert points_in_boxes(np.eye(4)[None], beside, panda_boxes())[0]
 
 
 def test_panda_advance_pushes_the_palm_to_the_object_and_the_tips_to_the_table():

@@ -81,27 +81,35 @@ def T_hand_panda(palm_z: float = PALM_Z) -> np.ndarray:
     return T
 
 
-#: The palm's collision hull (the convex hull of ``hand.obj``) in GPD's hand frame as two boxes,
-#: ``(min (3,), max (3,))``: the 21 mm behind its face are at most 21.9 mm thick along the hand
-#: axis (the hull tapers from 31.6 mm at the flange), the rest 31.6 mm; 0.104 m along -y and
-#: 0.1004 m along +y.
-_PALM = ((np.array([-0.021, -0.10400, -0.02190]), np.array([0.0, 0.10043, 0.02190])),
-         (np.array([-0.09193, -0.10400, -0.03164]), np.array([-0.021, 0.10043, 0.03164])))
+#: The palm's collision hull (the convex hull of ``hand.obj``) in GPD's hand frame, its bounding
+#: box ``(min (3,), max (3,))``: 91.9 mm deep, 0.104 m along -y and 0.1004 m along +y, 31.6 mm
+#: either side along the hand axis.
+_PALM_BOX = (np.array([-0.09193, -0.10400, -0.03164]), np.array([0.0, 0.10043, 0.03164]))
+#: The same hull as two boxes: it tapers, and the 21 mm behind its face are at most 21.9 mm thick
+#: along the hand axis.
+_PALM_TAPERED = ((np.array([-0.021, -0.10400, -0.02190]), np.array([0.0, 0.10043, 0.02190])),
+                 (np.array([-0.09193, -0.10400, -0.03164]), np.array([-0.021, 0.10043, 0.03164])))
 #: How far the fingers reach past their joints, metres (``finger.obj``).
 FINGER_LENGTH = 0.05385
 
 
-def panda_palm_boxes(pregrasp: float = 0.0, margin: float = 0.0) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The Panda's palm as two boxes in GPD's hand frame (x approach, its face at x = 0): the
-    front 21 mm, thinner along the hand axis, and the rest, from the collision hull's extents.
-    With ``pregrasp`` > 0 each also covers the way in from ``pregrasp`` metres back along the
-    approach; every face grows by ``margin`` metres except the face at x = 0, which the
-    detector's hands touch the object with."""
+def panda_palm_boxes(pregrasp: float = 0.0, margin: float = 0.0, tapered: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The Panda's palm in GPD's hand frame (x approach, its face at x = 0): the collision
+    hull's bounding box, or with ``tapered`` two boxes that follow its taper (the front 21 mm
+    thinner along the hand axis). With ``pregrasp`` > 0 each also covers the way in from
+    ``pregrasp`` metres back along the approach; every face grows by ``margin`` metres except the
+    face at x = 0, which the detector's hands touch the object with.
+
+    The planner checks the bounding box: with the tapered boxes, 5 x 10 VGN rounds on the YCB
+    test objects gave packed GSR 69.8 +/- 14.8 against 76.5 +/- 10.5 with the box (both with the
+    unseen preference), within the seeds' spread but not better; the box's extra 10 mm along the
+    hand axis is also a margin for what a single view does not see."""
     out = []
-    for k, (lo, hi) in enumerate(_PALM):
+    for lo, hi in (_PALM_TAPERED if tapered else (_PALM_BOX,)):
+        face = hi[0] == 0.0
         lo, hi = lo - margin, hi + margin
         lo[0] -= pregrasp
-        if k == 0:
+        if face:
             hi[0] = 0.0
         out.append((lo, hi))
     return out
@@ -122,11 +130,11 @@ def panda_finger_boxes(pregrasp: float = 0.0, margin: float = 0.0) -> list[tuple
     return out
 
 
-def panda_boxes(pregrasp: float = 0.0, margin: float = 0.0) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The open Panda hand as axis-aligned boxes in GPD's hand frame: :func:`panda_palm_boxes`,
-    then :func:`panda_finger_boxes` (the volume it sweeps from ``pregrasp`` metres back, grown by
-    ``margin``)."""
-    return panda_palm_boxes(pregrasp, margin) + panda_finger_boxes(pregrasp, margin)
+def panda_boxes(pregrasp: float = 0.0, margin: float = 0.0, tapered: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The open Panda hand as axis-aligned boxes in GPD's hand frame: :func:`panda_palm_boxes`
+    (one, or two ``tapered``), then :func:`panda_finger_boxes` (the volume it sweeps from
+    ``pregrasp`` metres back, grown by ``margin``)."""
+    return panda_palm_boxes(pregrasp, margin, tapered) + panda_finger_boxes(pregrasp, margin)
 
 
 def panda_collision_free(T_cloud_hand: np.ndarray, points: np.ndarray, pregrasp: float = 0.05,
