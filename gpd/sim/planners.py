@@ -59,12 +59,12 @@ MAX_UNSEEN = 0.05
 
 #: The width preference, off (None). On the train objects (the same 600 candidates as
 #: :data:`MAX_UNSEEN`), grasps under 0.05 m wide as measured on the cloud succeeded 347 of 439
-#: times (79%), wider ones 84 of 161 (52%). On the YCB test objects, preferring them (0.05 m)
-#: made things worse (VGN packed, 5 seeds x 10 rounds, with the two-box palm: GSR 69.2 +/- 13.2;
-#: with neither, 76.5 +/- 10.5; the hand stopped short of its pose on 31 of the 89 grasps
-#: 0.03-0.05 m wide, against 8 of 58): a single view sees part of a round fruit, which then
-#: measures narrow. Kept as an option
-#: (``prefer_width``, ``gpd bench clutter --prefer-width-mm``) for experiments.
+#: times (79%), wider ones 84 of 161 (52%). On the YCB test objects, preferring them (0.05 m) did
+#: not help (VGN, 5 seeds x 10 rounds, both runs with the tapered palm: packed GSR 69.2 +/- 13.2
+#: with it, 69.8 +/- 14.8 without; piles 56.5% pooled over 30 rounds against 62.2% over 41).
+#: The hand stopped short of its pose on 31 of the 89 packed grasps 0.03-0.05 m wide, against 11
+#: of 59 without: a single view sees part of a round fruit, which then measures narrow. Kept as
+#: an option (``prefer_width``, ``gpd bench clutter --prefer-width-mm``) for experiments.
 PREFER_WIDTH = None
 
 #: Points less than this many metres above the fitted table plane are the table (noise included:
