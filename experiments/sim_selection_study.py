@@ -71,7 +71,7 @@ def candidate_features(planner, obs, world, rng):
 RULES = {
     "utility, score>=0.5, seen first (the planner)":
         lambda f: np.where(f["score"] >= 0.5, f["utility"] + 1e3 * (f["unseen"] <= MAX_UNSEEN), -np.inf),
-    "utility, score>=0.5, narrow (< 0.05 m) and seen first": lambda f: np.where(
+    "utility, score>=0.5, narrow (<= 0.05 m) and seen first": lambda f: np.where(
         f["score"] >= 0.5, f["utility"] + 2e3 * (f["width"] <= 0.05) + 1e3 * (f["unseen"] <= MAX_UNSEEN), -np.inf),
     "utility, score>=0.5 (no preference)": lambda f: np.where(f["score"] >= 0.5, f["utility"], -np.inf),
     "utility, score>=0.9": lambda f: np.where(f["score"] >= 0.9, f["utility"], -np.inf),

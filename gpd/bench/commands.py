@@ -173,7 +173,7 @@ def cmd_bench_clutter(args) -> int:
     seeds = list(range(args.seed, args.seed + args.seeds))
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
     res.update(planner=planner_name, model=args.model, samples=args.samples, max_advance=max_advance, max_unseen=max_unseen,
-               prefer_width=prefer_width,               objects=args.objects,
+               prefer_width=prefer_width, objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
     print(format_table(res, label))

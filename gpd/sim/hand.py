@@ -93,6 +93,21 @@ _PALM_TAPERED = ((np.array([-0.021, -0.10400, -0.02190]), np.array([0.0, 0.10043
 FINGER_LENGTH = 0.05385
 
 
+def _swept(boxes, pregrasp: float, margin: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``boxes`` (hand frame) each grown by ``margin`` and reaching ``pregrasp`` metres further
+    back along the approach; a face at x = 0 (the palm's, which the detector's hands touch the
+    object with) stays there."""
+    out = []
+    for lo, hi in boxes:
+        face = hi[0] == 0.0
+        lo, hi = lo - margin, hi + margin
+        lo[0] -= pregrasp
+        if face:
+            hi[0] = 0.0
+        out.append((lo, hi))
+    return out
+
+
 def panda_palm_boxes(pregrasp: float = 0.0, margin: float = 0.0, tapered: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:
     """The Panda's palm in GPD's hand frame (x approach, its face at x = 0): the collision
     hull's bounding box, or with ``tapered`` two boxes that follow its taper (the front 21 mm
@@ -104,15 +119,7 @@ def panda_palm_boxes(pregrasp: float = 0.0, margin: float = 0.0, tapered: bool =
     test objects gave packed GSR 69.8 +/- 14.8 against 76.5 +/- 10.5 with the box (both with the
     unseen preference), within the seeds' spread but not better; the box's extra 10 mm along the
     hand axis is also a margin for what a single view does not see."""
-    out = []
-    for lo, hi in (_PALM_TAPERED if tapered else (_PALM_BOX,)):
-        face = hi[0] == 0.0
-        lo, hi = lo - margin, hi + margin
-        lo[0] -= pregrasp
-        if face:
-            hi[0] = 0.0
-        out.append((lo, hi))
-    return out
+    return _swept(_PALM_TAPERED if tapered else (_PALM_BOX,), pregrasp, margin)
 
 
 def panda_finger_boxes(pregrasp: float = 0.0, margin: float = 0.0) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -121,13 +128,9 @@ def panda_finger_boxes(pregrasp: float = 0.0, margin: float = 0.0) -> list[tuple
     tips = FINGER_LENGTH + FINGER_JOINT_Z - PALM_Z
     roots = FINGER_JOINT_Z - PALM_Z
     half = 0.04  # each finger fully open
-    out = []
-    for lo, hi in ((np.array([roots, half - 1.4e-4, -0.0105]), np.array([tips, half + 0.02641, 0.0105])),
-                   (np.array([roots, -half - 0.02641, -0.0105]), np.array([tips, -half + 1.4e-4, 0.0105]))):
-        lo, hi = lo - margin, hi + margin
-        lo[0] -= pregrasp
-        out.append((lo, hi))
-    return out
+    return _swept(((np.array([roots, half - 1.4e-4, -0.0105]), np.array([tips, half + 0.02641, 0.0105])),
+                   (np.array([roots, -half - 0.02641, -0.0105]), np.array([tips, -half + 1.4e-4, 0.0105]))),
+                  pregrasp, margin)
 
 
 def panda_boxes(pregrasp: float = 0.0, margin: float = 0.0, tapered: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -246,7 +246,7 @@ class GpdPlanner:
                 prefs.append((unseen, width))
         return [(o, u, w) for o in overlaps for u, w in prefs]
 
-    def feasible(self, obs: Observation) -> "FeasibleHands":
+    def feasible(self, obs: Observation) -> FeasibleHands:
         """Algorithm 1 up to selection, with the robot's own steps between scoring and selection:
         the scored hands the Panda can reach, pushed forward (``max_advance``), centred
         (``centre``) and collision-free, with their fingers' overlap and unseen share."""
