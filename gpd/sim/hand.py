@@ -133,6 +133,28 @@ def panda_finger_boxes(pregrasp: float = 0.0, margin: float = 0.0) -> list[tuple
                   pregrasp, margin)
 
 
+def panda_finger_faces(pregrasp: float = 0.0, front: float = 0.002, depth: float = 0.006) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The inner faces of the two open fingers (the +y one first) as thin boxes in GPD's hand
+    frame: each finger's box (:func:`panda_finger_boxes`) cut down along the closing direction to
+    the slab from ``front`` metres in front of its pad's face (between the fingers) to ``depth``
+    metres into the finger, over the finger's whole length and width; with ``pregrasp`` > 0 also
+    covering the way in from ``pregrasp`` metres back. This is the part of a finger that meets an
+    object wider than it looked: in the VGN benchmark's single-view rounds, the hands that stopped
+    short on the way in had touched the target with a fingertip's inner face, in space the camera
+    had not seen."""
+    out = []
+    for lo, hi in panda_finger_boxes(pregrasp):
+        lo, hi = lo.copy(), hi.copy()
+        if hi[1] > 0:  # the +y finger: its pad's face is its box's low y
+            face = lo[1]
+            lo[1], hi[1] = face - front, face + depth
+        else:
+            face = hi[1]
+            lo[1], hi[1] = face - depth, face + front
+        out.append((lo, hi))
+    return out
+
+
 def panda_boxes(pregrasp: float = 0.0, margin: float = 0.0, tapered: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:
     """The open Panda hand as axis-aligned boxes in GPD's hand frame: :func:`panda_palm_boxes`
     (one, or two ``tapered``), then :func:`panda_finger_boxes` (the volume it sweeps from
@@ -232,6 +254,15 @@ def panda_unseen(T_cloud_hand: np.ndarray, volume, pregrasp: float = 0.05) -> np
 
     fingers = panda_finger_boxes(pregrasp)
     return unobserved_fraction(volume, T_cloud_hand, fingers).max(axis=1)
+
+
+def panda_face_unseen(T_cloud_hand: np.ndarray, volume, pregrasp: float = 0.05) -> np.ndarray:
+    """(M,) float in [0, 1]: like :func:`panda_unseen`, over the fingers' inner faces
+    (:func:`panda_finger_faces`) instead of their whole boxes, so that a sliver of unseen space
+    right where a finger meets the object is not diluted by the rest of the finger."""
+    from ..encoding.unobserved import unobserved_fraction
+
+    return unobserved_fraction(volume, T_cloud_hand, panda_finger_faces(pregrasp)).max(axis=1)
 
 
 def advanced(grasps, advance: np.ndarray):
@@ -389,4 +420,4 @@ class PandaHand:
         return self.opening()
 
 
-__all__ = ["advanced", "FINGER_JOINT_Z", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PandaHand", "panda_boxes", "panda_finger_boxes", "panda_palm_boxes", "panda_collision_free", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
+__all__ = ["advanced", "FINGER_JOINT_Z", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_finger_faces", "panda_palm_boxes", "panda_collision_free", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]

@@ -57,6 +57,17 @@ PANDA_MAX_WIDTH = 0.065
 #: 228 and 168 (74%); from 0.3, 73 in 97 and 35 (36%).
 MAX_UNSEEN = 0.05
 
+#: Largest share of a Panda finger's inner face (:func:`gpd.sim.hand.panda_finger_faces`: the
+#: slab 2 mm in front of the pad to 6 mm into the finger, on its way in from the pre-grasp) that
+#: may be unobserved in the first selection tier, on top of :data:`MAX_UNSEEN`. A diagnosis on
+#: the YCB test objects (single-view VGN rounds: seed 0, 10 per scene, and the first 6-7 of seed
+#: 1): of the 30 hands that stopped more than 5 mm short of their pose, 28 had first touched an
+#: object with a fingertip's inner face (27 of them the target), 2-18 mm from the nearest
+#: observed point, mostly round fruit, balls and cans, whose unseen side lay in a sliver along
+#: the pad that the whole finger's share diluted. The 2% is set from the geometry, not tuned on
+#: any benchmark: a patch of about 3 x 4 of the face's 3 mm cells.
+MAX_FACE_UNSEEN = 0.02
+
 #: The width preference, off (None). On the train objects (the same 600 candidates as
 #: :data:`MAX_UNSEEN`), grasps under 0.05 m wide as measured on the cloud succeeded 347 of 439
 #: times (79%), wider ones 84 of 161 (52%). On the YCB test objects, preferring them (0.05 m) did
@@ -82,6 +93,8 @@ class FeasibleHands:
         (:func:`gpd.sim.hand.panda_grip`).
     unseen: (M,) the larger share of a finger's way in that no camera saw
         (:func:`gpd.sim.hand.panda_unseen`; zeros when the planner has no ``max_unseen``).
+    face_unseen: (M,) the same over the fingers' inner faces (:func:`gpd.sim.hand.panda_face_unseen`;
+        None, read as zeros, when the planner has no ``max_face_unseen``).
     cloud: the preprocessed cloud (world frame); table_plane: the fitted plane (4,) or None.
     config: the config used (this observation's workspace; for ``strategy="random"`` no ranking).
     candidates: how many candidates the search found.
@@ -94,6 +107,15 @@ class FeasibleHands:
     table_plane: np.ndarray | None
     config: Config
     candidates: int
+    face_unseen: np.ndarray | None = None
+
+    def seen(self, max_unseen: float | None, max_face_unseen: float | None) -> np.ndarray:
+        """(M,) bool: the hands whose fingers' way in is at most ``max_unseen`` unobserved and
+        whose inner faces' at most ``max_face_unseen`` (None: no limit)."""
+        ok = self.unseen <= (np.inf if max_unseen is None else max_unseen)
+        if self.face_unseen is not None and max_face_unseen is not None:
+            ok &= self.face_unseen <= max_face_unseen
+        return ok
 
 
 def sim_config(base: Config = Config(), max_width: float = PANDA_MAX_WIDTH, approach_max_angle_deg: float = 60.0,
@@ -185,6 +207,10 @@ class GpdPlanner:
             share of unobserved space (:func:`gpd.sim.hand.panda_unseen`). From a single view the
             far finger of a hand closing along the view goes down an object's unseen side, where
             it often lands on the object and stops short (:data:`MAX_UNSEEN`).
+        max_face_unseen: a share in [0, 1] or None; the preferred hands must also have at most
+            this share of their fingers' inner faces' way in unobserved
+            (:func:`gpd.sim.hand.panda_face_unseen`, :data:`MAX_FACE_UNSEEN`). Only with
+            ``max_unseen``.
         prefer_width: metres or None (default); within each overlap tier, selection prefers
             grasps at most this wide (measured on the cloud), meant to leave the Panda's fingers
             room for the part of the object the cameras did not see. It helped on the train
@@ -199,7 +225,7 @@ class GpdPlanner:
                  margin: float = 0.02, panda_check: bool = True, roi_inset: float = 0.01,
                  max_advance: float = 0.04, centre: bool = True, min_overlap: float = 0.02,
                  fallback_overlap: float | None = 0.01, max_unseen: float | None = MAX_UNSEEN,
-                 prefer_width: float | None = PREFER_WIDTH):
+                 prefer_width: float | None = PREFER_WIDTH, max_face_unseen: float | None = MAX_FACE_UNSEEN):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -211,24 +237,32 @@ class GpdPlanner:
         self.fallback_overlap = None if fallback_overlap is None else float(fallback_overlap)
         self.max_unseen = None if max_unseen is None else float(max_unseen)
         self.prefer_width = None if prefer_width is None else float(prefer_width)
-        self.last: dict | None = None  #: counts of the last call: candidates, Panda-feasible, selection
+        self.max_face_unseen = None if max_face_unseen is None else float(max_face_unseen)
+        #: the last call: counts (candidates, Panda-feasible, selection), the tier used, and the
+        #: first hand's overlap and unseen shares
+        self.last: dict | None = None
 
     def __call__(self, obs: Observation) -> Grasps:
         from ..selection import select_grasps
 
         f = self.feasible(obs)
         for overlap, unseen, width in self.tiers():
-            keep = ((f.overlap >= overlap) & (f.unseen <= (np.inf if unseen is None else unseen))
+            face = None if unseen is None else self.max_face_unseen
+            keep = ((f.overlap >= overlap) & f.seen(unseen, face)
                     & (f.grasps.width <= (np.inf if width is None else width)))
             selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection, f.table_plane,
                                       list(obs.obstacles))
             if len(selection.grasps):
                 break
         self.last = {"candidates": f.candidates, "panda_feasible": int(keep.sum()), "min_overlap": overlap,
-                     "max_unseen": unseen, "max_width": width, "selection": selection.counts}
+                     "max_unseen": unseen, "max_face_unseen": face, "max_width": width, "selection": selection.counts}
         grasps = selection.grasps
         if self.strategy == "random" and len(grasps):
             grasps = grasps[[int(self.rng.integers(len(grasps)))]]
+        if len(grasps):  # what the planner knew of the hand it sends first
+            i = int(np.argmin(np.abs(f.grasps.T_cloud_hand - grasps.T_cloud_hand[0]).sum(axis=(1, 2))))
+            self.last["first"] = {"overlap": round(float(f.overlap[i]), 5), "unseen": round(float(f.unseen[i]), 4),
+                                  "face_unseen": None if f.face_unseen is None else round(float(f.face_unseen[i]), 4)}
         return grasps
 
     def tiers(self) -> list[tuple[float, float | None, float | None]]:
@@ -251,7 +285,7 @@ class GpdPlanner:
         the scored hands the Panda can reach, pushed forward (``max_advance``), centred
         (``centre``) and collision-free, with their fingers' overlap and unseen share."""
         from ..pipeline import find_candidates, score_candidates
-        from .hand import panda_collision_free, panda_unseen
+        from .hand import panda_collision_free, panda_face_unseen, panda_unseen
 
         ws = np.asarray(obs.workspace, dtype=np.float64) + self.margin * np.array([-1, 1, -1, 1, -1, 1])
         cfg = self.config.replace(preprocess=dataclasses.replace(self.config.preprocess, workspace=tuple(ws)))
@@ -271,10 +305,13 @@ class GpdPlanner:
         if self.panda_check and len(scored):
             free = panda_collision_free(scored.T_cloud_hand, cand.cloud.points)
             scored, overlap = scored[free], overlap[free]
-        unseen = np.zeros(len(scored))
+        unseen, face = np.zeros(len(scored)), None
         if self.max_unseen is not None and len(scored):
-            unseen = panda_unseen(scored.T_cloud_hand, workspace_unobserved(cand.cloud, obs.workspace))
-        return FeasibleHands(scored, overlap, unseen, cand.cloud, cand.table_plane, cfg, len(cand.grasps))
+            volume = workspace_unobserved(cand.cloud, obs.workspace)
+            unseen = panda_unseen(scored.T_cloud_hand, volume)
+            if self.max_face_unseen is not None:
+                face = panda_face_unseen(scored.T_cloud_hand, volume)
+        return FeasibleHands(scored, overlap, unseen, cand.cloud, cand.table_plane, cfg, len(cand.grasps), face)
 
     def _fit_panda(self, grasps: Grasps, points: np.ndarray, table_plane) -> tuple[Grasps, np.ndarray]:
         """The robot's own push (``max_advance``) and centring (``centre``) of the scored hands
@@ -334,4 +371,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["FeasibleHands", "GpdPlanner", "MAX_UNSEEN", "PREFER_WIDTH", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["FeasibleHands", "GpdPlanner", "MAX_FACE_UNSEEN", "MAX_UNSEEN", "PREFER_WIDTH", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
