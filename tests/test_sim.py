@@ -176,6 +176,68 @@ def test_panda_unseen_is_the_far_finger_behind_a_face_seen_from_the_side():
     assert per_finger[0, 1] == 0.0 and per_finger[1, 0] == 0.0
 
 
+def test_panda_face_unseen_sees_a_sliver_of_shadow_along_the_pad():
+    """The same face (y within 2 cm, z up to 5 cm, at x = 0.5 m, seen from the origin); a hand
+    closing across the view, 20 mm off its middle towards -y, so that the +y finger passes just
+    beside the face's shadow (|y| <= 0.02 x / 0.5 = 0.0204-0.0212 m over the pad). The shadow
+    takes about 1 mm of the finger's 26.5 mm along y but 3 mm of its inner face's 8 mm slab
+    (2 mm in front of the pad, 6 mm into it): the whole finger's share (0.03) stays under the 5%
+    tier while the face's (0.27) is several times larger. Centred, neither is hidden."""
+    from gpd.encoding.unobserved import unobserved_fraction, unobserved_volume
+    from gpd.sim.hand import FINGER_JOINT_Z, panda_face_unseen, panda_finger_boxes, panda_finger_faces, panda_unseen
+    from gpd.types import Cloud
+
+    boxes, faces = panda_finger_boxes(0.05), panda_finger_faces(0.05)
+    for (blo, bhi), (flo, fhi), pad in zip(boxes, faces, (boxes[0][0][1], boxes[1][1][1])):
+        np.testing.assert_array_equal([flo[0], fhi[0], flo[2], fhi[2]], [blo[0], bhi[0], blo[2], bhi[2]])
+        assert sorted([flo[1], fhi[1]]) == pytest.approx(sorted([pad - np.sign(pad) * 0.002, pad + np.sign(pad) * 0.006]))
+    ys, zs = np.meshgrid(np.arange(-0.02, 0.02001, 0.001), np.arange(0.0, 0.05001, 0.001), indexing="ij")
+    face = Cloud.from_points(np.stack([np.full(ys.size, 0.5), ys.ravel(), zs.ravel()], 1), camera_position=(0, 0, 0))
+    vol = unobserved_volume(face, (0.3, -0.2, -0.02), (0.8, 0.2, 0.3), voxel=0.001)
+    base_z = 0.0138 + FINGER_JOINT_Z - PALM_Z + FINGER_LENGTH  # the fingertips at z = 0.0138
+    T = np.stack([top_grasp(0.52, -0.020, base_z, closing=(0, 1, 0)), top_grasp(0.52, 0.0, base_z, closing=(0, 1, 0))])
+    whole, pad = panda_unseen(T, vol, pregrasp=0.0), panda_face_unseen(T, vol, pregrasp=0.0)
+    assert 0.0 < whole[0] < 0.05 and pad[0] > 0.2 and pad[0] > 5 * whole[0]
+    assert whole[1] == 0.0 and pad[1] == 0.0
+    per_finger = unobserved_fraction(vol, T[:1], panda_finger_faces(0.0))  # the -y finger is far from it
+    assert per_finger[0, 0] == pad[0] and per_finger[0, 1] == 0.0
+    assert 0.0 < panda_face_unseen(T[:1], vol)[0] < pad[0]  # the way in from 5 cm back passes over the shadow
+
+
+def test_gpd_planner_prefers_hands_whose_inner_faces_were_seen():
+    """Within the seen tier a hand must also have at most MAX_FACE_UNSEEN of its fingers' inner
+    faces unobserved; the planner records the first hand's shares."""
+    import dataclasses
+
+    from gpd.config import Config
+    from gpd.scoring.scorers import AntipodalScorer
+    from gpd.sim.planners import MAX_FACE_UNSEEN, FeasibleHands, GpdPlanner, sim_config
+    from gpd.types import Cloud
+
+    cfg = sim_config(Config())
+    cfg = cfg.replace(selection=dataclasses.replace(cfg.selection, cluster=False))
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
+    g = Grasps(T, [0.03] * 3, [0.99, 0.9, 0.8], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
+    overlap, unseen = np.full(3, 0.03), np.array([0.0, 0.0, 0.3])
+    face = np.array([0.5, 0.0, 0.0])  # the best hand's pad goes where no camera looked
+
+    class Fixed(GpdPlanner):
+        def feasible(self, obs):
+            return FeasibleHands(g, overlap, unseen, Cloud.from_points(np.array([[0.0, 0.0, -1.0]])), None, cfg, 3,
+                                 face_unseen=face)
+
+    obs = Observation(Cloud.from_points(np.zeros((1, 3))), (-0.2, 0.2, -0.2, 0.2, 0.0, 0.3), np.eye(4)[None])
+    planner = Fixed(AntipodalScorer(), cfg, np.random.default_rng(0))
+    np.testing.assert_allclose(planner(obs).T_cloud_hand[0], T[1])
+    assert planner.last["max_face_unseen"] == MAX_FACE_UNSEEN
+    assert planner.last["first"] == {"overlap": 0.03, "unseen": 0.0, "face_unseen": 0.0}
+    off = Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), max_face_unseen=None)
+    np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
+    assert off.last["first"]["face_unseen"] == 0.5
+    no_unseen = Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), max_unseen=None)  # no seen tier at all
+    np.testing.assert_allclose(no_unseen(obs).T_cloud_hand[0], T[0])
+
+
 def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():
     from gpd.config import Config
     from gpd.scoring.scorers import AntipodalScorer
