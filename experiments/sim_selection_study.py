@@ -7,8 +7,9 @@ selection: candidates, the wall check, LeNet scores, the Panda check, and the se
 features: the LeNet score, the antipodal label on the observed cloud (what the planner can know),
 the label on the true meshes (what it cannot), width, angle from straight down, height, the
 fingers' overlap with the object, and how much of a finger's way in no camera saw (``unseen``,
-swept from the pre-grasp, and ``unseen_final``, at the pose; :func:`gpd.sim.hand.panda_unseen`)
-with the closing direction's angle to the view (``view_cos``).
+swept from the pre-grasp, and ``unseen_final``, at the pose; :func:`gpd.sim.hand.panda_unseen`),
+the same over the fingers' inner faces (``face_unseen``, :func:`gpd.sim.hand.panda_face_unseen`),
+and the closing direction's angle to the view (``view_cos``).
 
 Then, from the same saved state each time, the simulator executes
 
@@ -29,7 +30,7 @@ import time
 
 import numpy as np
 
-from gpd.sim.planners import MAX_UNSEEN
+from gpd.sim.planners import MAX_FACE_UNSEEN, MAX_UNSEEN
 
 
 def candidate_features(planner, obs, world, rng):
@@ -53,7 +54,7 @@ def candidate_features(planner, obs, world, rng):
     true, _ = label_detections(g, world.meshes_in_world(), world.wall_meshes()[0], rng, cfg.hand, cfg.antipodal)
     up = up_direction(cloud, table_plane, sel.up_direction)
     angle = np.degrees(np.arccos(np.clip(g.approach @ np.array([0.0, 0.0, -1.0]), -1, 1)))
-    from gpd.sim.hand import panda_grip, panda_unseen
+    from gpd.sim.hand import panda_face_unseen, panda_grip, panda_unseen
     from gpd.sim.planners import workspace_unobserved
 
     count, overlap, offset, _ = panda_grip(g.T_cloud_hand, cloud.points)
@@ -63,13 +64,16 @@ def candidate_features(planner, obs, world, rng):
     feats = {"count": count, "overlap": overlap, "offset": offset, "score": g.score, "observed": observed.astype(int), "true": true.astype(int), "width": g.width,
              "angle_deg": angle, "height": g.sample[:, 2], "utility": utility(g, up, sel),
              "unseen": panda_unseen(g.T_cloud_hand, volume), "unseen_final": panda_unseen(g.T_cloud_hand, volume, 0.0),
-             "view_cos": view_cos}
+             "face_unseen": panda_face_unseen(g.T_cloud_hand, volume), "view_cos": view_cos}
     return g, feats
 
 
 #: Selection rules: name -> (M,) priority (higher first; -inf = not allowed), from the features.
 RULES = {
-    "utility, score>=0.5, seen first (the planner)":
+    "utility, score>=0.5, seen first, inner faces too (the planner)": lambda f: np.where(
+        f["score"] >= 0.5, f["utility"] + 1e3 * ((f["unseen"] <= MAX_UNSEEN) & (f["face_unseen"] <= MAX_FACE_UNSEEN)),
+        -np.inf),
+    "utility, score>=0.5, seen first (whole fingers only)":
         lambda f: np.where(f["score"] >= 0.5, f["utility"] + 1e3 * (f["unseen"] <= MAX_UNSEEN), -np.inf),
     "utility, score>=0.5, narrow (<= 0.05 m) and seen first": lambda f: np.where(
         f["score"] >= 0.5, f["utility"] + 2e3 * (f["width"] <= 0.05) + 1e3 * (f["unseen"] <= MAX_UNSEEN), -np.inf),
@@ -163,16 +167,20 @@ def main() -> None:
         bins.append((f"finger unseen {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: lo <= r["unseen"] < hi))
     for lo, hi in ((0, 0.02), (0.02, 0.1), (0.1, 0.3), (0.3, 1.01)):
         bins.append((f"final unseen {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: lo <= r["unseen_final"] < hi))
+    for lo, hi in ((0, 0.02), (0.02, 0.1), (0.1, 0.3), (0.3, 1.01)):
+        bins.append((f"inner face unseen {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: lo <= r["face_unseen"] < hi))
+    bins.append(("finger <= 0.05 and face <= 0.02", lambda r: r["unseen"] <= MAX_UNSEEN and r["face_unseen"] <= MAX_FACE_UNSEEN))
+    bins.append(("finger <= 0.05 and face > 0.02", lambda r: r["unseen"] <= MAX_UNSEEN and r["face_unseen"] > MAX_FACE_UNSEEN))
     for lo, hi in ((0, 0.3), (0.3, 0.6), (0.6, 0.85), (0.85, 1.01)):
         bins.append((f"|closing . view| {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: lo <= r["view_cos"] < hi))
     for name, keep in bins:
         rows = [r for r in rand if keep(r)]
         short = sum(r["shortfall"] > 0.005 for r in rows)
-        print(f"  {name:32s} {rate(rows)}  stopped > 5 mm short {short}/{len(rows)}")
+        print(f"  {name:34s} {rate(rows)}  stopped > 5 mm short {short}/{len(rows)}")
     print("\nfirst grasp of each rule:")
     for name in RULES:
         rows = [t for t in trials if name in t["picked_by"]]
-        print(f"  {name:40s} {rate(rows)}  true-positive {sum(r['true'] for r in rows)}/{len(rows)}  "
+        print(f"  {name:62s} {rate(rows)}  true-positive {sum(r['true'] for r in rows)}/{len(rows)}  "
               f"failures {failure_counts(rows)}")
     if args.json:
         with open(args.json, "w") as fh:
