@@ -535,7 +535,8 @@ def test_cli_bench_clutter_errors(tmp_path):
     r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", "--contingency", "passive"],
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode != 0 and "--contingency" in r.stderr
-    for flag, value in (("--max-unseen", "1.5"), ("--prefer-width-mm", "-5"), ("--max-advance-mm", "200")):
+    for flag, value in (("--max-unseen", "1.5"), ("--max-face-unseen", "-0.1"), ("--prefer-width-mm", "-5"),
+                        ("--max-advance-mm", "200")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
