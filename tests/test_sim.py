@@ -331,6 +331,7 @@ def test_grasp_on_box_that_fits_succeeds_and_box_leaves():
         assert res.target == "box" and res.lifted == ["box"] and not res.wrong_object
         assert 0.045 < res.opening < 0.06  # the fingers stopped on the 5 cm box
         assert world.objects == []
+        assert res.stop_contact is None  # it reached its pose
 
 
 def test_grasp_on_air_is_a_miss():
@@ -352,11 +353,23 @@ def test_hand_spawned_inside_object_fails():
 
 
 def test_box_wider_than_the_hand_is_not_lifted():
+    """The open fingers (0.08 m apart) come down on the top of a box 0.12 m wide: the hand stops
+    when its fingertips (0.0463 m past the base) meet the top at z = 0.10, 0.041 m short of a
+    base at z = 0.105, and records that a finger touched the box there."""
+    from gpd.sim.hand import FINGER_JOINT_Z
+
     world, hand, obj = box_world(size=(0.05, 0.12, 0.10))
     with world:
         res = execute_grasp(world, hand, top_grasp(0.0, 0.0, 0.105))
         assert not res.success
         assert len(world.objects) == 1
+        tips = FINGER_LENGTH + FINGER_JOINT_Z - PALM_Z
+        assert res.shortfall == pytest.approx(0.10 + tips - 0.105, abs=0.003)
+        stop = res.to_dict()["stop_contact"]
+        assert stop["part"] in ("finger+y", "finger-y") and stop["body"] == "box"
+        assert stop["point"][2] == pytest.approx(0.10, abs=0.002)
+        assert stop["in_hand"][0] == pytest.approx(tips, abs=0.002)
+        assert 0.039 < abs(stop["in_hand"][1]) < 0.067 and np.sign(stop["in_hand"][1]) == (1 if stop["part"] == "finger+y" else -1)
 
 
 def test_target_is_the_object_in_the_closing_region():

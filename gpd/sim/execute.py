@@ -58,7 +58,11 @@ class ExecutionParams:
 class AttemptResult:
     """What one attempt did. target/lifted/touched are object names ("table", "wall" for the
     static bodies); opening in metres after closing; shortfall: metres along the approach by which
-    the hand stopped short of the grasp pose (a contact on the way in); seconds of wall time."""
+    the hand stopped short of the grasp pose (a contact on the way in); seconds of wall time.
+    stop_contact: when the hand was stopped on its way in, its first contact: ``part`` ("palm",
+    "finger+y" or "finger-y", the fingers by GPD's closing axis), ``body`` (the name of what it
+    touched), ``point`` (3,) on that body in the world frame and ``in_hand`` (3,) in the hand
+    frame where it stopped, metres; None otherwise."""
 
     success: bool
     failure: str | None
@@ -69,12 +73,13 @@ class AttemptResult:
     opening: float = 0.0
     shortfall: float = 0.0
     seconds: float = 0.0
+    stop_contact: dict | None = None
 
     def to_dict(self) -> dict:
         return {"success": self.success, "failure": self.failure, "target": self.target, "lifted": list(self.lifted),
                 "touched_on_approach": list(self.touched_on_approach), "wrong_object": self.wrong_object,
                 "opening": round(float(self.opening), 5), "shortfall": round(float(self.shortfall), 5),
-                "seconds": round(float(self.seconds), 3)}
+                "seconds": round(float(self.seconds), 3), "stop_contact": self.stop_contact}
 
 
 def _name(world: SimWorld, body: int) -> str:
@@ -125,8 +130,15 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     panda.reset(T_pre)
     if panda.touching():
         return done(False, "collision_at_pregrasp")
-    _, touched = panda.move_linear(T, abort_on_contact=True)
-    shortfall = max(0.0, float(np.dot(T[:3, 3] - panda.pose()[:3, 3], approach)))
+    reached, touched = panda.move_linear(T, abort_on_contact=True)
+    T_stop = panda.pose()
+    shortfall = max(0.0, float(np.dot(T[:3, 3] - T_stop[:3, 3], approach)))
+    stop = None
+    if not reached and panda.stop_contacts:
+        link, body, point = panda.stop_contacts[0]
+        stop = {"part": {-1: "palm", 0: "finger+y", 1: "finger-y"}.get(link, f"link{link}"), "body": _name(world, body),
+                "point": np.round(point, 5).tolist(),
+                "in_hand": np.round(T_stop[:3, :3].T @ (point - T_stop[:3, 3]), 5).tolist()}
     touched_names = sorted({_name(world, b) for b in touched})
     others = [n for n in touched_names if n != target_name]
     opening = panda.close()
@@ -145,7 +157,8 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     if success:
         names = [_name(world, b) for b in held]
         res = AttemptResult(True, None, target_name, lifted=names, touched_on_approach=touched_names,
-                            wrong_object=target_name not in names, opening=opening, shortfall=shortfall)
+                            wrong_object=target_name not in names, opening=opening, shortfall=shortfall,
+                            stop_contact=stop)
         if remove:
             world.remove_bodies(held)
             panda.park()
@@ -158,7 +171,8 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
         failure = "missed"
     else:
         failure = "slipped"
-    res = done(False, failure, touched_on_approach=touched_names, opening=opening, shortfall=shortfall)
+    res = done(False, failure, touched_on_approach=touched_names, opening=opening, shortfall=shortfall,
+               stop_contact=stop)
     world.step(params.settle_steps)
     return res
 

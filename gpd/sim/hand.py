@@ -314,6 +314,9 @@ class PandaHand:
                                               self._park, physicsClientId=c)
         self.T_hand_panda = T_hand_panda()
         self._T_panda_hand = np.linalg.inv(self.T_hand_panda)
+        #: where the last :meth:`move_linear` that stopped on a contact touched
+        #: (:meth:`_contact_points`); empty when it was not stopped
+        self.stop_contacts: list[tuple[int, int, np.ndarray]] = []
 
     # -- state --------------------------------------------------------------------------------
     def _panda(self, T_world_hand: np.ndarray) -> tuple[list, list]:
@@ -392,7 +395,8 @@ class PandaHand:
         ``T_world_target``, ``eef_step`` metres per waypoint at ``speed`` m/s.
 
         Returns ``(reached, touched)``: False when stopped by a contact (``abort_on_contact``),
-        and the bodies the hand touched on the way.
+        and the bodies the hand touched on the way. Where it was stopped is in
+        :attr:`stop_contacts`.
         """
         p = self.params
         start = self.pose()
@@ -401,6 +405,7 @@ class PandaHand:
         n = max(1, int(math.ceil(dist / p.eef_step)))
         steps_per = max(1, int(round(p.eef_step / p.speed / self.world.time_step)))
         touched: set[int] = set()
+        self.stop_contacts = []
         for i in range(1, n + 1):
             T = target.copy()
             T[:3, 3] = start[:3, 3] + (target[:3, 3] - start[:3, 3]) * (i / n)
@@ -410,8 +415,15 @@ class PandaHand:
                 now = self.contacts()
                 touched.update(now)
                 if abort_on_contact and now:
+                    self.stop_contacts = self._contact_points()
                     return False, sorted(touched)
         return True, sorted(touched)
+
+    def _contact_points(self) -> list[tuple[int, int, np.ndarray]]:
+        """The hand's contact points now: (link: -1 palm, 0 the +y finger, 1 the -y finger; the
+        other body; the point on the other body (3,), world frame, metres)."""
+        return [(int(cp[3]), int(cp[2]), np.array(cp[6], dtype=np.float64))
+                for cp in self.pb.getContactPoints(bodyA=self.body, physicsClientId=self.client) if cp[2] != self.body]
 
     def close(self) -> float:
         """Close the fingers for ``close_time`` seconds (holding the hand still); the opening after."""
