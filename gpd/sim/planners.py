@@ -62,10 +62,12 @@ MAX_UNSEEN = 0.05
 #: may be unobserved in the first selection tier, on top of :data:`MAX_UNSEEN`. A diagnosis on
 #: the YCB test objects (single-view VGN rounds: seed 0, 10 per scene, and the first 6-7 of seed
 #: 1): of the 30 hands that stopped more than 5 mm short of their pose, 28 had first touched an
-#: object with a fingertip's inner face (27 of them the target), 2-18 mm from the nearest
-#: observed point, mostly round fruit, balls and cans, whose unseen side lay in a sliver along
-#: the pad that the whole finger's share diluted. The 2% is set from the geometry, not tuned on
-#: any benchmark: a patch of about 3 x 4 of the face's 3 mm cells.
+#: object with a fingertip's inner face (27 of them the target or an object then lifted), 2-18 mm
+#: from the nearest observed point: round fruit, balls, cans and cups, whose unseen side lay in a
+#: sliver along the pad that the whole finger's share diluted. The 2% is set from the geometry
+#: (a patch of about 3 x 4 of the face's 3 mm cells), not tuned on any benchmark. With it, 5 x 10
+#: VGN rounds on those objects gave pile GSR 74.1 +/- 10.5 (67.8 +/- 11.0 without) and packed
+#: 76.3 +/- 18.4 (76.5 +/- 10.5); see experiments/README.md.
 MAX_FACE_UNSEEN = 0.02
 
 #: The width preference, off (None). On the train objects (the same 600 candidates as
