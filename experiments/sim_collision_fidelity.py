@@ -1,0 +1,83 @@
+"""How far does each object's simulated collision geometry stand off the mesh the cameras see?
+
+The clutter bench renders the meshes themselves but collides their convex hull (meshes that fill
+at least 90% of it) or a V-HACD convex decomposition (:func:`gpd.sim.world.collision_file`). Where
+the collision geometry lies outside the mesh, a hand that keeps clear of the observed cloud can
+still touch the object. For every mesh of a list this samples the surface of each convex piece
+and prints the distance of those samples from the visual mesh: mean, 95th percentile and maximum.
+
+    .venv/bin/python experiments/sim_collision_fidelity.py test_meshes.txt [--collision auto|hull|vhacd] [--vhacd-resolution N]
+"""
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+
+def convex_pieces(path: str) -> list[np.ndarray]:
+    """The vertices (P, 3) of each convex piece of a collision OBJ file: one ``o`` block per piece
+    (V-HACD's output), or the whole file as one piece (pybullet takes its convex hull)."""
+    pieces: list[list[list[float]]] = []
+    current = None
+    with open(path) as fh:
+        for line in fh:
+            if line.startswith("o "):
+                current = []
+                pieces.append(current)
+            elif line.startswith("v "):
+                if current is None:
+                    current = []
+                    pieces.append(current)
+                current.append([float(x) for x in line.split()[1:4]])
+    return [np.asarray(p, dtype=np.float64) for p in pieces if len(p) >= 4]
+
+
+def standoff(mesh, pieces: list[np.ndarray], rng: np.random.Generator, per_piece: int = 2000) -> np.ndarray:
+    """(S,) metres from points sampled uniformly on each piece's convex hull to the surface of
+    ``mesh`` (trimesh, same frame)."""
+    import open3d as o3d
+    import trimesh
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
+                        o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
+    samples = []
+    for p in pieces:
+        hull = trimesh.PointCloud(p).convex_hull
+        samples.append(trimesh.sample.sample_surface(hull, per_piece, seed=int(rng.integers(2 ** 31)))[0])
+    pts = np.concatenate(samples).astype(np.float32)
+    return scene.compute_distance(o3d.core.Tensor(pts)).numpy().astype(np.float64)
+
+
+def main() -> None:
+    from gpd.bench.clutter import object_pool
+    from gpd.dataset.meshes import mesh_list
+    from gpd.sim.world import ObjectPhysics, _com, _fill, collision_file, import_pybullet
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("objects", help="meshes: a folder or a list file")
+    ap.add_argument("--collision", choices=("auto", "hull", "vhacd"), default="auto")
+    ap.add_argument("--vhacd-resolution", type=int, default=ObjectPhysics().vhacd_resolution)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+
+    pb = import_pybullet()
+    client = pb.connect(pb.DIRECT)
+    physics = ObjectPhysics(collision=args.collision, vhacd_resolution=args.vhacd_resolution)
+    rng = np.random.default_rng(args.seed)
+    print(f"{'object':32s} {'fill':>5s} {'pieces':>6s} {'mean mm':>8s} {'p95 mm':>7s} {'max mm':>7s}")
+    try:
+        for name, mesh in object_pool(mesh_list(args.objects)):
+            local = mesh.copy()
+            local.vertices = local.vertices - _com(mesh)  # the body frame, as SimWorld.add_object makes it
+            pieces = convex_pieces(collision_file(pb, local, physics))
+            d = 1000 * standoff(local, pieces, rng)
+            print(f"{name:32s} {_fill(local):5.2f} {len(pieces):6d} {d.mean():8.1f} {np.percentile(d, 95):7.1f} {d.max():7.1f}",
+                  flush=True)
+    finally:
+        pb.disconnect(client)
+
+
+if __name__ == "__main__":
+    main()
