@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from collections import Counter
 
 import numpy as np
@@ -92,8 +93,6 @@ def main() -> None:
     if args.json:
         with open(args.json + ".tmp", "w") as fh:
             json.dump({"args": vars(args), "rows": rows, "benchmark": res}, fh, indent=1)
-        import os
-
         os.replace(args.json + ".tmp", args.json)
 
 

@@ -285,7 +285,8 @@ class GpdPlanner:
     def feasible(self, obs: Observation) -> FeasibleHands:
         """Algorithm 1 up to selection, with the robot's own steps between scoring and selection:
         the scored hands the Panda can reach, pushed forward (``max_advance``), centred
-        (``centre``) and collision-free, with their fingers' overlap and unseen share."""
+        (``centre``) and collision-free, with their fingers' overlap and unseen shares (whole
+        fingers and, with ``max_face_unseen``, their inner faces)."""
         from ..pipeline import find_candidates, score_candidates
         from .hand import panda_collision_free, panda_face_unseen, panda_unseen
 
