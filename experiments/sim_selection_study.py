@@ -163,12 +163,9 @@ def main() -> None:
             ("true 1, angle >= 30", lambda r: r["true"] == 1 and r["angle_deg"] >= 30),
             ("true 1, width >= 0.05", lambda r: r["true"] == 1 and r["width"] >= 0.05),
             ("score >= 0.5 and observed FULL", lambda r: r["score"] >= 0.5 and r["observed"] == 2)]
-    for lo, hi in ((0, 0.02), (0.02, 0.1), (0.1, 0.3), (0.3, 1.01)):
-        bins.append((f"finger unseen {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: lo <= r["unseen"] < hi))
-    for lo, hi in ((0, 0.02), (0.02, 0.1), (0.1, 0.3), (0.3, 1.01)):
-        bins.append((f"final unseen {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: lo <= r["unseen_final"] < hi))
-    for lo, hi in ((0, 0.02), (0.02, 0.1), (0.1, 0.3), (0.3, 1.01)):
-        bins.append((f"inner face unseen {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: lo <= r["face_unseen"] < hi))
+    for key, label in (("unseen", "finger unseen"), ("unseen_final", "final unseen"), ("face_unseen", "inner face unseen")):
+        for lo, hi in ((0, 0.02), (0.02, 0.1), (0.1, 0.3), (0.3, 1.01)):
+            bins.append((f"{label} {lo:.2f}-{hi:.2f}", lambda r, key=key, lo=lo, hi=hi: lo <= r[key] < hi))
     bins.append(("finger <= 0.05 and face <= 0.02", lambda r: r["unseen"] <= MAX_UNSEEN and r["face_unseen"] <= MAX_FACE_UNSEEN))
     bins.append(("finger <= 0.05 and face > 0.02", lambda r: r["unseen"] <= MAX_UNSEEN and r["face_unseen"] > MAX_FACE_UNSEEN))
     for lo, hi in ((0, 0.3), (0.3, 0.6), (0.6, 0.85), (0.85, 1.01)):

@@ -204,37 +204,54 @@ def test_panda_face_unseen_sees_a_sliver_of_shadow_along_the_pad():
     assert 0.0 < panda_face_unseen(T[:1], vol)[0] < pad[0]  # the way in from 5 cm back passes over the shadow
 
 
-def test_gpd_planner_prefers_hands_whose_inner_faces_were_seen():
-    """Within the seen tier a hand must also have at most MAX_FACE_UNSEEN of its fingers' inner
-    faces unobserved; the planner records the first hand's shares."""
+def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, **options):
+    """A GpdPlanner (the antipodal scorer, sim_config without clustering) whose ``feasible()``
+    returns the given hands (those indexed by ``keep``, default all), so that selection's tiers
+    can be tested on them."""
     import dataclasses
 
     from gpd.config import Config
     from gpd.scoring.scorers import AntipodalScorer
-    from gpd.sim.planners import MAX_FACE_UNSEEN, FeasibleHands, GpdPlanner, sim_config
+    from gpd.sim.planners import FeasibleHands, GpdPlanner, sim_config
     from gpd.types import Cloud
 
     cfg = sim_config(Config())
     cfg = cfg.replace(selection=dataclasses.replace(cfg.selection, cluster=False))
+    k = np.ones(len(g), dtype=bool) if keep is None else np.isin(np.arange(len(g)), list(keep))
+
+    class Fixed(GpdPlanner):
+        def feasible(self, obs):
+            return FeasibleHands(g[k], overlap[k], unseen[k], Cloud.from_points(np.array([[0.0, 0.0, -1.0]])), None,
+                                 cfg, len(g), None if face_unseen is None else face_unseen[k])
+
+    return Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), **options)
+
+
+def _fixed_observation() -> Observation:
+    from gpd.types import Cloud
+
+    return Observation(Cloud.from_points(np.zeros((1, 3))), (-0.2, 0.2, -0.2, 0.2, 0.0, 0.3), np.eye(4)[None])
+
+
+def test_gpd_planner_prefers_hands_whose_inner_faces_were_seen():
+    """Within the seen tier a hand must also have at most MAX_FACE_UNSEEN of its fingers' inner
+    faces unobserved; the planner records the first hand's shares."""
+    from gpd.sim.planners import MAX_FACE_UNSEEN
+
     T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
     g = Grasps(T, [0.03] * 3, [0.99, 0.9, 0.8], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
     overlap, unseen = np.full(3, 0.03), np.array([0.0, 0.0, 0.3])
     face = np.array([0.5, 0.0, 0.0])  # the best hand's pad goes where no camera looked
 
-    class Fixed(GpdPlanner):
-        def feasible(self, obs):
-            return FeasibleHands(g, overlap, unseen, Cloud.from_points(np.array([[0.0, 0.0, -1.0]])), None, cfg, 3,
-                                 face_unseen=face)
-
-    obs = Observation(Cloud.from_points(np.zeros((1, 3))), (-0.2, 0.2, -0.2, 0.2, 0.0, 0.3), np.eye(4)[None])
-    planner = Fixed(AntipodalScorer(), cfg, np.random.default_rng(0))
+    obs = _fixed_observation()
+    planner = _fixed_planner(g, overlap, unseen, face)
     np.testing.assert_allclose(planner(obs).T_cloud_hand[0], T[1])
     assert planner.last["max_face_unseen"] == MAX_FACE_UNSEEN
     assert planner.last["first"] == {"overlap": 0.03, "unseen": 0.0, "face_unseen": 0.0}
-    off = Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), max_face_unseen=None)
+    off = _fixed_planner(g, overlap, unseen, face, max_face_unseen=None)
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
     assert off.last["first"]["face_unseen"] == 0.5
-    no_unseen = Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), max_unseen=None)  # no seen tier at all
+    no_unseen = _fixed_planner(g, overlap, unseen, face, max_unseen=None)  # no seen tier at all
     np.testing.assert_allclose(no_unseen(obs).T_cloud_hand[0], T[0])
 
 
@@ -263,15 +280,6 @@ def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():
 def test_gpd_planner_prefers_narrow_grasps_whose_fingers_go_where_the_camera_saw():
     """Selection tiers: for overlap >= 20 mm, then the 10 mm fallback: narrow and seen, narrow,
     seen, any; with neither preference the best utility wins."""
-    import dataclasses
-
-    from gpd.config import Config
-    from gpd.scoring.scorers import AntipodalScorer
-    from gpd.sim.planners import FeasibleHands, GpdPlanner, sim_config
-    from gpd.types import Cloud
-
-    cfg = sim_config(Config())
-    cfg = cfg.replace(selection=dataclasses.replace(cfg.selection, cluster=False))
     T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.1, -0.05, 0.0, 0.05, 0.1)])
     # utility follows the score: best first hidden and wide, then hidden, wide, both fine; a shallow one
     g = Grasps(T, [0.06, 0.03, 0.06, 0.03, 0.03], [0.99, 0.9, 0.8, 0.6, 0.995], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 5)
@@ -279,19 +287,9 @@ def test_gpd_planner_prefers_narrow_grasps_whose_fingers_go_where_the_camera_saw
     unseen = np.array([0.4, 0.4, 0.0, 0.0, 0.0])
     both_bad, hidden, wide, fine, shallow = range(5)
 
-    class Fixed(GpdPlanner):
-        keep = np.ones(5, dtype=bool)
-
-        def feasible(self, obs):
-            k = self.keep
-            return FeasibleHands(g[k], overlap[k], unseen[k], Cloud.from_points(np.array([[0.0, 0.0, -1.0]])),
-                                 None, cfg, 5)
-
     def first(keep=range(5), **prefs):
-        planner = Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), **{"prefer_width": 0.05, **prefs})
-        planner.keep = np.isin(np.arange(5), list(keep))
-        obs = Observation(Cloud.from_points(np.zeros((1, 3))), (-0.2, 0.2, -0.2, 0.2, 0.0, 0.3), np.eye(4)[None])
-        out = planner(obs)
+        planner = _fixed_planner(g, overlap, unseen, keep=keep, **{"prefer_width": 0.05, **prefs})
+        out = planner(_fixed_observation())
         return int(np.flatnonzero(np.all(np.isclose(T, out.T_cloud_hand[0]), axis=(1, 2)))[0]), planner.last
 
     assert first()[0] == fine
@@ -302,13 +300,13 @@ def test_gpd_planner_prefers_narrow_grasps_whose_fingers_go_where_the_camera_saw
     assert got == shallow and (last["min_overlap"], last["max_unseen"], last["max_width"]) == (0.01, 0.05, 0.05)
     assert first(keep=range(4), max_unseen=None, prefer_width=None)[0] == both_bad
     assert first(keep=range(4), prefer_width=None)[0] == wide
-    assert Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), prefer_width=0.05).tiers() == [
+    assert _fixed_planner(g, overlap, unseen, prefer_width=0.05).tiers() == [
         (0.02, 0.05, 0.05), (0.02, None, 0.05), (0.02, 0.05, None), (0.02, None, None),
         (0.01, 0.05, 0.05), (0.01, None, 0.05), (0.01, 0.05, None), (0.01, None, None)]
     # the defaults: seen first, no width preference
-    assert Fixed(AntipodalScorer(), cfg, np.random.default_rng(0)).tiers() == [
+    assert _fixed_planner(g, overlap, unseen).tiers() == [
         (0.02, 0.05, None), (0.02, None, None), (0.01, 0.05, None), (0.01, None, None)]
-    assert Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), max_unseen=None, prefer_width=None).tiers() == [
+    assert _fixed_planner(g, overlap, unseen, max_unseen=None, prefer_width=None).tiers() == [
         (0.02, None, None), (0.01, None, None)]
 
 

@@ -143,8 +143,7 @@ def panda_finger_faces(pregrasp: float = 0.0, front: float = 0.002, depth: float
     stopped short on the way in had first touched an object with a fingertip's inner face, 2-18 mm
     from the nearest observed point (:data:`gpd.sim.planners.MAX_FACE_UNSEEN`)."""
     out = []
-    for lo, hi in panda_finger_boxes(pregrasp):
-        lo, hi = lo.copy(), hi.copy()
+    for lo, hi in panda_finger_boxes(pregrasp):  # fresh arrays, changed in place here
         if hi[1] > 0:  # the +y finger: its pad's face is its box's low y
             face = lo[1]
             lo[1], hi[1] = face - front, face + depth
