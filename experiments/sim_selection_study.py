@@ -54,8 +54,8 @@ def candidate_features(planner, obs, world, rng):
     true, _ = label_detections(g, world.meshes_in_world(), world.wall_meshes()[0], rng, cfg.hand, cfg.antipodal)
     up = up_direction(cloud, table_plane, sel.up_direction)
     angle = np.degrees(np.arccos(np.clip(g.approach @ np.array([0.0, 0.0, -1.0]), -1, 1)))
-    from gpd.sim.hand import panda_face_unseen, panda_grip, panda_unseen
-    from gpd.sim.planners import workspace_unobserved
+    from gpd.sim.hand import panda_contact_tilt, panda_face_unseen, panda_grip, panda_unseen
+    from gpd.sim.planners import above_table, workspace_unobserved
 
     count, overlap, offset, _ = panda_grip(g.T_cloud_hand, cloud.points)
     volume = workspace_unobserved(cloud, obs.workspace)
@@ -65,6 +65,9 @@ def candidate_features(planner, obs, world, rng):
              "angle_deg": angle, "height": g.sample[:, 2], "utility": utility(g, up, sel),
              "unseen": panda_unseen(g.T_cloud_hand, volume), "unseen_final": panda_unseen(g.T_cloud_hand, volume, 0.0),
              "face_unseen": panda_face_unseen(g.T_cloud_hand, volume), "view_cos": view_cos}
+    if cloud.normals is not None:
+        above = above_table(cloud.points, table_plane)
+        feats["tilt"] = panda_contact_tilt(g.T_cloud_hand, cloud.points[above], cloud.normals[above])
     return g, feats
 
 
@@ -168,6 +171,8 @@ def main() -> None:
             bins.append((f"{label} {lo:.2f}-{hi:.2f}", lambda r, key=key, lo=lo, hi=hi: lo <= r[key] < hi))
     bins.append(("finger <= 0.05 and face <= 0.02", lambda r: r["unseen"] <= MAX_UNSEEN and r["face_unseen"] <= MAX_FACE_UNSEEN))
     bins.append(("finger <= 0.05 and face > 0.02", lambda r: r["unseen"] <= MAX_UNSEEN and r["face_unseen"] > MAX_FACE_UNSEEN))
+    for lo, hi in ((-1.01, 0.1), (0.1, 0.2), (0.2, 0.3), (0.3, 0.45), (0.45, 1.01)):
+        bins.append((f"contact tilt {lo:+.2f}-{hi:+.2f}", lambda r, lo=lo, hi=hi: lo <= r.get("tilt", 0.0) < hi))
     for lo, hi in ((0, 0.3), (0.3, 0.6), (0.6, 0.85), (0.85, 1.01)):
         bins.append((f"|closing . view| {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: lo <= r["view_cos"] < hi))
     for name, keep in bins:

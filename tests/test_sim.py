@@ -152,6 +152,56 @@ def test_panda_grip_finds_the_widest_section_of_a_ball_along_the_hand_axis():
     assert axis_offset[0] == pytest.approx(0.0, abs=1e-12)
 
 
+def _wedge(angle: float, tips: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points and outward normals (hand frame) of two planar faces y = +/-(0.02 + (x - tips) tan(angle))
+    for x in [0.005, tips], |z| <= 8 mm: a wedge that widens towards the fingertips for angle > 0."""
+    xs, zs = np.meshgrid(np.linspace(0.005, tips, 30), np.linspace(-0.008, 0.008, 9), indexing="ij")
+    x, z = xs.ravel(), zs.ravel()
+    half = 0.02 + (x - tips) * np.tan(angle)
+    pts, nrm = [], []
+    for s in (1.0, -1.0):
+        pts.append(np.stack([x, s * half, z], 1))
+        nrm.append(np.tile([-np.sin(angle), s * np.cos(angle), 0.0], (len(x), 1)))
+    return np.concatenate(pts), np.concatenate(nrm)
+
+
+def test_panda_contact_tilt_is_the_sine_of_a_wedge_leaning_back_and_is_rigid_invariant():
+    """A wedge whose faces lean back towards the palm by 25 degrees (widest at the fingertips, where
+    the pads would meet it) has tilt sin(25 deg) exactly; a slab (0 degrees) 0; a wedge narrowing
+    towards the tips (-25 degrees) -sin(25 deg). The same under any rigid transform of hand and
+    points together; a hand with nothing between its fingers has 0, and a top face (normals
+    towards the palm) at the same extreme is not a contact."""
+    from gpd.sim.hand import FINGER_JOINT_Z, panda_contact_tilt
+    from gpd.transforms import random_rigid, transform_points, transform_vectors
+
+    tips = FINGER_LENGTH + FINGER_JOINT_Z - PALM_Z
+    rng = np.random.default_rng(3)
+    for deg in (25.0, 0.0, -25.0):
+        p, n = _wedge(np.radians(deg), tips)
+        expected = np.sin(np.radians(deg))
+        assert panda_contact_tilt(np.eye(4)[None], p, n)[0] == pytest.approx(expected, abs=1e-12)
+        T = random_rigid(rng, 0.5)
+        moved = panda_contact_tilt(T[None], transform_points(T, p), transform_vectors(T, n))
+        assert moved[0] == pytest.approx(expected, abs=1e-9)
+    far = np.eye(4)
+    far[:3, 3] = [0.0, 0.0, 1.0]
+    p, n = _wedge(np.radians(25.0), tips)
+    tilt = panda_contact_tilt(np.stack([far, np.eye(4)]), p, n)
+    assert tilt[0] == 0.0 and tilt[1] == pytest.approx(np.sin(np.radians(25.0)))
+    # the narrowing wedge's top face, at x = 4.5 mm across its whole width (its extreme along the
+    # closing direction too), faces the palm: the pads do not push on it, so the tilt stays
+    p, n = _wedge(np.radians(-25.0), tips)
+    ys, zs = np.meshgrid(np.linspace(-0.039, 0.039, 40), np.linspace(-0.008, 0.008, 9), indexing="ij")
+    top = np.stack([np.full(ys.size, 0.0045), ys.ravel(), zs.ravel()], 1)
+    up = np.tile([-1.0, 0.0, 0.0], (len(top), 1))
+    tilt = panda_contact_tilt(np.eye(4)[None], np.concatenate([p, top]), np.concatenate([n, up]))
+    assert tilt[0] == pytest.approx(-np.sin(np.radians(25.0)))
+    unfiltered = panda_contact_tilt(np.eye(4)[None], np.concatenate([p, top]), np.concatenate([n, up]), facing=-1.0)
+    assert unfiltered[0] > tilt[0] + 0.1  # counted, the top face would pull the mean towards +1
+    # a side seen only from above (top-face normals at its extreme) counts 0
+    assert panda_contact_tilt(np.eye(4)[None], top, up)[0] == 0.0
+
+
 def test_panda_unseen_is_the_far_finger_behind_a_face_seen_from_the_side():
     """A face 4 cm wide and 5 cm high at x = 0.5 m, seen from the origin, hides z <= x / 10
     behind it. A hand over it closing along the view puts its far finger there: at the grasp

@@ -86,6 +86,15 @@ PREFER_WIDTH = None
 TABLE_CLEARANCE = 0.005
 
 
+def above_table(points: np.ndarray, table_plane: np.ndarray | None, clearance: float = TABLE_CLEARANCE) -> np.ndarray:
+    """(N,) bool: the ``points`` (N, 3, metres) more than ``clearance`` metres above
+    ``table_plane`` (4,: unit normal up, offset), all of them when it is None."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if table_plane is None:
+        return np.ones(len(points), dtype=bool)
+    return points @ table_plane[:3] + table_plane[3] > clearance
+
+
 @dataclass(frozen=True, eq=False)
 class FeasibleHands:
     """What :meth:`GpdPlanner.feasible` found in one observation, before selection.
@@ -328,9 +337,7 @@ class GpdPlanner:
         if self.max_advance > 0:
             pushed = panda_advance(grasps.T_cloud_hand, points, self.max_advance)
             grasps = advanced(grasps, pushed)
-        above = points
-        if table_plane is not None:  # the table is not something to hold
-            above = points[points @ table_plane[:3] + table_plane[3] > TABLE_CLEARANCE]
+        above = points[above_table(points, table_plane)]  # the table is not something to hold
         if self.centre:
             _, _, offset, axis_offset = panda_grip(grasps.T_cloud_hand, above)
             half_pad = float(panda_closing_region()[1][2])
@@ -374,4 +381,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["FeasibleHands", "GpdPlanner", "MAX_FACE_UNSEEN", "MAX_UNSEEN", "PREFER_WIDTH", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "FeasibleHands", "GpdPlanner", "MAX_FACE_UNSEEN", "MAX_UNSEEN", "PREFER_WIDTH", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
