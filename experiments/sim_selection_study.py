@@ -9,7 +9,8 @@ the label on the true meshes (what it cannot), width, angle from straight down, 
 fingers' overlap with the object, and how much of a finger's way in no camera saw (``unseen``,
 swept from the pre-grasp, and ``unseen_final``, at the pose; :func:`gpd.sim.hand.panda_unseen`),
 the same over the fingers' inner faces (``face_unseen``, :func:`gpd.sim.hand.panda_face_unseen`),
-and the closing direction's angle to the view (``view_cos``).
+the closing direction's angle to the view (``view_cos``), and how far inside the fingertips the
+pads would first meet the object (``contact_depth``, :func:`gpd.sim.hand.panda_contact_depth`).
 
 Then, from the same saved state each time, the simulator executes
 
@@ -24,13 +25,12 @@ Prints success rates per feature bin and per rule; ``--json`` keeps every trial.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
 
 import numpy as np
 
-from gpd.sim.planners import MAX_FACE_UNSEEN, MAX_UNSEEN
+from gpd.sim.planners import MAX_FACE_UNSEEN, MAX_UNSEEN, MIN_CONTACT_DEPTH
 
 
 def candidate_features(planner, obs, world, rng):
@@ -54,7 +54,7 @@ def candidate_features(planner, obs, world, rng):
     true, _ = label_detections(g, world.meshes_in_world(), world.wall_meshes()[0], rng, cfg.hand, cfg.antipodal)
     up = up_direction(cloud, table_plane, sel.up_direction)
     angle = np.degrees(np.arccos(np.clip(g.approach @ np.array([0.0, 0.0, -1.0]), -1, 1)))
-    from gpd.sim.hand import panda_contact_tilt, panda_face_unseen, panda_grip, panda_unseen
+    from gpd.sim.hand import panda_contact_depth, panda_face_unseen, panda_grip, panda_unseen
     from gpd.sim.planners import above_table, workspace_unobserved
 
     count, overlap, offset, _ = panda_grip(g.T_cloud_hand, cloud.points)
@@ -64,16 +64,17 @@ def candidate_features(planner, obs, world, rng):
     feats = {"count": count, "overlap": overlap, "offset": offset, "score": g.score, "observed": observed.astype(int), "true": true.astype(int), "width": g.width,
              "angle_deg": angle, "height": g.sample[:, 2], "utility": utility(g, up, sel),
              "unseen": panda_unseen(g.T_cloud_hand, volume), "unseen_final": panda_unseen(g.T_cloud_hand, volume, 0.0),
-             "face_unseen": panda_face_unseen(g.T_cloud_hand, volume), "view_cos": view_cos}
-    if cloud.normals is not None:
-        above = above_table(cloud.points, table_plane)
-        feats["tilt"] = panda_contact_tilt(g.T_cloud_hand, cloud.points[above], cloud.normals[above])
+             "face_unseen": panda_face_unseen(g.T_cloud_hand, volume), "view_cos": view_cos,
+             "contact_depth": panda_contact_depth(g.T_cloud_hand, cloud.points[above_table(cloud.points, table_plane)])}
     return g, feats
 
 
 #: Selection rules: name -> (M,) priority (higher first; -inf = not allowed), from the features.
 RULES = {
-    "utility, score>=0.5, seen first, inner faces too (the planner)": lambda f: np.where(
+    "utility, score>=0.5, seen and held by the pads first (the planner)": lambda f: np.where(
+        f["score"] >= 0.5, f["utility"] + 1e3 * ((f["unseen"] <= MAX_UNSEEN) & (f["face_unseen"] <= MAX_FACE_UNSEEN)
+                                                 & (f["contact_depth"] >= MIN_CONTACT_DEPTH)), -np.inf),
+    "utility, score>=0.5, seen first, inner faces too": lambda f: np.where(
         f["score"] >= 0.5, f["utility"] + 1e3 * ((f["unseen"] <= MAX_UNSEEN) & (f["face_unseen"] <= MAX_FACE_UNSEEN)),
         -np.inf),
     "utility, score>=0.5, seen first (whole fingers only)":
@@ -171,8 +172,11 @@ def main() -> None:
             bins.append((f"{label} {lo:.2f}-{hi:.2f}", lambda r, key=key, lo=lo, hi=hi: lo <= r[key] < hi))
     bins.append(("finger <= 0.05 and face <= 0.02", lambda r: r["unseen"] <= MAX_UNSEEN and r["face_unseen"] <= MAX_FACE_UNSEEN))
     bins.append(("finger <= 0.05 and face > 0.02", lambda r: r["unseen"] <= MAX_UNSEEN and r["face_unseen"] > MAX_FACE_UNSEEN))
-    for lo, hi in ((-1.01, 0.1), (0.1, 0.2), (0.2, 0.3), (0.3, 0.45), (0.45, 1.01)):
-        bins.append((f"contact tilt {lo:+.2f}-{hi:+.2f}", lambda r, lo=lo, hi=hi: lo <= r.get("tilt", 0.0) < hi))
+    for lo, hi in ((0.0, 0.003), (0.003, 0.005), (0.005, 0.01), (0.01, 1.0)):
+        bins.append((f"contact depth {1000 * lo:.0f}-{1000 * hi:.0f} mm", lambda r, lo=lo, hi=hi: lo <= r["contact_depth"] < hi))
+    first_tier = lambda r: r["unseen"] <= MAX_UNSEEN and r["face_unseen"] <= MAX_FACE_UNSEEN  # noqa: E731
+    bins.append(("seen, depth < 3 mm", lambda r: first_tier(r) and r["contact_depth"] < MIN_CONTACT_DEPTH))
+    bins.append(("seen, depth >= 3 mm", lambda r: first_tier(r) and r["contact_depth"] >= MIN_CONTACT_DEPTH))
     for lo, hi in ((0, 0.3), (0.3, 0.6), (0.6, 0.85), (0.85, 1.01)):
         bins.append((f"|closing . view| {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: lo <= r["view_cos"] < hi))
     for name, keep in bins:

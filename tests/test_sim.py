@@ -152,54 +152,38 @@ def test_panda_grip_finds_the_widest_section_of_a_ball_along_the_hand_axis():
     assert axis_offset[0] == pytest.approx(0.0, abs=1e-12)
 
 
-def _wedge(angle: float, tips: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points and outward normals (hand frame) of two planar faces y = +/-(0.02 + (x - tips) tan(angle))
-    for x in [0.005, tips], |z| <= 8 mm: a wedge that widens towards the fingertips for angle > 0."""
-    xs, zs = np.meshgrid(np.linspace(0.005, tips, 30), np.linspace(-0.008, 0.008, 9), indexing="ij")
+def _wedge(angle: float, tips: float, n: int = 1001) -> np.ndarray:
+    """Points (hand frame) of two planar faces y = +/-(0.02 + (x - tips) tan(angle)) for x in
+    [0.005, tips] (``n`` evenly spaced), z in {-8, 0, 8} mm: a slab for angle 0, a wedge that
+    widens towards the fingertips for angle > 0."""
+    xs, zs = np.meshgrid(np.linspace(0.005, tips, n), [-0.008, 0.0, 0.008], indexing="ij")
     x, z = xs.ravel(), zs.ravel()
     half = 0.02 + (x - tips) * np.tan(angle)
-    pts, nrm = [], []
-    for s in (1.0, -1.0):
-        pts.append(np.stack([x, s * half, z], 1))
-        nrm.append(np.tile([-np.sin(angle), s * np.cos(angle), 0.0], (len(x), 1)))
-    return np.concatenate(pts), np.concatenate(nrm)
+    return np.concatenate([np.stack([x, s * half, z], 1) for s in (1.0, -1.0)])
 
 
-def test_panda_contact_tilt_is_the_sine_of_a_wedge_leaning_back_and_is_rigid_invariant():
-    """A wedge whose faces lean back towards the palm by 25 degrees (widest at the fingertips, where
-    the pads would meet it) has tilt sin(25 deg) exactly; a slab (0 degrees) 0; a wedge narrowing
-    towards the tips (-25 degrees) -sin(25 deg). The same under any rigid transform of hand and
-    points together; a hand with nothing between its fingers has 0, and a top face (normals
-    towards the palm) at the same extreme is not a contact."""
-    from gpd.sim.hand import FINGER_JOINT_Z, panda_contact_tilt
-    from gpd.transforms import random_rigid, transform_points, transform_vectors
+def test_panda_contact_depth_is_where_the_pads_meet_the_widest_section():
+    """A slab between the pads is met along its whole side: depth (tips - 0.005) / 2 exactly (the
+    median of its evenly spaced x). A wedge widening towards the tips by 25 degrees is met in the
+    3 mm band at its tips: depth 0.003 / tan(25 deg) / 2. One narrowing towards the tips is met
+    near the palm: depth tips - 0.005 - that. The same under a random rigid transform of hand and
+    points together; a hand with nothing between its fingers has 0."""
+    from gpd.sim.hand import FINGER_JOINT_Z, panda_contact_depth
+    from gpd.transforms import random_rigid, transform_points
 
     tips = FINGER_LENGTH + FINGER_JOINT_Z - PALM_Z
+    band_x = 0.003 / np.tan(np.radians(25.0))  # the band's length along x on a 25-degree face
     rng = np.random.default_rng(3)
-    for deg in (25.0, 0.0, -25.0):
-        p, n = _wedge(np.radians(deg), tips)
-        expected = np.sin(np.radians(deg))
-        assert panda_contact_tilt(np.eye(4)[None], p, n)[0] == pytest.approx(expected, abs=1e-12)
+    for deg, expected, tol in ((0.0, (tips - 0.005) / 2, 1e-12), (25.0, band_x / 2, 1e-4),
+                               (-25.0, tips - 0.005 - band_x / 2, 1e-4)):
+        p = _wedge(np.radians(deg), tips)
+        assert panda_contact_depth(np.eye(4)[None], p)[0] == pytest.approx(expected, abs=tol)
         T = random_rigid(rng, 0.5)
-        moved = panda_contact_tilt(T[None], transform_points(T, p), transform_vectors(T, n))
-        assert moved[0] == pytest.approx(expected, abs=1e-9)
+        assert panda_contact_depth(T[None], transform_points(T, p))[0] == pytest.approx(expected, abs=tol + 1e-9)
     far = np.eye(4)
     far[:3, 3] = [0.0, 0.0, 1.0]
-    p, n = _wedge(np.radians(25.0), tips)
-    tilt = panda_contact_tilt(np.stack([far, np.eye(4)]), p, n)
-    assert tilt[0] == 0.0 and tilt[1] == pytest.approx(np.sin(np.radians(25.0)))
-    # the narrowing wedge's top face, at x = 4.5 mm across its whole width (its extreme along the
-    # closing direction too), faces the palm: the pads do not push on it, so the tilt stays
-    p, n = _wedge(np.radians(-25.0), tips)
-    ys, zs = np.meshgrid(np.linspace(-0.039, 0.039, 40), np.linspace(-0.008, 0.008, 9), indexing="ij")
-    top = np.stack([np.full(ys.size, 0.0045), ys.ravel(), zs.ravel()], 1)
-    up = np.tile([-1.0, 0.0, 0.0], (len(top), 1))
-    tilt = panda_contact_tilt(np.eye(4)[None], np.concatenate([p, top]), np.concatenate([n, up]))
-    assert tilt[0] == pytest.approx(-np.sin(np.radians(25.0)))
-    unfiltered = panda_contact_tilt(np.eye(4)[None], np.concatenate([p, top]), np.concatenate([n, up]), facing=-1.0)
-    assert unfiltered[0] > tilt[0] + 0.1  # counted, the top face would pull the mean towards +1
-    # a side seen only from above (top-face normals at its extreme) counts 0
-    assert panda_contact_tilt(np.eye(4)[None], top, up)[0] == 0.0
+    depth = panda_contact_depth(np.stack([far, np.eye(4)]), _wedge(np.radians(25.0), tips))
+    assert depth[0] == 0.0 and depth[1] == pytest.approx(band_x / 2, abs=1e-4)
 
 
 def test_panda_unseen_is_the_far_finger_behind_a_face_seen_from_the_side():
@@ -254,7 +238,7 @@ def test_panda_face_unseen_sees_a_sliver_of_shadow_along_the_pad():
     assert 0.0 < panda_face_unseen(T[:1], vol)[0] < pad[0]  # the way in from 5 cm back passes over the shadow
 
 
-def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, **options):
+def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_depth=None, **options):
     """A GpdPlanner (the antipodal scorer, sim_config without clustering) whose ``feasible()``
     returns the given hands (those indexed by ``keep``, default all), so that selection's tiers
     can be tested on them."""
@@ -272,7 +256,8 @@ def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, **options):
     class Fixed(GpdPlanner):
         def feasible(self, obs):
             return FeasibleHands(g[k], overlap[k], unseen[k], Cloud.from_points(np.array([[0.0, 0.0, -1.0]])), None,
-                                 cfg, len(g), None if face_unseen is None else face_unseen[k])
+                                 cfg, len(g), None if face_unseen is None else face_unseen[k],
+                                 None if contact_depth is None else contact_depth[k])
 
     return Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), **options)
 
@@ -297,12 +282,36 @@ def test_gpd_planner_prefers_hands_whose_inner_faces_were_seen():
     planner = _fixed_planner(g, overlap, unseen, face)
     np.testing.assert_allclose(planner(obs).T_cloud_hand[0], T[1])
     assert planner.last["max_face_unseen"] == MAX_FACE_UNSEEN
-    assert planner.last["first"] == {"overlap": 0.03, "unseen": 0.0, "face_unseen": 0.0}
+    assert planner.last["first"] == {"overlap": 0.03, "unseen": 0.0, "face_unseen": 0.0, "contact_depth": None}
     off = _fixed_planner(g, overlap, unseen, face, max_face_unseen=None)
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
     assert off.last["first"]["face_unseen"] == 0.5
     no_unseen = _fixed_planner(g, overlap, unseen, face, max_unseen=None)  # no seen tier at all
     np.testing.assert_allclose(no_unseen(obs).T_cloud_hand[0], T[0])
+
+
+def test_gpd_planner_prefers_hands_whose_pads_meet_the_object_inside_the_tips():
+    """Within the seen tier a hand must also meet the object at least MIN_CONTACT_DEPTH inside its
+    fingertips; a shallower one drops to the next tier with the unseen hands. The planner records
+    the limit and the first hand's depth; with ``min_contact_depth=None`` depth sets no limit."""
+    from gpd.sim.planners import MIN_CONTACT_DEPTH
+
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
+    g = Grasps(T, [0.03] * 3, [0.99, 0.9, 0.8], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
+    overlap, unseen, face = np.full(3, 0.03), np.array([0.0, 0.0, 0.3]), np.zeros(3)
+    depth = np.array([0.001, 0.012, 0.02])  # the best hand would hold the object at its tips
+
+    obs = _fixed_observation()
+    planner = _fixed_planner(g, overlap, unseen, face, contact_depth=depth)
+    np.testing.assert_allclose(planner(obs).T_cloud_hand[0], T[1])
+    assert planner.last["min_contact_depth"] == MIN_CONTACT_DEPTH and planner.last["max_unseen"] is not None
+    assert planner.last["first"]["contact_depth"] == 0.012
+    # only the shallow hand and the unseen one: no hand in the seen tier, the best of the next
+    shallow = _fixed_planner(g, overlap, unseen, face, keep=(0, 2), contact_depth=depth)
+    np.testing.assert_allclose(shallow(obs).T_cloud_hand[0], T[0])
+    assert shallow.last["max_unseen"] is None and shallow.last["min_contact_depth"] is None
+    off = _fixed_planner(g, overlap, unseen, face, contact_depth=depth, min_contact_depth=None)
+    np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
 
 
 def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():
@@ -597,7 +606,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode != 0 and "--contingency" in r.stderr
     for flag, value in (("--max-unseen", "1.5"), ("--max-face-unseen", "-0.1"), ("--prefer-width-mm", "-5"),
-                        ("--max-advance-mm", "200")):
+                        ("--max-advance-mm", "200"), ("--min-contact-depth-mm", "-1")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 

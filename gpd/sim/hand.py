@@ -242,53 +242,41 @@ def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float 
     return count, overlap, offset, axis_offset
 
 
-def panda_contact_tilt(T_cloud_hand: np.ndarray, points: np.ndarray, normals: np.ndarray, max_opening: float = 0.08,
-                       band: float = 0.003, facing: float = 0.5) -> np.ndarray:
-    """(M,) float in [-1, 1]: how far the surface the Panda's pads would close on faces back
-    towards the palm, for each GPD hand pose ``T_cloud_hand`` (M, 4, 4).
+def panda_contact_depth(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float = 0.08,
+                        band: float = 0.003) -> np.ndarray:
+    """(M,) metres: how far inside the fingertips the Panda's pads would first meet what is
+    between them, for each GPD hand pose ``T_cloud_hand`` (M, 4, 4).
 
-    On each side of the closing region (:func:`panda_closing_region`), the would-be contacts are
+    On each side of the closing region (:func:`panda_closing_region`) the would-be contacts are
     the ``points`` (N, 3, same frame, metres) within ``band`` metres of the extreme point along
-    the closing direction whose unit ``normals`` (N, 3, oriented out of the surface, towards the
-    cameras) face that side's finger (their component along the finger's outward closing
-    direction at least ``facing``, the cosine of 60 degrees by default: an object's top face, at
-    the same extreme, is not where the pad pushes). Those normals are averaged, and the side's
-    tilt is minus that mean's component along the approach (hand x): the sine of the angle by
-    which the surface leans back towards the palm. The larger of the two sides is returned; a side
-    with no such contact counts 0 (nothing seen there to judge), as does a hand with no point
-    between its fingers.
+    the closing direction: the object's widest section there, which a closing pad touches first.
+    A side's depth is the fingertips' x minus the median approach coordinate (hand x) of its
+    contacts; the hand's is the shallower side's (0 for a hand with no point between its
+    fingers).
 
-    A flat face, or a ball held at its widest section, has tilt 0: the pads squeeze straight across.
-    A ball whose widest section lies beyond the fingertips is held on its near shoulder (tilt
-    sin(angle above the equator)); squeezing and lifting push it out past the tips, and in the
-    simulator such grasps slip.
+    A box between the pads is met along its whole side (depth about half the overlap). A ball
+    whose widest section lies beyond the fingertips is met at the tips themselves (depth near 0):
+    held on its near shoulder, it is squeezed out past the tips, and in the simulator such grasps
+    slip (:data:`gpd.sim.planners.MIN_CONTACT_DEPTH`).
     """
     from ..neighbours import points_in_hand_box
 
     T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
     m = len(T)
-    tilt = np.zeros(m)
+    depth = np.zeros(m)
     if m == 0 or len(points) == 0:
-        return tilt
+        return depth
     lo, hi = panda_closing_region(max_opening)
-    owner, index, p = points_in_hand_box(T, points, lo, hi)
+    owner, _, p = points_in_hand_box(T, points, lo, hi)
     if not len(owner):
-        return tilt
-    # each normal's component along its hand's approach
-    n_x = np.einsum("pi,pi->p", normals[index], T[owner, :3, 0])
-    n_y = np.einsum("pi,pi->p", normals[index], T[owner, :3, 1])
-    y = p[:, 1]
-    ymin, ymax = np.full(m, np.inf), np.full(m, -np.inf)
-    np.minimum.at(ymin, owner, y)
-    np.maximum.at(ymax, owner, y)
-    sides = []
-    for contact in ((y >= ymax[owner] - band) & (n_y >= facing), (y <= ymin[owner] + band) & (-n_y >= facing)):
-        count = np.bincount(owner[contact], minlength=m)
-        total = np.bincount(owner[contact], weights=-n_x[contact], minlength=m)
-        sides.append(np.divide(total, count, out=np.zeros(m), where=count > 0))
-    return np.maximum(sides[0], sides[1])
+        return depth
+    starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])  # pairs come grouped by hand
+    for k, q in zip(owner[starts], np.split(p, starts[1:])):
+        y = q[:, 1]
+        shallow_x = max(np.median(q[y >= y.max() - band, 0]), np.median(q[y <= y.min() + band, 0]))
+        depth[k] = hi[0] - shallow_x
+    return depth
 
 
 def panda_unseen(T_cloud_hand: np.ndarray, volume, pregrasp: float = 0.05) -> np.ndarray:
@@ -480,4 +468,4 @@ class PandaHand:
         return self.opening()
 
 
-__all__ = ["advanced", "FINGER_JOINT_Z", "panda_contact_tilt", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_finger_faces", "panda_palm_boxes", "panda_collision_free", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
+__all__ = ["advanced", "FINGER_JOINT_Z", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_finger_faces", "panda_palm_boxes", "panda_collision_free", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]

@@ -70,6 +70,20 @@ MAX_UNSEEN = 0.05
 #: 76.3 +/- 18.4 (76.5 +/- 10.5); see experiments/README.md.
 MAX_FACE_UNSEEN = 0.02
 
+#: Smallest depth, metres, inside the fingertips at which the Panda's pads may first meet the
+#: object for a hand in the first selection tier (:func:`gpd.sim.hand.panda_contact_depth`: the
+#: median approach coordinate of the points within 3 mm of each side's extreme along the closing
+#: direction, the shallower side). A diagnosis on the YCB test objects (10 packed VGN rounds each
+#: of seeds 0 and 3, the contacts read from pybullet after closing) found the slips on round
+#: objects 6-7.5 cm across: the pads had closed at their tips, above the object's widest section,
+#: on a surface leaning back towards the palm (normals 25-65 degrees off the closing direction);
+#: 2 of the 18 hands whose contacts leaned back more than sin^-1 0.45 succeeded, against 25 of 27
+#: under 0.3. Chosen on the train objects and the analytic balls and cylinders
+#: (``experiments/sim_selection_study.py``, 20 + 20 train and 12 + 12 primitive scenes, 15
+#: uniformly drawn candidates each): among the first tier's hands, 38 of 64 with a depth under
+#: 3 mm succeeded (59%), 101 of 110 from 3 mm (92%); the break was at 3 mm in all four runs.
+MIN_CONTACT_DEPTH = 0.003
+
 #: The width preference, off (None). On the train objects (the same 600 candidates as
 #: :data:`MAX_UNSEEN`), grasps under 0.05 m wide as measured on the cloud succeeded 347 of 439
 #: times (79%), wider ones 84 of 161 (52%). On the YCB test objects, preferring them (0.05 m) did
@@ -106,6 +120,9 @@ class FeasibleHands:
         (:func:`gpd.sim.hand.panda_unseen`; zeros when the planner has no ``max_unseen``).
     face_unseen: (M,) the same over the fingers' inner faces (:func:`gpd.sim.hand.panda_face_unseen`;
         None, read as zeros, when the planner has no ``max_face_unseen``).
+    contact_depth: (M,) metres inside the fingertips where the pads would first meet the object
+        (:func:`gpd.sim.hand.panda_contact_depth`; None when the planner has no
+        ``min_contact_depth``, which then sets no limit).
     cloud: the preprocessed cloud (world frame); table_plane: the fitted plane (4,) or None.
     config: the config used (this observation's workspace; for ``strategy="random"`` no ranking).
     candidates: how many candidates the search found.
@@ -119,6 +136,7 @@ class FeasibleHands:
     config: Config
     candidates: int
     face_unseen: np.ndarray | None = None
+    contact_depth: np.ndarray | None = None
 
     def seen(self, max_unseen: float | None, max_face_unseen: float | None) -> np.ndarray:
         """(M,) bool: the hands whose fingers' way in is at most ``max_unseen`` unobserved and
@@ -127,6 +145,13 @@ class FeasibleHands:
         if self.face_unseen is not None and max_face_unseen is not None:
             ok &= self.face_unseen <= max_face_unseen
         return ok
+
+    def held_by_pads(self, min_contact_depth: float | None) -> np.ndarray:
+        """(M,) bool: the hands whose pads would first meet the object at least
+        ``min_contact_depth`` metres inside the fingertips (None, or no depths: all)."""
+        if self.contact_depth is None or min_contact_depth is None:
+            return np.ones(len(self.overlap), dtype=bool)
+        return self.contact_depth >= min_contact_depth
 
 
 def sim_config(base: Config = Config(), max_width: float = PANDA_MAX_WIDTH, approach_max_angle_deg: float = 60.0,
@@ -222,6 +247,10 @@ class GpdPlanner:
             this share of their fingers' inner faces' way in unobserved
             (:func:`gpd.sim.hand.panda_face_unseen`, :data:`MAX_FACE_UNSEEN`). Only with
             ``max_unseen``.
+        min_contact_depth: metres or None; the preferred hands must also meet the object at
+            least this far inside their fingertips (:func:`gpd.sim.hand.panda_contact_depth`,
+            :data:`MIN_CONTACT_DEPTH`), not on its near shoulder at the tips. Only with
+            ``max_unseen``.
         prefer_width: metres or None (default); within each overlap tier, selection prefers
             grasps at most this wide (measured on the cloud), meant to leave the Panda's fingers
             room for the part of the object the cameras did not see. It helped on the train
@@ -236,7 +265,8 @@ class GpdPlanner:
                  margin: float = 0.02, panda_check: bool = True, roi_inset: float = 0.01,
                  max_advance: float = 0.04, centre: bool = True, min_overlap: float = 0.02,
                  fallback_overlap: float | None = 0.01, max_unseen: float | None = MAX_UNSEEN,
-                 prefer_width: float | None = PREFER_WIDTH, max_face_unseen: float | None = MAX_FACE_UNSEEN):
+                 prefer_width: float | None = PREFER_WIDTH, max_face_unseen: float | None = MAX_FACE_UNSEEN,
+                 min_contact_depth: float | None = MIN_CONTACT_DEPTH):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -249,6 +279,7 @@ class GpdPlanner:
         self.max_unseen = None if max_unseen is None else float(max_unseen)
         self.prefer_width = None if prefer_width is None else float(prefer_width)
         self.max_face_unseen = None if max_face_unseen is None else float(max_face_unseen)
+        self.min_contact_depth = None if min_contact_depth is None else float(min_contact_depth)
         #: the last call: counts (candidates, Panda-feasible, selection), the tier used, and the
         #: first hand's overlap and unseen shares
         self.last: dict | None = None
@@ -259,21 +290,24 @@ class GpdPlanner:
         f = self.feasible(obs)
         for overlap, unseen, width in self.tiers():
             face = None if unseen is None else self.max_face_unseen
-            keep = ((f.overlap >= overlap) & f.seen(unseen, face)
+            depth = None if unseen is None else self.min_contact_depth
+            keep = ((f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth)
                     & (f.grasps.width <= (np.inf if width is None else width)))
             selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection, f.table_plane,
                                       list(obs.obstacles))
             if len(selection.grasps):
                 break
         self.last = {"candidates": f.candidates, "panda_feasible": int(keep.sum()), "min_overlap": overlap,
-                     "max_unseen": unseen, "max_face_unseen": face, "max_width": width, "selection": selection.counts}
+                     "max_unseen": unseen, "max_face_unseen": face, "min_contact_depth": depth, "max_width": width,
+                     "selection": selection.counts}
         grasps = selection.grasps
         if self.strategy == "random" and len(grasps):
             grasps = grasps[[int(self.rng.integers(len(grasps)))]]
         if len(grasps):  # what the planner knew of the hand it sends first
             i = int(np.argmin(np.abs(f.grasps.T_cloud_hand - grasps.T_cloud_hand[0]).sum(axis=(1, 2))))
             self.last["first"] = {"overlap": round(float(f.overlap[i]), 5), "unseen": round(float(f.unseen[i]), 4),
-                                  "face_unseen": None if f.face_unseen is None else round(float(f.face_unseen[i]), 4)}
+                                  "face_unseen": None if f.face_unseen is None else round(float(f.face_unseen[i]), 4),
+                                  "contact_depth": None if f.contact_depth is None else round(float(f.contact_depth[i]), 5)}
         return grasps
 
     def tiers(self) -> list[tuple[float, float | None, float | None]]:
@@ -295,9 +329,10 @@ class GpdPlanner:
         """Algorithm 1 up to selection, with the robot's own steps between scoring and selection:
         the scored hands the Panda can reach, pushed forward (``max_advance``), centred
         (``centre``) and collision-free, with their fingers' overlap and unseen shares (whole
-        fingers and, with ``max_face_unseen``, their inner faces)."""
+        fingers and, with ``max_face_unseen``, their inner faces) and, with
+        ``min_contact_depth``, where their pads would first meet the object."""
         from ..pipeline import find_candidates, score_candidates
-        from .hand import panda_collision_free, panda_face_unseen, panda_unseen
+        from .hand import panda_collision_free, panda_contact_depth, panda_face_unseen, panda_unseen
 
         ws = np.asarray(obs.workspace, dtype=np.float64) + self.margin * np.array([-1, 1, -1, 1, -1, 1])
         cfg = self.config.replace(preprocess=dataclasses.replace(self.config.preprocess, workspace=tuple(ws)))
@@ -323,7 +358,11 @@ class GpdPlanner:
             unseen = panda_unseen(scored.T_cloud_hand, volume)
             if self.max_face_unseen is not None:
                 face = panda_face_unseen(scored.T_cloud_hand, volume)
-        return FeasibleHands(scored, overlap, unseen, cand.cloud, cand.table_plane, cfg, len(cand.grasps), face)
+        depth = None
+        if self.min_contact_depth is not None:
+            above = cand.cloud.points[above_table(cand.cloud.points, cand.table_plane)]
+            depth = panda_contact_depth(scored.T_cloud_hand, above)
+        return FeasibleHands(scored, overlap, unseen, cand.cloud, cand.table_plane, cfg, len(cand.grasps), face, depth)
 
     def _fit_panda(self, grasps: Grasps, points: np.ndarray, table_plane) -> tuple[Grasps, np.ndarray]:
         """The robot's own push (``max_advance``) and centring (``centre``) of the scored hands
@@ -381,4 +420,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "FeasibleHands", "GpdPlanner", "MAX_FACE_UNSEEN", "MAX_UNSEEN", "PREFER_WIDTH", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "FeasibleHands", "GpdPlanner", "MAX_FACE_UNSEEN", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "PREFER_WIDTH", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
