@@ -73,15 +73,18 @@ MAX_FACE_UNSEEN = 0.02
 #: Smallest depth, metres, inside the fingertips at which the Panda's pads may first meet the
 #: object for a hand in the first selection tier (:func:`gpd.sim.hand.panda_contact_depth`: the
 #: median approach coordinate of the points within 3 mm of each side's extreme along the closing
-#: direction, the shallower side). A diagnosis on the YCB test objects (10 packed VGN rounds each
-#: of seeds 0 and 3, the contacts read from pybullet after closing) found the slips on round
-#: objects 6-7.5 cm across: the pads had closed at their tips, above the object's widest section,
-#: on a surface leaning back towards the palm (normals 25-65 degrees off the closing direction);
-#: 2 of the 18 hands whose contacts leaned back more than sin^-1 0.45 succeeded, against 25 of 27
+#: direction, the shallower side). Of the 26 packed slips in 5 x 10 VGN rounds on the YCB test
+#: objects, 17 were round objects (the orange, the large marble, the apple, the baseball). A
+#: diagnosis (10 packed rounds each of seeds 0 and 3, pybullet's contacts read after closing)
+#: found their pads closed at the tips, above the object's widest section, on a surface leaning
+#: back towards the palm (normals about 25-75 degrees off the closing direction). Over all its
+#: attempts, 2 of the 18 hands whose contacts leaned back more than sin^-1 0.45 succeeded,
+#: against 25 of 27
 #: under 0.3. Chosen on the train objects and the analytic balls and cylinders
 #: (``experiments/sim_selection_study.py``, 20 + 20 train and 12 + 12 primitive scenes, 15
 #: uniformly drawn candidates each): among the first tier's hands, 38 of 64 with a depth under
-#: 3 mm succeeded (59%), 101 of 110 from 3 mm (92%); the break was at 3 mm in all four runs.
+#: 3 mm succeeded (59%), 101 of 110 from 3 mm (92%); under 3 mm did worst in each of the four
+#: runs (the train piles' 3-5 mm bin, 5 of 7, was barely better). 3 mm is also the band's width.
 MIN_CONTACT_DEPTH = 0.003
 
 #: The width preference, off (None). On the train objects (the same 600 candidates as
