@@ -81,8 +81,8 @@ MAX_FACE_UNSEEN = 0.02
 #: attempts, 2 of the 18 hands whose contacts leaned back more than sin^-1 0.45 succeeded,
 #: against 25 of 27 under 0.3. Chosen on the train objects and the analytic balls and cylinders
 #: (``experiments/sim_selection_study.py``, 20 + 20 train and 12 + 12 primitive scenes, 15
-#: uniformly drawn candidates each): among the first tier's hands, 38 of 64 with a depth under
-#: 3 mm succeeded (59%), 101 of 110 from 3 mm (92%); under 3 mm did worst in each of the four
+#: uniformly drawn candidates each): among the first tier's hands, 38 of 63 with a depth under
+#: 3 mm succeeded (60%), 101 of 111 from 3 mm (91%); under 3 mm did worst in each of the four
 #: runs (the train piles' 3-5 mm bin, 5 of 7, was barely better). 3 mm is also the band's width.
 MIN_CONTACT_DEPTH = 0.003
 
