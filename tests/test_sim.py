@@ -307,10 +307,31 @@ def test_gpd_planner_prefers_hands_whose_pads_meet_the_object_inside_the_tips():
     assert planner.last["min_contact_depth"] == MIN_CONTACT_DEPTH and planner.last["max_unseen"] is not None
     assert planner.last["first"]["contact_depth"] == 0.012
     # only the shallow hand and the unseen one: no hand in the seen tier, the best of the next
-    shallow = _fixed_planner(g, overlap, unseen, face, keep=(0, 2), contact_depth=depth)
+    shallow = _fixed_planner(g, overlap, unseen, face, keep=(0, 2), contact_depth=depth, fallback_unseen=None)
     np.testing.assert_allclose(shallow(obs).T_cloud_hand[0], T[0])
     assert shallow.last["max_unseen"] is None and shallow.last["min_contact_depth"] is None
     off = _fixed_planner(g, overlap, unseen, face, contact_depth=depth, min_contact_depth=None)
+    np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
+
+
+def test_gpd_planner_middle_tier_prefers_the_less_hidden_hands():
+    """With no hand in the first tier, the hands with at most FALLBACK_UNSEEN of a finger's way
+    in unseen come before the rest, whatever their inner faces and contact depth; then any hand."""
+    from gpd.sim.planners import FALLBACK_UNSEEN
+
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
+    g = Grasps(T, [0.03] * 3, [0.99, 0.9, 0.8], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
+    overlap, unseen = np.full(3, 0.03), np.array([0.3, 0.08, 0.2])
+    face, depth = np.array([0.0, 0.5, 0.0]), np.array([0.02, 0.001, 0.02])  # the 0.08 one: face and depth fail
+    obs = _fixed_observation()
+    planner = _fixed_planner(g, overlap, unseen, face, contact_depth=depth)
+    np.testing.assert_allclose(planner(obs).T_cloud_hand[0], T[1])
+    assert planner.last["max_unseen"] == FALLBACK_UNSEEN
+    assert planner.last["max_face_unseen"] is None and planner.last["min_contact_depth"] is None
+    rest = _fixed_planner(g, overlap, unseen, face, keep=(0, 2), contact_depth=depth)  # none under 10%
+    np.testing.assert_allclose(rest(obs).T_cloud_hand[0], T[0])
+    assert rest.last["max_unseen"] is None
+    off = _fixed_planner(g, overlap, unseen, face, contact_depth=depth, fallback_unseen=None)
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
 
 
@@ -359,12 +380,13 @@ def test_gpd_planner_prefers_narrow_grasps_whose_fingers_go_where_the_camera_saw
     assert got == shallow and (last["min_overlap"], last["max_unseen"], last["max_width"]) == (0.01, 0.05, 0.05)
     assert first(keep=range(4), max_unseen=None, prefer_width=None)[0] == both_bad
     assert first(keep=range(4), prefer_width=None)[0] == wide
-    assert _fixed_planner(g, overlap, unseen, prefer_width=0.05).tiers() == [
+    assert _fixed_planner(g, overlap, unseen, prefer_width=0.05, fallback_unseen=None).tiers() == [
         (0.02, 0.05, 0.05), (0.02, None, 0.05), (0.02, 0.05, None), (0.02, None, None),
         (0.01, 0.05, 0.05), (0.01, None, 0.05), (0.01, 0.05, None), (0.01, None, None)]
-    # the defaults: seen first, no width preference
+    # the defaults: seen first, then the middle tier, then any; no width preference
     assert _fixed_planner(g, overlap, unseen).tiers() == [
-        (0.02, 0.05, None), (0.02, None, None), (0.01, 0.05, None), (0.01, None, None)]
+        (0.02, 0.05, None), (0.02, 0.1, None), (0.02, None, None),
+        (0.01, 0.05, None), (0.01, 0.1, None), (0.01, None, None)]
     assert _fixed_planner(g, overlap, unseen, max_unseen=None, prefer_width=None).tiers() == [
         (0.02, None, None), (0.01, None, None)]
 
@@ -606,7 +628,8 @@ def test_cli_bench_clutter_errors(tmp_path):
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode != 0 and "--contingency" in r.stderr
     for flag, value in (("--max-unseen", "1.5"), ("--max-face-unseen", "-0.1"), ("--prefer-width-mm", "-5"),
-                        ("--max-advance-mm", "200"), ("--min-contact-depth-mm", "-1")):
+                        ("--max-advance-mm", "200"), ("--min-contact-depth-mm", "-1"),
+                        ("--fallback-unseen", "2")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 

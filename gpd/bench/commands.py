@@ -122,6 +122,9 @@ def cmd_bench_clutter(args) -> int:
     if not 0 <= args.max_face_unseen <= 1:
         raise GpdInputError(f"--max-face-unseen: must be a share within 0-1 (1 turns it off), got {args.max_face_unseen}")
     max_face_unseen = None if args.max_face_unseen >= 1 else float(args.max_face_unseen)
+    if not 0 <= args.fallback_unseen <= 1:
+        raise GpdInputError(f"--fallback-unseen: must be a share within 0-1 (1 turns it off), got {args.fallback_unseen}")
+    fallback_unseen = None if args.fallback_unseen >= 1 else float(args.fallback_unseen)
     if not 0 <= args.min_contact_depth_mm <= 40:
         raise GpdInputError(f"--min-contact-depth-mm: must be within 0-40 mm (0 turns it off), got {args.min_contact_depth_mm}")
     min_contact_depth = None if args.min_contact_depth_mm == 0 else args.min_contact_depth_mm / 1000.0
@@ -161,7 +164,8 @@ def cmd_bench_clutter(args) -> int:
     def factory(rng):
         return planner_from_name(planner_name, rng, model=args.model, threads=args.threads or 1, samples=args.samples,
                                  max_advance=max_advance, max_unseen=max_unseen, prefer_width=prefer_width,
-                                 max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth)
+                                 max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth,
+                                 fallback_unseen=fallback_unseen)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -180,7 +184,8 @@ def cmd_bench_clutter(args) -> int:
     seeds = list(range(args.seed, args.seed + args.seeds))
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
     res.update(planner=planner_name, model=args.model, samples=args.samples, max_advance=max_advance, max_unseen=max_unseen,
-               max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, prefer_width=prefer_width,
+               max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
+               prefer_width=prefer_width,
                objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
@@ -192,7 +197,7 @@ def cmd_bench_clutter(args) -> int:
 
 
 def _add_bench_clutter_parser(bsub) -> None:
-    from ..sim.planners import MAX_FACE_UNSEEN, MAX_UNSEEN, MIN_CONTACT_DEPTH, PREFER_WIDTH
+    from ..sim.planners import FALLBACK_UNSEEN, MAX_FACE_UNSEEN, MAX_UNSEEN, MIN_CONTACT_DEPTH, PREFER_WIDTH
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -227,6 +232,9 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--min-contact-depth-mm", type=float, default=MIN_CONTACT_DEPTH * 1000,
                    help="with --max-unseen, the preferred grasps' pads must also first meet the object at least this "
                         f"many millimetres inside the fingertips (default {MIN_CONTACT_DEPTH * 1000:g}; 0 turns it off)")
+    c.add_argument("--fallback-unseen", type=float, default=FALLBACK_UNSEEN,
+                   help="with --max-unseen, when no grasp is in the first tier, try those with at most this share of "
+                        f"their fingers' way in unseen before any (default {FALLBACK_UNSEEN}; 1 turns it off)")
     c.add_argument("--prefer-width-mm", type=float, default=0.0 if PREFER_WIDTH is None else PREFER_WIDTH * 1000,
                    help="prefer grasps at most this many millimetres wide, as measured on the cloud "
                         "(default 0: no preference; 50 helped on the train objects and hurt on the test ones)")

@@ -86,6 +86,14 @@ MAX_FACE_UNSEEN = 0.02
 #: runs (the train piles' 3-5 mm bin, 5 of 7, was barely better). 3 mm is also the band's width.
 MIN_CONTACT_DEPTH = 0.003
 
+#: Largest share of a finger's way in that may be unobserved in the middle selection tier, tried
+#: when no hand is in the first one (:data:`MAX_UNSEEN`, :data:`MAX_FACE_UNSEEN`,
+#: :data:`MIN_CONTACT_DEPTH`) and before any hand at all. In the selection study's uniform samples
+#: (train objects, 20 pile and 20 packed scenes; primitives, 12 and 12), the hands with 20 mm of
+#: overlap outside the first tier succeeded 187 of 290 times (64%) with at most 10% unseen and
+#: 181 of 428 (42%) above it, the same way round in each of the four runs.
+FALLBACK_UNSEEN = 0.10
+
 #: The width preference, off (None). On the train objects (the same 600 candidates as
 #: :data:`MAX_UNSEEN`), grasps under 0.05 m wide as measured on the cloud succeeded 347 of 439
 #: times (79%), wider ones 84 of 161 (52%). On the YCB test objects, preferring them (0.05 m) did
@@ -249,6 +257,10 @@ class GpdPlanner:
             this share of their fingers' inner faces' way in unobserved
             (:func:`gpd.sim.hand.panda_face_unseen`, :data:`MAX_FACE_UNSEEN`). Only with
             ``max_unseen``.
+        fallback_unseen: a share in [0, 1] or None; when no hand is in the first tier, selection
+            tries the hands with at most this share of a finger's way in unobserved (no inner-face
+            or depth condition) before any hand (:data:`FALLBACK_UNSEEN`). Only with
+            ``max_unseen``.
         min_contact_depth: metres or None; the preferred hands must also meet the object at
             least this far inside their fingertips (:func:`gpd.sim.hand.panda_contact_depth`,
             :data:`MIN_CONTACT_DEPTH`), not on its near shoulder at the tips. Only with
@@ -268,7 +280,8 @@ class GpdPlanner:
                  max_advance: float = 0.04, centre: bool = True, min_overlap: float = 0.02,
                  fallback_overlap: float | None = 0.01, max_unseen: float | None = MAX_UNSEEN,
                  prefer_width: float | None = PREFER_WIDTH, max_face_unseen: float | None = MAX_FACE_UNSEEN,
-                 min_contact_depth: float | None = MIN_CONTACT_DEPTH):
+                 min_contact_depth: float | None = MIN_CONTACT_DEPTH,
+                 fallback_unseen: float | None = FALLBACK_UNSEEN):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -282,6 +295,7 @@ class GpdPlanner:
         self.prefer_width = None if prefer_width is None else float(prefer_width)
         self.max_face_unseen = None if max_face_unseen is None else float(max_face_unseen)
         self.min_contact_depth = None if min_contact_depth is None else float(min_contact_depth)
+        self.fallback_unseen = None if fallback_unseen is None else float(fallback_unseen)
         #: the last call: counts (candidates, Panda-feasible, selection), the tier used, and the
         #: first hand's overlap and unseen shares
         self.last: dict | None = None
@@ -291,8 +305,9 @@ class GpdPlanner:
 
         f = self.feasible(obs)
         for overlap, unseen, width in self.tiers():
-            face = None if unseen is None else self.max_face_unseen
-            depth = None if unseen is None else self.min_contact_depth
+            first_tier = unseen is not None and unseen == self.max_unseen
+            face = self.max_face_unseen if first_tier else None
+            depth = self.min_contact_depth if first_tier else None
             keep = ((f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth)
                     & (f.grasps.width <= (np.inf if width is None else width)))
             selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection, f.table_plane,
@@ -315,16 +330,22 @@ class GpdPlanner:
     def tiers(self) -> list[tuple[float, float | None, float | None]]:
         """The ``(min_overlap, max_unseen, max_width)`` limits selection tries in turn until one
         leaves a grasp (None: no limit). For each overlap (``min_overlap``, then
-        ``fallback_overlap``): narrow and seen, narrow, seen, then any (``prefer_width``,
-        ``max_unseen``; a preference that is None drops out). On the train objects, uniformly
-        drawn candidates succeeded in that order 91%, 70%, 64% and 39% of the time."""
+        ``fallback_overlap``) and each width preference (``prefer_width``, then none): the first
+        tier (``max_unseen``, with the inner-face and contact-depth conditions), the middle one
+        (``fallback_unseen``), then any hand. A preference that is None drops out; without
+        ``max_unseen`` there is no middle tier either."""
         overlaps = [self.min_overlap] + ([self.fallback_overlap] if self.fallback_overlap is not None
                                          and self.fallback_overlap < self.min_overlap else [])
+        unseens = [None]
+        if self.max_unseen is not None:
+            middle = ([self.fallback_unseen] if self.fallback_unseen is not None
+                      and self.fallback_unseen > self.max_unseen else [])
+            unseens = [self.max_unseen] + middle + [None]
         prefs = []
-        for unseen, width in ((self.max_unseen, self.prefer_width), (None, self.prefer_width),
-                              (self.max_unseen, None), (None, None)):
-            if (unseen, width) not in prefs:
-                prefs.append((unseen, width))
+        for width in (self.prefer_width, None):
+            for unseen in unseens:
+                if (unseen, width) not in prefs:
+                    prefs.append((unseen, width))
         return [(o, u, w) for o in overlaps for u, w in prefs]
 
     def feasible(self, obs: Observation) -> FeasibleHands:
@@ -422,4 +443,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "FeasibleHands", "GpdPlanner", "MAX_FACE_UNSEEN", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "PREFER_WIDTH", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "MAX_FACE_UNSEEN", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "PREFER_WIDTH", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
