@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from gpd.sim.planners import FALLBACK_UNSEEN, MAX_FACE_UNSEEN, MAX_UNSEEN, MIN_CONTACT_DEPTH
+from gpd.sim.planners import MAX_FACE_UNSEEN, MAX_UNSEEN, MIN_CONTACT_DEPTH
 
 
 def candidate_features(planner, obs, world, rng):
@@ -71,11 +71,11 @@ def candidate_features(planner, obs, world, rng):
 
 #: Selection rules: name -> (M,) priority (higher first; -inf = not allowed), from the features.
 RULES = {
-    "utility, score>=0.5, seen and held by the pads, then <= 10% unseen (the planner)": lambda f: np.where(
+    "utility, score>=0.5, seen and held by the pads, then <= 10% unseen (--fallback-unseen 0.1)": lambda f: np.where(
         f["score"] >= 0.5, f["utility"] + 2e3 * ((f["unseen"] <= MAX_UNSEEN) & (f["face_unseen"] <= MAX_FACE_UNSEEN)
                                                  & (f["contact_depth"] >= MIN_CONTACT_DEPTH))
-        + 1e3 * (f["unseen"] <= FALLBACK_UNSEEN), -np.inf),
-    "utility, score>=0.5, seen and held by the pads first": lambda f: np.where(
+        + 1e3 * (f["unseen"] <= 0.1), -np.inf),
+    "utility, score>=0.5, seen and held by the pads first (the planner)": lambda f: np.where(
         f["score"] >= 0.5, f["utility"] + 1e3 * ((f["unseen"] <= MAX_UNSEEN) & (f["face_unseen"] <= MAX_FACE_UNSEEN)
                                                  & (f["contact_depth"] >= MIN_CONTACT_DEPTH)), -np.inf),
     "utility, score>=0.5, seen first, inner faces too": lambda f: np.where(

@@ -315,23 +315,22 @@ def test_gpd_planner_prefers_hands_whose_pads_meet_the_object_inside_the_tips():
 
 
 def test_gpd_planner_middle_tier_prefers_the_less_hidden_hands():
-    """With no hand in the first tier, the hands with at most FALLBACK_UNSEEN of a finger's way
-    in unseen come before the rest, whatever their inner faces and contact depth; then any hand."""
-    from gpd.sim.planners import FALLBACK_UNSEEN
-
+    """With a middle tier (``fallback_unseen``, off by default) and no hand in the first tier,
+    the hands with at most that share of a finger's way in unseen come before the rest, whatever
+    their inner faces and contact depth; then any hand."""
     T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
     g = Grasps(T, [0.03] * 3, [0.99, 0.9, 0.8], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
     overlap, unseen = np.full(3, 0.03), np.array([0.3, 0.08, 0.2])
     face, depth = np.array([0.0, 0.5, 0.0]), np.array([0.02, 0.001, 0.02])  # the 0.08 one: face and depth fail
     obs = _fixed_observation()
-    planner = _fixed_planner(g, overlap, unseen, face, contact_depth=depth)
+    planner = _fixed_planner(g, overlap, unseen, face, contact_depth=depth, fallback_unseen=0.1)
     np.testing.assert_allclose(planner(obs).T_cloud_hand[0], T[1])
-    assert planner.last["max_unseen"] == FALLBACK_UNSEEN
+    assert planner.last["max_unseen"] == 0.1
     assert planner.last["max_face_unseen"] is None and planner.last["min_contact_depth"] is None
-    rest = _fixed_planner(g, overlap, unseen, face, keep=(0, 2), contact_depth=depth)  # none under 10%
+    rest = _fixed_planner(g, overlap, unseen, face, keep=(0, 2), contact_depth=depth, fallback_unseen=0.1)  # none under 10%
     np.testing.assert_allclose(rest(obs).T_cloud_hand[0], T[0])
     assert rest.last["max_unseen"] is None
-    off = _fixed_planner(g, overlap, unseen, face, contact_depth=depth, fallback_unseen=None)
+    off = _fixed_planner(g, overlap, unseen, face, contact_depth=depth)
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
 
 
@@ -383,8 +382,10 @@ def test_gpd_planner_prefers_narrow_grasps_whose_fingers_go_where_the_camera_saw
     assert _fixed_planner(g, overlap, unseen, prefer_width=0.05, fallback_unseen=None).tiers() == [
         (0.02, 0.05, 0.05), (0.02, None, 0.05), (0.02, 0.05, None), (0.02, None, None),
         (0.01, 0.05, 0.05), (0.01, None, 0.05), (0.01, 0.05, None), (0.01, None, None)]
-    # the defaults: seen first, then the middle tier, then any; no width preference
+    # the defaults: seen first, no middle tier, no width preference
     assert _fixed_planner(g, overlap, unseen).tiers() == [
+        (0.02, 0.05, None), (0.02, None, None), (0.01, 0.05, None), (0.01, None, None)]
+    assert _fixed_planner(g, overlap, unseen, fallback_unseen=0.1).tiers() == [
         (0.02, 0.05, None), (0.02, 0.1, None), (0.02, None, None),
         (0.01, 0.05, None), (0.01, 0.1, None), (0.01, None, None)]
     assert _fixed_planner(g, overlap, unseen, max_unseen=None, prefer_width=None).tiers() == [

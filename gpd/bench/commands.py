@@ -232,9 +232,10 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--min-contact-depth-mm", type=float, default=MIN_CONTACT_DEPTH * 1000,
                    help="with --max-unseen, the preferred grasps' pads must also first meet the object at least this "
                         f"many millimetres inside the fingertips (default {MIN_CONTACT_DEPTH * 1000:g}; 0 turns it off)")
-    c.add_argument("--fallback-unseen", type=float, default=FALLBACK_UNSEEN,
+    c.add_argument("--fallback-unseen", type=float, default=1.0 if FALLBACK_UNSEEN is None else FALLBACK_UNSEEN,
                    help="with --max-unseen, when no grasp is in the first tier, try those with at most this share of "
-                        f"their fingers' way in unseen before any (default {FALLBACK_UNSEEN}; 1 turns it off)")
+                        "their fingers' way in unseen before any (default 1: off; 0.1 helped on the train objects "
+                        "and the primitives, not on the test ones)")
     c.add_argument("--prefer-width-mm", type=float, default=0.0 if PREFER_WIDTH is None else PREFER_WIDTH * 1000,
                    help="prefer grasps at most this many millimetres wide, as measured on the cloud "
                         "(default 0: no preference; 50 helped on the train objects and hurt on the test ones)")
