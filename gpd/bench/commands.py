@@ -99,6 +99,21 @@ def _snapshot_writer(folder: str, hand):
     return write
 
 
+def _share_or_off(flag: str, value: float, what: str = "it") -> float | None:
+    """A share option in [0, 1] where 1 turns ``what`` off (None); a one-line error otherwise."""
+    if not 0 <= value <= 1:
+        raise GpdInputError(f"{flag}: must be a share within 0-1 (1 turns {what} off), got {value}")
+    return None if value >= 1 else float(value)
+
+
+def _mm_or_off(flag: str, value: float, upper: float, what: str = "it") -> float | None:
+    """A millimetre option in [0, ``upper``] where 0 turns ``what`` off (None), in metres; a
+    one-line error otherwise."""
+    if not 0 <= value <= upper:
+        raise GpdInputError(f"{flag}: must be within 0-{upper:g} mm (0 turns {what} off), got {value}")
+    return None if value == 0 else value / 1000.0
+
+
 def cmd_bench_clutter(args) -> int:
     from ..dataset.meshes import mesh_list
     from .clutter import CONTINGENCIES, object_pool
@@ -116,21 +131,11 @@ def cmd_bench_clutter(args) -> int:
     if not 0 <= args.max_advance_mm <= 100:
         raise GpdInputError(f"--max-advance-mm: must be within 0-100 mm, got {args.max_advance_mm}")
     max_advance = args.max_advance_mm / 1000.0
-    if not 0 <= args.max_unseen <= 1:
-        raise GpdInputError(f"--max-unseen: must be a share within 0-1 (1 turns the preference off), got {args.max_unseen}")
-    max_unseen = None if args.max_unseen >= 1 else float(args.max_unseen)
-    if not 0 <= args.max_face_unseen <= 1:
-        raise GpdInputError(f"--max-face-unseen: must be a share within 0-1 (1 turns it off), got {args.max_face_unseen}")
-    max_face_unseen = None if args.max_face_unseen >= 1 else float(args.max_face_unseen)
-    if not 0 <= args.fallback_unseen <= 1:
-        raise GpdInputError(f"--fallback-unseen: must be a share within 0-1 (1 turns it off), got {args.fallback_unseen}")
-    fallback_unseen = None if args.fallback_unseen >= 1 else float(args.fallback_unseen)
-    if not 0 <= args.min_contact_depth_mm <= 40:
-        raise GpdInputError(f"--min-contact-depth-mm: must be within 0-40 mm (0 turns it off), got {args.min_contact_depth_mm}")
-    min_contact_depth = None if args.min_contact_depth_mm == 0 else args.min_contact_depth_mm / 1000.0
-    if not 0 <= args.prefer_width_mm <= 80:
-        raise GpdInputError(f"--prefer-width-mm: must be within 0-80 mm (0 turns the preference off), got {args.prefer_width_mm}")
-    prefer_width = None if args.prefer_width_mm == 0 else args.prefer_width_mm / 1000.0
+    max_unseen = _share_or_off("--max-unseen", args.max_unseen, "the preference")
+    max_face_unseen = _share_or_off("--max-face-unseen", args.max_face_unseen)
+    fallback_unseen = _share_or_off("--fallback-unseen", args.fallback_unseen)
+    min_contact_depth = _mm_or_off("--min-contact-depth-mm", args.min_contact_depth_mm, 40)
+    prefer_width = _mm_or_off("--prefer-width-mm", args.prefer_width_mm, 80, "the preference")
     if args.protocol == "paper":
         if args.scene not in (None, "tray"):
             raise GpdInputError("--scene: the paper's protocol pours the objects into a tray (leave --scene out)")
