@@ -334,6 +334,58 @@ def test_gpd_planner_middle_tier_prefers_the_less_hidden_hands():
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
 
 
+def test_gpd_planner_searches_again_while_the_first_tier_is_empty():
+    """With ``max_searches`` > 1, a call whose first search leaves no hand in the first tier
+    searches again and pools the hands: a seen hand of the second search beats the first
+    search's better-scored unseen one. A first search with a first-tier hand is the only one, and
+    ``max_searches=1`` keeps the first search's best."""
+    import dataclasses
+
+    from gpd.sim.planners import FeasibleHands
+
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
+    g = Grasps(T, [0.03] * 3, [0.99, 0.9, 0.8], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
+    overlap, unseen, face, depth = np.full(3, 0.03), np.array([0.3, 0.0, 0.2]), np.zeros(3), np.full(3, 0.01)
+    obs = _fixed_observation()
+    template = _fixed_planner(g, overlap, unseen, face, contact_depth=depth).feasible(obs)
+    draws = [template.grasps[[0, 2]], template.grasps[[1]]]  # the seen hand only in the second draw
+
+    def batch(i):
+        idx = [0, 2] if i == 0 else [1]
+        return FeasibleHands(draws[i], overlap[idx], unseen[idx], template.cloud, None, template.config, 10 * (i + 1),
+                             face[idx], depth[idx])
+
+    merged = batch(0).merged(batch(1))
+    np.testing.assert_allclose(merged.grasps.T_cloud_hand, T[[0, 2, 1]])
+    np.testing.assert_allclose(merged.unseen, [0.3, 0.2, 0.0])
+    assert merged.candidates == 30 and merged.cloud is template.cloud
+    assert batch(0).merged(dataclasses.replace(batch(1), contact_depth=None)).contact_depth is None
+
+    def planner(max_searches, first=0):
+        p = _fixed_planner(g, overlap, unseen, face, contact_depth=depth, max_searches=max_searches)
+        calls = []
+
+        def feasible(o):
+            calls.append(o)
+            return batch(min(first + len(calls) - 1, 1))
+
+        p.feasible, p.calls = feasible, calls
+        return p
+
+    again = planner(3)
+    np.testing.assert_allclose(again(obs).T_cloud_hand[0], T[1])
+    assert len(again.calls) == 2 and again.last["searches"] == 2 and again.last["tier"] == 0
+    assert again.last["candidates"] == 30
+    once = planner(1)
+    np.testing.assert_allclose(once(obs).T_cloud_hand[0], T[0])  # the unseen tier's best
+    assert len(once.calls) == 1 and once.last["searches"] == 1 and once.last["tier"] > 0
+    seen_first = planner(3, first=1)
+    np.testing.assert_allclose(seen_first(obs).T_cloud_hand[0], T[1])
+    assert len(seen_first.calls) == 1
+    with pytest.raises(ValueError, match="max_searches"):
+        _fixed_planner(g, overlap, unseen, face, max_searches=0)
+
+
 def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():
     from gpd.config import Config
     from gpd.scoring.scorers import AntipodalScorer
@@ -630,7 +682,7 @@ def test_cli_bench_clutter_errors(tmp_path):
     assert r.returncode != 0 and "--contingency" in r.stderr
     for flag, value in (("--max-unseen", "1.5"), ("--max-face-unseen", "-0.1"), ("--prefer-width-mm", "-5"),
                         ("--max-advance-mm", "200"), ("--min-contact-depth-mm", "-1"),
-                        ("--fallback-unseen", "2")):
+                        ("--fallback-unseen", "2"), ("--max-searches", "0")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 

@@ -128,6 +128,8 @@ def cmd_bench_clutter(args) -> int:
         raise GpdInputError(f"--samples: must be >= 1, got {args.samples}")
     if args.threads is not None and args.threads < 1:
         raise GpdInputError(f"--threads: must be >= 1, got {args.threads}")
+    if args.max_searches < 1:
+        raise GpdInputError(f"--max-searches: must be >= 1, got {args.max_searches}")
     if not 0 <= args.max_advance_mm <= 100:
         raise GpdInputError(f"--max-advance-mm: must be within 0-100 mm, got {args.max_advance_mm}")
     max_advance = args.max_advance_mm / 1000.0
@@ -170,7 +172,7 @@ def cmd_bench_clutter(args) -> int:
         return planner_from_name(planner_name, rng, model=args.model, threads=args.threads or 1, samples=args.samples,
                                  max_advance=max_advance, max_unseen=max_unseen, prefer_width=prefer_width,
                                  max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth,
-                                 fallback_unseen=fallback_unseen)
+                                 fallback_unseen=fallback_unseen, max_searches=args.max_searches)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -190,7 +192,7 @@ def cmd_bench_clutter(args) -> int:
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
     res.update(planner=planner_name, model=args.model, samples=args.samples, max_advance=max_advance, max_unseen=max_unseen,
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
-               prefer_width=prefer_width,
+               max_searches=args.max_searches, prefer_width=prefer_width,
                objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
@@ -202,7 +204,7 @@ def cmd_bench_clutter(args) -> int:
 
 
 def _add_bench_clutter_parser(bsub) -> None:
-    from ..sim.planners import FALLBACK_UNSEEN, MAX_FACE_UNSEEN, MAX_UNSEEN, MIN_CONTACT_DEPTH, PREFER_WIDTH
+    from ..sim.planners import FALLBACK_UNSEEN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN, MIN_CONTACT_DEPTH, PREFER_WIDTH
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -241,6 +243,9 @@ def _add_bench_clutter_parser(bsub) -> None:
                    help="with --max-unseen, when no grasp is in the first tier, try those with at most this share of "
                         "their fingers' way in unseen before any (default 1: off; 0.1 helped on the train objects "
                         "and the primitives, not on the test ones)")
+    c.add_argument("--max-searches", type=int, default=MAX_SEARCHES,
+                   help="search for candidates again (fresh samples, hands pooled) while no grasp is in the first "
+                        f"tier, at most this many searches per attempt (default {MAX_SEARCHES})")
     c.add_argument("--prefer-width-mm", type=float, default=0.0 if PREFER_WIDTH is None else PREFER_WIDTH * 1000,
                    help="prefer grasps at most this many millimetres wide, as measured on the cloud "
                         "(default 0: no preference; 50 helped on the train objects and hurt on the test ones)")

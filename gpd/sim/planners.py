@@ -97,6 +97,10 @@ MIN_CONTACT_DEPTH = 0.003
 #: experiments/README.md). Kept as an option (``gpd bench clutter --fallback-unseen``).
 FALLBACK_UNSEEN = None
 
+#: How many candidate searches a planner call may run (:class:`GpdPlanner` ``max_searches``):
+#: while no hand is in the first selection tier, the detector samples again and pools the hands.
+MAX_SEARCHES = 1
+
 #: The width preference, off (None). On the train objects (the same 600 candidates as
 #: :data:`MAX_UNSEEN`), grasps under 0.05 m wide as measured on the cloud succeeded 347 of 439
 #: times (79%), wider ones 84 of 161 (52%). On the YCB test objects, preferring them (0.05 m) did
@@ -158,6 +162,18 @@ class FeasibleHands:
         if self.face_unseen is not None and max_face_unseen is not None:
             ok &= self.face_unseen <= max_face_unseen
         return ok
+
+    def merged(self, other: "FeasibleHands") -> "FeasibleHands":
+        """These hands and ``other``'s (a later search on the same observation) in one batch,
+        with this search's cloud, table plane and config; the candidates counted over both. A
+        share or depth that only one of them has is dropped (None)."""
+        def both(a, b):
+            return None if a is None or b is None else np.concatenate([a, b])
+
+        return FeasibleHands(Grasps.concatenate([self.grasps, other.grasps]), np.concatenate([self.overlap, other.overlap]),
+                             np.concatenate([self.unseen, other.unseen]), self.cloud, self.table_plane, self.config,
+                             self.candidates + other.candidates, both(self.face_unseen, other.face_unseen),
+                             both(self.contact_depth, other.contact_depth))
 
     def held_by_pads(self, min_contact_depth: float | None) -> np.ndarray:
         """(M,) bool: the hands whose pads would first meet the object at least
@@ -273,6 +289,9 @@ class GpdPlanner:
             room for the part of the object the cameras did not see. It helped on the train
             objects and hurt on the test objects (:data:`PREFER_WIDTH`), so it is off. The order
             of the preferences is :meth:`tiers`.
+        max_searches: how many candidate searches (fresh draws of sample points on the same
+            observation, their hands pooled) may run: a further one runs while selection finds no
+            grasp in the first of the :meth:`tiers` (:data:`MAX_SEARCHES`).
         roi_inset: samples are drawn only inside the workspace shrunk by this many metres (the
             region of interest), so that none lies on a tray's walls; and a grasp whose closing
             region holds part of a known obstacle (a wall between the fingers) is dropped.
@@ -284,7 +303,7 @@ class GpdPlanner:
                  fallback_overlap: float | None = 0.01, max_unseen: float | None = MAX_UNSEEN,
                  prefer_width: float | None = PREFER_WIDTH, max_face_unseen: float | None = MAX_FACE_UNSEEN,
                  min_contact_depth: float | None = MIN_CONTACT_DEPTH,
-                 fallback_unseen: float | None = FALLBACK_UNSEEN):
+                 fallback_unseen: float | None = FALLBACK_UNSEEN, max_searches: int = MAX_SEARCHES):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -299,27 +318,27 @@ class GpdPlanner:
         self.max_face_unseen = None if max_face_unseen is None else float(max_face_unseen)
         self.min_contact_depth = None if min_contact_depth is None else float(min_contact_depth)
         self.fallback_unseen = None if fallback_unseen is None else float(fallback_unseen)
-        #: the last call: counts (candidates, Panda-feasible, selection), the tier used, and the
-        #: first hand's overlap and unseen shares
+        if int(max_searches) < 1:
+            raise ValueError(f"GpdPlanner: max_searches must be >= 1, got {max_searches}")
+        self.max_searches = int(max_searches)
+        #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
+        #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
+        #: and contact depth
         self.last: dict | None = None
 
     def __call__(self, obs: Observation) -> Grasps:
-        from ..selection import select_grasps
-
         f = self.feasible(obs)
-        for overlap, unseen, width in self.tiers():
-            first_tier = unseen is not None and unseen == self.max_unseen
-            face = self.max_face_unseen if first_tier else None
-            depth = self.min_contact_depth if first_tier else None
-            keep = ((f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth)
-                    & (f.grasps.width <= (np.inf if width is None else width)))
-            selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection, f.table_plane,
-                                      list(obs.obstacles))
-            if len(selection.grasps):
+        searches = 1
+        while True:
+            tier, keep, selection, limits = self._select(f, obs)
+            if tier == 0 or searches >= self.max_searches:
                 break
-        self.last = {"candidates": f.candidates, "panda_feasible": int(keep.sum()), "min_overlap": overlap,
-                     "max_unseen": unseen, "max_face_unseen": face, "min_contact_depth": depth, "max_width": width,
-                     "selection": selection.counts}
+            f = f.merged(self.feasible(obs))  # nothing in the first tier: a fresh draw of samples
+            searches += 1
+        overlap, unseen, face, depth, width = limits
+        self.last = {"candidates": f.candidates, "searches": searches, "tier": tier, "panda_feasible": int(keep.sum()),
+                     "min_overlap": overlap, "max_unseen": unseen, "max_face_unseen": face, "min_contact_depth": depth,
+                     "max_width": width, "selection": selection.counts}
         grasps = selection.grasps
         if self.strategy == "random" and len(grasps):
             grasps = grasps[[int(self.rng.integers(len(grasps)))]]
@@ -329,6 +348,25 @@ class GpdPlanner:
                                   "face_unseen": None if f.face_unseen is None else round(float(f.face_unseen[i]), 4),
                                   "contact_depth": None if f.contact_depth is None else round(float(f.contact_depth[i]), 5)}
         return grasps
+
+    def _select(self, f: FeasibleHands, obs: Observation):
+        """Selection (step 6) over the :meth:`tiers` in turn until one leaves a grasp: the index of
+        that tier (the last one when none does), the hands it admitted (M,) bool, the
+        :class:`~gpd.selection.Selection`, and its limits (min overlap, max unseen, max face
+        unseen, min contact depth, max width; None: no limit)."""
+        from ..selection import select_grasps
+
+        for tier, (overlap, unseen, width) in enumerate(self.tiers()):
+            first_tier = unseen is not None and unseen == self.max_unseen
+            face = self.max_face_unseen if first_tier else None
+            depth = self.min_contact_depth if first_tier else None
+            keep = ((f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth)
+                    & (f.grasps.width <= (np.inf if width is None else width)))
+            selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection, f.table_plane,
+                                      list(obs.obstacles))
+            if len(selection.grasps):
+                break
+        return tier, keep, selection, (overlap, unseen, face, depth, width)
 
     def tiers(self) -> list[tuple[float, float | None, float | None]]:
         """The ``(min_overlap, max_unseen, max_width)`` limits selection tries in turn until one
@@ -446,4 +484,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "MAX_FACE_UNSEEN", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "PREFER_WIDTH", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "PREFER_WIDTH", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
