@@ -138,6 +138,19 @@ def cluster(grasps: Grasps, cfg: SelectionConfig = SelectionConfig()) -> tuple[n
     return np.array(reps, dtype=np.int64), np.array(sizes, dtype=np.int64), np.array(bounds, dtype=np.float64)
 
 
+def kept_wherever(grasps: Grasps, hand: HandGeometry = HandGeometry(), cfg: SelectionConfig = SelectionConfig()) -> np.ndarray:
+    """(M,) bool: the scored ``grasps`` that pass :func:`select_grasps`' tests which moving a hand
+    along its own axes cannot change (width, approach direction, ``min_score``); those it fails
+    are dropped by selection wherever the hand is pushed or slid, so they may be dropped first."""
+    if len(grasps) == 0:
+        return np.zeros(0, dtype=bool)
+    ok = width_ok(grasps, hand, cfg.min_width, cfg.max_width) & (grasps.score >= cfg.min_score)
+    if cfg.approach_direction is not None:
+        T = None if cfg.T_cloud_frame is None else np.array(cfg.T_cloud_frame).reshape(4, 4)
+        ok &= approach_ok(grasps, cfg.approach_direction, cfg.approach_max_angle, T)
+    return ok
+
+
 def select_grasps(grasps: Grasps, cloud: Cloud, hand: HandGeometry = HandGeometry(),
                   cfg: SelectionConfig = SelectionConfig(), table_plane: np.ndarray | None = None,
                   obstacles: Sequence = ()) -> Selection:

@@ -422,3 +422,26 @@ def test_selection_config_yaml_round_trip():
         Config.from_dict({"selection": {"top_k": 0}})
     with pytest.raises(GpdInputError):
         Config.from_dict({"selection": {"no_such_key": 1}})
+
+
+def test_kept_wherever_is_the_pose_free_part_of_selection():
+    """The hands :func:`kept_wherever` keeps are exactly those passing width, approach and
+    ``min_score``; moving every hand along its own axes leaves the set unchanged, and selecting
+    among only those gives the same grasps as selecting among all."""
+    from gpd.selection import kept_wherever
+
+    poses = [down_pose((0.1 * i, 0.0, 0.0)) for i in range(4)] + [tilted_from_down(45, (0.5, 0.0, 0.0))]
+    g = batch(poses, width=[0.03, 0.09, 0.03, 0.03, 0.03], score=[0.9, 0.9, 0.4, 0.5, 0.95])
+    cfg = SelectionConfig(max_width=0.08, approach_direction=(0.0, 0.0, -1.0), approach_max_angle_deg=30.0,
+                          min_score=0.5, cluster=False)
+    assert kept_wherever(g, HAND, cfg).tolist() == [True, False, False, True, False]  # too wide, low score, tilted
+    rng = np.random.default_rng(3)
+    T = np.array(g.T_cloud_hand)
+    T[:, :3, 3] += np.einsum("mij,mj->mi", T[:, :3, :3], rng.uniform(-0.05, 0.05, (len(T), 3)))
+    moved = dataclasses.replace(g, T_cloud_hand=T)
+    assert kept_wherever(moved, HAND, cfg).tolist() == kept_wherever(g, HAND, cfg).tolist()
+    cloud = cloud_above([(5.0, 5.0, 5.0)])
+    every = select_grasps(g, cloud, HAND, cfg)
+    first = select_grasps(g[kept_wherever(g, HAND, cfg)], cloud, HAND, cfg)
+    np.testing.assert_array_equal(every.grasps.T_cloud_hand, first.grasps.T_cloud_hand)
+    assert len(first.grasps) == 2 and kept_wherever(Grasps.empty(), HAND, cfg).shape == (0,)

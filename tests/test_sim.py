@@ -254,7 +254,7 @@ def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_dept
     k = np.ones(len(g), dtype=bool) if keep is None else np.isin(np.arange(len(g)), list(keep))
 
     class Fixed(GpdPlanner):
-        def feasible(self, obs):
+        def feasible(self, obs, prune=False):
             return FeasibleHands(g[k], overlap[k], unseen[k], Cloud.from_points(np.array([[0.0, 0.0, -1.0]])), None,
                                  cfg, len(g), None if face_unseen is None else face_unseen[k],
                                  None if contact_depth is None else contact_depth[k])
@@ -365,7 +365,7 @@ def test_gpd_planner_searches_again_while_the_first_tier_is_empty():
         p = _fixed_planner(g, overlap, unseen, face, contact_depth=depth, max_searches=max_searches)
         calls = []
 
-        def feasible(o):
+        def feasible(o, prune=False):
             calls.append(o)
             return batch(min(first + len(calls) - 1, 1))
 
@@ -699,6 +699,7 @@ def test_gpd_planner_with_the_shipped_model_respects_the_panda_limits():
     from gpd.sim.hand import panda_collision_free
     from gpd.sim.planners import PANDA_MAX_WIDTH, planner_from_name
     from gpd.sim.scenes import packed_scene
+    from gpd.selection import kept_wherever
 
     if not os.path.isfile(shipped_model_path()):
         pytest.fail(f"the shipped model {shipped_model_path()} is missing")
@@ -710,6 +711,9 @@ def test_gpd_planner_with_the_shipped_model_respects_the_panda_limits():
         obs = Observation(cloud, (-0.15, 0.15, -0.15, 0.15, 0.0, 0.3), cams)
         planner = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1)
         grasps = planner(obs)
+        # pruning before the Panda's fit drops only hands selection would drop: the same selection
+        full = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1).feasible(obs)
+        pruned = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1).feasible(obs, prune=True)
     assert planner.last["candidates"] >= planner.last["panda_feasible"]
     assert len(grasps) >= 1 and grasps.frame == cloud.frame
     assert np.all(grasps.width <= PANDA_MAX_WIDTH)
@@ -718,6 +722,15 @@ def test_gpd_planner_with_the_shipped_model_respects_the_panda_limits():
     # the planner checked its preprocessed cloud with a 3 mm margin; the raw cloud clears without one
     assert np.all(panda_collision_free(grasps.T_cloud_hand, cloud.points, margin=0.0))
     assert np.all((grasps.score >= 0.5) & (grasps.score <= 1))  # accepted by the network (min_score 0.5)
+    kept = kept_wherever(full.grasps, full.config.hand, full.config.selection)
+    assert 0 < len(pruned.grasps) < len(full.grasps) and np.all(pruned.grasps.score >= 0.5)
+    np.testing.assert_array_equal(pruned.grasps.T_cloud_hand, full.grasps.T_cloud_hand[kept])
+    np.testing.assert_array_equal(pruned.overlap, full.overlap[kept])
+    np.testing.assert_array_equal(pruned.contact_depth, full.contact_depth[kept])
+    (tier_full, _, sel_full, _), (tier, _, sel, _) = planner._select(full, obs), planner._select(pruned, obs)
+    assert tier_full == tier
+    np.testing.assert_array_equal(sel_full.grasps.T_cloud_hand, sel.grasps.T_cloud_hand)
+    np.testing.assert_array_equal(sel.grasps.T_cloud_hand, grasps.T_cloud_hand)
 
 
 def test_sim_modules_and_the_parser_load_neither_pybullet_nor_torch():

@@ -327,13 +327,13 @@ class GpdPlanner:
         self.last: dict | None = None
 
     def __call__(self, obs: Observation) -> Grasps:
-        f = self.feasible(obs)
+        f = self.feasible(obs, prune=True)
         searches = 1
         while True:
             tier, keep, selection, limits = self._select(f, obs)
             if tier == 0 or searches >= self.max_searches:
                 break
-            f = f.merged(self.feasible(obs))  # nothing in the first tier: a fresh draw of samples
+            f = f.merged(self.feasible(obs, prune=True))  # nothing in the first tier: a fresh draw of samples
             searches += 1
         overlap, unseen, face, depth, width = limits
         self.last = {"candidates": f.candidates, "searches": searches, "tier": tier, "panda_feasible": int(keep.sum()),
@@ -389,13 +389,18 @@ class GpdPlanner:
                     prefs.append((unseen, width))
         return [(o, u, w) for o in overlaps for u, w in prefs]
 
-    def feasible(self, obs: Observation) -> FeasibleHands:
+    def feasible(self, obs: Observation, prune: bool = False) -> FeasibleHands:
         """Algorithm 1 up to selection, with the robot's own steps between scoring and selection:
         the scored hands the Panda can reach, pushed forward (``max_advance``), centred
         (``centre``) and collision-free, with their fingers' overlap and unseen shares (whole
         fingers and, with ``max_face_unseen``, their inner faces) and, with
-        ``min_contact_depth``, where their pads would first meet the object."""
+        ``min_contact_depth``, where their pads would first meet the object. With ``prune``,
+        the hands that selection would drop wherever they are pushed or slid (score under the
+        config's ``min_score``, width or approach out of its limits:
+        :func:`gpd.selection.kept_wherever`) are dropped before those steps, which leaves the
+        selection unchanged and skips most of their cost."""
         from ..pipeline import find_candidates, score_candidates
+        from ..selection import kept_wherever
         from .hand import panda_collision_free, panda_contact_depth, panda_face_unseen, panda_unseen
 
         ws = np.asarray(obs.workspace, dtype=np.float64) + self.margin * np.array([-1, 1, -1, 1, -1, 1])
@@ -412,6 +417,8 @@ class GpdPlanner:
         if obs.obstacles and len(grasps):
             grasps = grasps[~obstacle_between_fingers(grasps.T_cloud_hand, obs.obstacles, cfg.hand)]
         scored, _, _ = score_candidates(grasps, cand.cloud, cfg, self.scorer, tree=cand.tree)
+        if prune:
+            scored = scored[kept_wherever(scored, cfg.hand, cfg.selection)]
         scored, overlap = self._fit_panda(scored, cand.cloud.points, cand.table_plane)
         if self.panda_check and len(scored):
             free = panda_collision_free(scored.T_cloud_hand, cand.cloud.points)
