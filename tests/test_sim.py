@@ -386,6 +386,40 @@ def test_gpd_planner_searches_again_while_the_first_tier_is_empty():
         _fixed_planner(g, overlap, unseen, face, max_searches=0)
 
 
+def test_gpd_planner_tries_away_from_a_failed_grasp_first():
+    """With ``avoid_radius``, after a failed grasp the hands closing within that distance of it
+    come after the others in each tier: a farther hand of the same tier wins, but a near hand of
+    the first tier still comes before a far hand of a lower tier. A success or a new round
+    forgets the failure; without ``avoid_radius`` outcomes change nothing."""
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (0.0, 0.03, 0.12)])
+    g = Grasps(T, [0.03] * 3, [0.99, 0.9, 0.8], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
+    overlap, unseen, face, depth = np.full(3, 0.03), np.zeros(3), np.zeros(3), np.full(3, 0.01)
+    obs = _fixed_observation()
+
+    def first(planner):
+        return int(np.flatnonzero(np.all(np.isclose(T, planner(obs).T_cloud_hand[0]), axis=(1, 2)))[0])
+
+    p = _fixed_planner(g, overlap, unseen, face, contact_depth=depth, avoid_radius=0.05)
+    assert first(p) == 0 and p.last["failures_avoided"] == 0 and not p.last["near_failure"]
+    p.outcome(T[0], False)
+    assert first(p) == 2 and p.last["failures_avoided"] == 1  # hand 1 closes 3 cm from the failure
+    assert not p.last["near_failure"] and p.last["tier"] == 0
+    p.outcome(T[2], False)  # every hand is near a failure now: the best of the first tier again
+    assert first(p) == 0 and p.last["near_failure"] and p.last["tier"] == 0
+    p.outcome(T[0], True)
+    assert first(p) == 0 and p.last["failures_avoided"] == 0
+    p.outcome(T[0], False)
+    p.begin_round()
+    assert first(p) == 0 and not p.last["near_failure"]
+    # a far hand in a lower tier comes after the near one of the first tier
+    lower = _fixed_planner(g, overlap, np.array([0.0, 0.0, 0.4]), face, contact_depth=depth, avoid_radius=0.05)
+    lower.outcome(T[0], False)
+    assert first(lower) == 0 and lower.last["near_failure"] and lower.last["tier"] == 0
+    off = _fixed_planner(g, overlap, unseen, face, contact_depth=depth)
+    off.outcome(T[0], False)
+    assert first(off) == 0 and off.last["failures_avoided"] == 0
+
+
 def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():
     from gpd.config import Config
     from gpd.scoring.scorers import AntipodalScorer
@@ -574,6 +608,31 @@ def test_round_ends_after_two_consecutive_failures_vgn():
     assert [a["failure"] for a in log["attempts"]] == ["missed", "missed"]
 
 
+def test_round_tells_a_closed_loop_planner_each_outcome():
+    """run_round calls ``begin_round()`` once the scene is built and ``outcome(T, success)``
+    after each executed grasp, with the pose it executed."""
+    class Recording(AirPlanner):
+        def __init__(self):
+            self.calls = []
+
+        def begin_round(self):
+            self.calls.append("begin")
+
+        def outcome(self, T_world_hand, success):
+            self.calls.append((np.array(T_world_hand), success))
+
+    planner = Recording()
+    log = _round(planner, clutter.vgn_protocol("packed"))
+    assert planner.calls[0] == "begin" and len(planner.calls) == 1 + len(log["attempts"]) == 3
+    for (T, success), a in zip(planner.calls[1:], log["attempts"]):
+        np.testing.assert_allclose(T, top_grasp(0.3, 0.3, 0.2))
+        assert success is False and a["failure"] == "missed"
+    oracle = OraclePlanner()
+    oracle.outcome = lambda T, success: oracle.__dict__.setdefault("seen", []).append(success)
+    log = _round(oracle, clutter.vgn_protocol("packed"))
+    assert oracle.seen == [a["success"] for a in log["attempts"]] and all(oracle.seen)
+
+
 def test_round_ends_when_planner_finds_nothing():
     log = _round(NothingPlanner(), clutter.vgn_protocol("packed"))
     assert log["end"] == "no_grasp" and len(log["attempts"]) == 1 and not log["attempts"][0]["planned"]
@@ -682,7 +741,7 @@ def test_cli_bench_clutter_errors(tmp_path):
     assert r.returncode != 0 and "--contingency" in r.stderr
     for flag, value in (("--max-unseen", "1.5"), ("--max-face-unseen", "-0.1"), ("--prefer-width-mm", "-5"),
                         ("--max-advance-mm", "200"), ("--min-contact-depth-mm", "-1"),
-                        ("--fallback-unseen", "2"), ("--max-searches", "0")):
+                        ("--fallback-unseen", "2"), ("--max-searches", "0"), ("--avoid-failures-mm", "-3")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
@@ -727,7 +786,7 @@ def test_gpd_planner_with_the_shipped_model_respects_the_panda_limits():
     np.testing.assert_array_equal(pruned.grasps.T_cloud_hand, full.grasps.T_cloud_hand[kept])
     np.testing.assert_array_equal(pruned.overlap, full.overlap[kept])
     np.testing.assert_array_equal(pruned.contact_depth, full.contact_depth[kept])
-    (tier_full, _, sel_full, _), (tier, _, sel, _) = planner._select(full, obs), planner._select(pruned, obs)
+    (_, tier_full, _, sel_full, _), (_, tier, _, sel, _) = planner._select(full, obs), planner._select(pruned, obs)
     assert tier_full == tier
     np.testing.assert_array_equal(sel_full.grasps.T_cloud_hand, sel.grasps.T_cloud_hand)
     np.testing.assert_array_equal(sel.grasps.T_cloud_hand, grasps.T_cloud_hand)

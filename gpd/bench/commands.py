@@ -138,6 +138,7 @@ def cmd_bench_clutter(args) -> int:
     fallback_unseen = _share_or_off("--fallback-unseen", args.fallback_unseen)
     min_contact_depth = _mm_or_off("--min-contact-depth-mm", args.min_contact_depth_mm, 40)
     prefer_width = _mm_or_off("--prefer-width-mm", args.prefer_width_mm, 80, "the preference")
+    avoid_radius = _mm_or_off("--avoid-failures-mm", args.avoid_failures_mm, 300, "the memory of failed grasps")
     if args.protocol == "paper":
         if args.scene not in (None, "tray"):
             raise GpdInputError("--scene: the paper's protocol pours the objects into a tray (leave --scene out)")
@@ -172,7 +173,8 @@ def cmd_bench_clutter(args) -> int:
         return planner_from_name(planner_name, rng, model=args.model, threads=args.threads or 1, samples=args.samples,
                                  max_advance=max_advance, max_unseen=max_unseen, prefer_width=prefer_width,
                                  max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth,
-                                 fallback_unseen=fallback_unseen, max_searches=args.max_searches)
+                                 fallback_unseen=fallback_unseen, max_searches=args.max_searches,
+                                 avoid_radius=avoid_radius)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -192,7 +194,7 @@ def cmd_bench_clutter(args) -> int:
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
     res.update(planner=planner_name, model=args.model, samples=args.samples, max_advance=max_advance, max_unseen=max_unseen,
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
-               max_searches=args.max_searches, prefer_width=prefer_width,
+               max_searches=args.max_searches, avoid_radius=avoid_radius, prefer_width=prefer_width,
                objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
@@ -204,7 +206,7 @@ def cmd_bench_clutter(args) -> int:
 
 
 def _add_bench_clutter_parser(bsub) -> None:
-    from ..sim.planners import FALLBACK_UNSEEN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN, MIN_CONTACT_DEPTH, PREFER_WIDTH
+    from ..sim.planners import AVOID_RADIUS, FALLBACK_UNSEEN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN, MIN_CONTACT_DEPTH, PREFER_WIDTH
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -246,6 +248,10 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--max-searches", type=int, default=MAX_SEARCHES,
                    help="search for candidates again (fresh samples, hands pooled) while no grasp is in the first "
                         f"tier, at most this many searches per attempt (default {MAX_SEARCHES})")
+    c.add_argument("--avoid-failures-mm", type=float, default=0.0 if AVOID_RADIUS is None else AVOID_RADIUS * 1000,
+                   help="after a failed grasp, try grasps closing farther than this many millimetres from it first, "
+                        "until one succeeds (the planner is told each grasp's outcome; default "
+                        f"{0 if AVOID_RADIUS is None else AVOID_RADIUS * 1000:g}: 0 is off)")
     c.add_argument("--prefer-width-mm", type=float, default=0.0 if PREFER_WIDTH is None else PREFER_WIDTH * 1000,
                    help="prefer grasps at most this many millimetres wide, as measured on the cloud "
                         "(default 0: no preference; 50 helped on the train objects and hurt on the test ones)")

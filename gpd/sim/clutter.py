@@ -122,6 +122,11 @@ def run_round(planner: Callable[[Observation], object], meshes: Sequence, names:
     ``planner(observation)`` returns grasps (:class:`gpd.types.Grasps`, world frame, best first).
     ``on_attempt(round_log, attempt_dict, observation, grasps)`` is called after each planner call
     (grasps empty when it found none), e.g. to save a snapshot.
+
+    A planner may also have ``begin_round()``, called once the scene is built, and
+    ``outcome(T_world_hand, success)``, called after each executed grasp with what a robot would
+    know of it (whether it held an object after the retreat): a closed-loop planner can use them,
+    a plain callable needs neither.
     """
     from ..dataset.render import DepthSensor
     from .cameras import capture_world
@@ -145,6 +150,9 @@ def run_round(planner: Callable[[Observation], object], meshes: Sequence, names:
         cams = camera_poses(protocol.cameras, target)
         failures_in_row = 0
         no_grasp_in_row = 0
+        if callable(getattr(planner, "begin_round", None)):
+            planner.begin_round()
+        outcome = getattr(planner, "outcome", None)
         same = ("", "", 0)  # (target, failure, count); a target of None (no object) counts as one
         while True:
             if not world.objects:
@@ -180,6 +188,8 @@ def run_round(planner: Callable[[Observation], object], meshes: Sequence, names:
                      "score": float(grasps.score[0]), "width": float(grasps.width[0]),
                      "T_world_hand": np.round(grasps.T_cloud_hand[0], 6).tolist(), **res.to_dict()}
             log.attempts.append(entry)
+            if callable(outcome):
+                outcome(grasps.T_cloud_hand[0], bool(res.success))
             if res.success:
                 log.removed += res.lifted
                 failures_in_row = 0

@@ -101,6 +101,11 @@ FALLBACK_UNSEEN = None
 #: while no hand is in the first selection tier, the detector samples again and pools the hands.
 MAX_SEARCHES = 1
 
+#: Metres; after a failed grasp, the planner's hands closing within this distance of it come
+#: after the others in each tier, until a grasp succeeds (:class:`GpdPlanner` ``avoid_radius``;
+#: None: off).
+AVOID_RADIUS = None
+
 #: The width preference, off (None). On the train objects (the same 600 candidates as
 #: :data:`MAX_UNSEEN`), grasps under 0.05 m wide as measured on the cloud succeeded 347 of 439
 #: times (79%), wider ones 84 of 161 (52%). On the YCB test objects, preferring them (0.05 m) did
@@ -292,6 +297,10 @@ class GpdPlanner:
         max_searches: how many candidate searches (fresh draws of sample points on the same
             observation, their hands pooled) may run: a further one runs while selection finds no
             grasp in the first of the :meth:`tiers` (:data:`MAX_SEARCHES`).
+        avoid_radius: metres or None; after a failed grasp (:meth:`outcome`, told by the
+            benchmark), the hands whose closing region's centre lies within this distance of a
+            failed one's come after the rest in each tier, until a grasp succeeds or a round
+            begins (:meth:`begin_round`) (:data:`AVOID_RADIUS`).
         roi_inset: samples are drawn only inside the workspace shrunk by this many metres (the
             region of interest), so that none lies on a tray's walls; and a grasp whose closing
             region holds part of a known obstacle (a wall between the fingers) is dropped.
@@ -303,7 +312,8 @@ class GpdPlanner:
                  fallback_overlap: float | None = 0.01, max_unseen: float | None = MAX_UNSEEN,
                  prefer_width: float | None = PREFER_WIDTH, max_face_unseen: float | None = MAX_FACE_UNSEEN,
                  min_contact_depth: float | None = MIN_CONTACT_DEPTH,
-                 fallback_unseen: float | None = FALLBACK_UNSEEN, max_searches: int = MAX_SEARCHES):
+                 fallback_unseen: float | None = FALLBACK_UNSEEN, max_searches: int = MAX_SEARCHES,
+                 avoid_radius: float | None = AVOID_RADIUS):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -321,24 +331,49 @@ class GpdPlanner:
         if int(max_searches) < 1:
             raise ValueError(f"GpdPlanner: max_searches must be >= 1, got {max_searches}")
         self.max_searches = int(max_searches)
+        self.avoid_radius = None if avoid_radius is None else float(avoid_radius)
+        self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
         #: and contact depth
         self.last: dict | None = None
 
+    def begin_round(self) -> None:
+        """A new scene: forget the failed grasps (:meth:`outcome`)."""
+        self._failed = []
+
+    def outcome(self, T_world_hand: np.ndarray, success: bool) -> None:
+        """What became of the grasp just executed (GPD hand pose (4, 4), world frame): with
+        ``avoid_radius``, a failure is remembered until the next success or round, and the hands
+        whose closing region's centre lies within ``avoid_radius`` of a remembered one's come
+        after the others in each selection tier."""
+        if success:
+            self._failed = []
+        elif self.avoid_radius is not None:
+            self._failed.append(self._grip_centres(np.asarray(T_world_hand, dtype=np.float64).reshape(1, 4, 4))[0])
+
+    @staticmethod
+    def _grip_centres(T_cloud_hand: np.ndarray) -> np.ndarray:
+        """(M, 3) metres: the middle of the Panda's closing region of each hand (M, 4, 4)."""
+        from .hand import panda_closing_region
+
+        lo, hi = panda_closing_region()
+        return T_cloud_hand[:, :3, 3] + T_cloud_hand[:, :3, :3] @ ((lo + hi) / 2)
+
     def __call__(self, obs: Observation) -> Grasps:
         f = self.feasible(obs, prune=True)
         searches = 1
         while True:
-            tier, keep, selection, limits = self._select(f, obs)
-            if tier == 0 or searches >= self.max_searches:
+            rank, tier, keep, selection, limits = self._select(f, obs)
+            if rank == 0 or searches >= self.max_searches:
                 break
             f = f.merged(self.feasible(obs, prune=True))  # nothing in the first tier: a fresh draw of samples
             searches += 1
         overlap, unseen, face, depth, width = limits
         self.last = {"candidates": f.candidates, "searches": searches, "tier": tier, "panda_feasible": int(keep.sum()),
                      "min_overlap": overlap, "max_unseen": unseen, "max_face_unseen": face, "min_contact_depth": depth,
-                     "max_width": width, "selection": selection.counts}
+                     "max_width": width, "failures_avoided": len(self._failed),
+                     "near_failure": bool(len(self._failed)) and rank % 2 == 1, "selection": selection.counts}
         grasps = selection.grasps
         if self.strategy == "random" and len(grasps):
             grasps = grasps[[int(self.rng.integers(len(grasps)))]]
@@ -350,23 +385,33 @@ class GpdPlanner:
         return grasps
 
     def _select(self, f: FeasibleHands, obs: Observation):
-        """Selection (step 6) over the :meth:`tiers` in turn until one leaves a grasp: the index of
-        that tier (the last one when none does), the hands it admitted (M,) bool, the
-        :class:`~gpd.selection.Selection`, and its limits (min overlap, max unseen, max face
-        unseen, min contact depth, max width; None: no limit)."""
+        """Selection (step 6) over the :meth:`tiers` in turn until one leaves a grasp, each tier's
+        hands away from remembered failures first (:meth:`outcome`). Returns the rank of the pass
+        that did (0: the first tier, away from failures; the last pass when none did), the index
+        of its tier in :meth:`tiers`, the hands it admitted (M,) bool, the
+        :class:`~gpd.selection.Selection`, and the tier's limits (min overlap, max unseen, max
+        face unseen, min contact depth, max width; None: no limit)."""
         from ..selection import select_grasps
 
+        far = np.ones(len(f.grasps), dtype=bool)
+        if self._failed and len(f.grasps):
+            gap = np.linalg.norm(self._grip_centres(f.grasps.T_cloud_hand)[:, None] - np.array(self._failed)[None], axis=2)
+            far = gap.min(axis=1) > self.avoid_radius
+        rank = -1
         for tier, (overlap, unseen, width) in enumerate(self.tiers()):
             first_tier = unseen is not None and unseen == self.max_unseen
             face = self.max_face_unseen if first_tier else None
             depth = self.min_contact_depth if first_tier else None
-            keep = ((f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth)
-                    & (f.grasps.width <= (np.inf if width is None else width)))
-            selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection, f.table_plane,
-                                      list(obs.obstacles))
-            if len(selection.grasps):
-                break
-        return tier, keep, selection, (overlap, unseen, face, depth, width)
+            admitted = ((f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth)
+                        & (f.grasps.width <= (np.inf if width is None else width)))
+            for away in (True, False):  # the near pass only holds hands while failures are remembered
+                rank += 1
+                keep = admitted & (far if away else ~far)
+                selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection, f.table_plane,
+                                          list(obs.obstacles))
+                if len(selection.grasps):
+                    return rank, tier, keep, selection, (overlap, unseen, face, depth, width)
+        return rank, tier, keep, selection, (overlap, unseen, face, depth, width)
 
     def tiers(self) -> list[tuple[float, float | None, float | None]]:
         """The ``(min_overlap, max_unseen, max_width)`` limits selection tries in turn until one
@@ -491,4 +536,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "PREFER_WIDTH", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "PREFER_WIDTH", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
