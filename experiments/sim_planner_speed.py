@@ -1,0 +1,86 @@
+"""How long the simulated benchmark's planner takes per view, with and without pruning first.
+
+For each scene (a VGN pile or packed scene of the given meshes, settled in pybullet, the single
+side view), :meth:`gpd.sim.planners.GpdPlanner.feasible` runs twice from the same random state:
+on every scored hand (``prune=False``, as the planner ran before) and on only the hands selection
+could keep wherever they are pushed (``prune=True``, :func:`gpd.selection.kept_wherever`, what
+the planner runs now). The two must give the same selection; the script says so per scene and
+prints both times, the hands fitted and the ratio of the totals. Then it times a whole planner
+call with ``--max-searches`` (the extra searches run only while no hand is in the first tier).
+
+    .venv/bin/python experiments/sim_planner_speed.py test_meshes.txt --scenes 6 [--scene packed]
+
+Times are wall-clock seconds on this machine, one process; run nothing else beside it.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def main() -> None:
+    from gpd.bench.clutter import object_pool
+    from gpd.dataset.meshes import mesh_list
+    from gpd.sim import cameras
+    from gpd.sim.clutter import camera_poses, draw_objects, vgn_protocol
+    from gpd.sim.planners import Observation, planner_from_name, workspace_box
+    from gpd.sim.scenes import SCENES, SceneParams
+    from gpd.sim.world import SimWorld
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("objects", help="meshes: a folder or a list file")
+    ap.add_argument("--scenes", type=int, default=6)
+    ap.add_argument("--scene", choices=("pile", "packed"), default="pile")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--max-searches", type=int, default=3)
+    args = ap.parse_args()
+
+    pool = object_pool(mesh_list(args.objects))
+    protocol = vgn_protocol(args.scene)
+    ws = workspace_box(protocol.workspace_half, protocol.workspace_height)
+    totals = {"full": 0.0, "pruned": 0.0, "call": 0.0}
+    same_all = True
+    print("scene  hands fitted (all / pruned)  feasible s (all / pruned)  same selection  "
+          f"planner call s (max {args.max_searches} searches)  searches")
+    for s, rng in enumerate(np.random.default_rng(args.seed).spawn(args.scenes)):
+        chosen = draw_objects(pool, protocol.objects, rng)
+        with SimWorld() as world:
+            SCENES[args.scene](world, [m for _, m in chosen], [n for n, _ in chosen], rng,
+                               SceneParams(workspace_half=protocol.workspace_half))
+            if not world.objects:
+                continue
+            cams = camera_poses("side", [0.0, 0.0, 0.05])
+            obs = Observation(cameras.capture_world(world, cams, rng), ws, cams,
+                              tuple(world.wall_meshes(include_table=False)))
+        state = rng.bit_generator.state
+        runs = {}
+        for prune in (False, True):
+            planner = planner_from_name("gpd", np.random.Generator(type(rng.bit_generator)()))
+            planner.rng.bit_generator.state = state
+            t = time.perf_counter()
+            f = planner.feasible(obs, prune=prune)
+            runs[prune] = (time.perf_counter() - t, f, planner._select(f, obs))
+        (t_full, f_full, sel_full), (t_pruned, f_pruned, sel_pruned) = runs[False], runs[True]
+        same = (sel_full[1] == sel_pruned[1]
+                and np.array_equal(sel_full[3].grasps.T_cloud_hand, sel_pruned[3].grasps.T_cloud_hand))
+        same_all &= same
+        planner = planner_from_name("gpd", np.random.Generator(type(rng.bit_generator)()),
+                                    max_searches=args.max_searches)
+        planner.rng.bit_generator.state = state
+        t = time.perf_counter()
+        planner(obs)
+        t_call = time.perf_counter() - t
+        totals["full"] += t_full
+        totals["pruned"] += t_pruned
+        totals["call"] += t_call
+        print(f"{s:5d}  {len(f_full.grasps):12d} / {len(f_pruned.grasps):<6d}  {t_full:14.2f} / {t_pruned:<8.2f}"
+              f"  {str(same):14s}  {t_call:10.2f}  {planner.last['searches']}", flush=True)
+    print(f"total feasible: {totals['full']:.1f} s on every hand, {totals['pruned']:.1f} s pruned first "
+          f"({totals['full'] / max(totals['pruned'], 1e-9):.2f}x); planner calls {totals['call']:.1f} s; "
+          f"same selection in every scene: {same_all}")
+
+
+if __name__ == "__main__":
+    main()
