@@ -420,6 +420,23 @@ def test_gpd_planner_tries_away_from_a_failed_grasp_first():
     assert first(off) == 0 and off.last["failures_avoided"] == 0
 
 
+def test_gpd_planner_seen_only_sends_nothing_outside_the_first_tier():
+    """With ``seen_only`` the tiers are the first tier's conditions at each overlap; a call whose
+    hands are all unseen returns nothing, one with a seen hand returns it."""
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
+    g = Grasps(T, [0.03] * 3, [0.99, 0.9, 0.8], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
+    overlap, unseen, face, depth = np.full(3, 0.03), np.array([0.3, 0.0, 0.2]), np.zeros(3), np.full(3, 0.01)
+    obs = _fixed_observation()
+    strict = _fixed_planner(g, overlap, unseen, face, contact_depth=depth, seen_only=True)
+    assert strict.tiers() == [(0.02, 0.05, None), (0.01, 0.05, None)]
+    np.testing.assert_allclose(strict(obs).T_cloud_hand, T[[1]])
+    hidden = _fixed_planner(g, overlap, unseen, face, keep=(0, 2), contact_depth=depth, seen_only=True)
+    assert len(hidden(obs)) == 0 and hidden.last["max_unseen"] == 0.05
+    assert len(_fixed_planner(g, overlap, unseen, face, keep=(0, 2), contact_depth=depth)(obs)) == 2  # both unseen
+    with pytest.raises(ValueError, match="seen_only"):
+        _fixed_planner(g, overlap, unseen, face, seen_only=True, max_unseen=None)
+
+
 def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():
     from gpd.config import Config
     from gpd.scoring.scorers import AntipodalScorer

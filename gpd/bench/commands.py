@@ -139,6 +139,8 @@ def cmd_bench_clutter(args) -> int:
     min_contact_depth = _mm_or_off("--min-contact-depth-mm", args.min_contact_depth_mm, 40)
     prefer_width = _mm_or_off("--prefer-width-mm", args.prefer_width_mm, 80, "the preference")
     avoid_radius = _mm_or_off("--avoid-failures-mm", args.avoid_failures_mm, 300, "the memory of failed grasps")
+    if args.seen_only and max_unseen is None:
+        raise GpdInputError("--seen-only: needs the first tier (--max-unseen below 1)")
     if args.protocol == "paper":
         if args.scene not in (None, "tray"):
             raise GpdInputError("--scene: the paper's protocol pours the objects into a tray (leave --scene out)")
@@ -174,7 +176,7 @@ def cmd_bench_clutter(args) -> int:
                                  max_advance=max_advance, max_unseen=max_unseen, prefer_width=prefer_width,
                                  max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth,
                                  fallback_unseen=fallback_unseen, max_searches=args.max_searches,
-                                 avoid_radius=avoid_radius)
+                                 avoid_radius=avoid_radius, seen_only=args.seen_only)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -194,7 +196,7 @@ def cmd_bench_clutter(args) -> int:
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
     res.update(planner=planner_name, model=args.model, samples=args.samples, max_advance=max_advance, max_unseen=max_unseen,
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
-               max_searches=args.max_searches, avoid_radius=avoid_radius, prefer_width=prefer_width,
+               max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, prefer_width=prefer_width,
                objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
@@ -252,6 +254,9 @@ def _add_bench_clutter_parser(bsub) -> None:
                    help="after a failed grasp, try grasps closing farther than this many millimetres from it first, "
                         "until one succeeds (the planner is told each grasp's outcome; default "
                         f"{0 if AVOID_RADIUS is None else AVOID_RADIUS * 1000:g}: 0 is off)")
+    c.add_argument("--seen-only", action="store_true",
+                   help="send only grasps of the first tier (fingers' way in and inner faces seen, pads inside the "
+                        "tips); find nothing otherwise, which ends a VGN round: fewer failures, fewer objects removed")
     c.add_argument("--prefer-width-mm", type=float, default=0.0 if PREFER_WIDTH is None else PREFER_WIDTH * 1000,
                    help="prefer grasps at most this many millimetres wide, as measured on the cloud "
                         "(default 0: no preference; 50 helped on the train objects and hurt on the test ones)")

@@ -301,6 +301,10 @@ class GpdPlanner:
             benchmark), the hands whose closing region's centre lies within this distance of a
             failed one's come after the rest in each tier, until a grasp succeeds or a round
             begins (:meth:`begin_round`) (:data:`AVOID_RADIUS`).
+        seen_only: keep only the first tier's conditions (``max_unseen``, ``max_face_unseen``,
+            ``min_contact_depth``) at each overlap: no unseen or middle tier, so that when no
+            such hand is found the planner returns nothing (a precision operating point; under
+            the VGN protocol that ends the round).
         roi_inset: samples are drawn only inside the workspace shrunk by this many metres (the
             region of interest), so that none lies on a tray's walls; and a grasp whose closing
             region holds part of a known obstacle (a wall between the fingers) is dropped.
@@ -313,7 +317,7 @@ class GpdPlanner:
                  prefer_width: float | None = PREFER_WIDTH, max_face_unseen: float | None = MAX_FACE_UNSEEN,
                  min_contact_depth: float | None = MIN_CONTACT_DEPTH,
                  fallback_unseen: float | None = FALLBACK_UNSEEN, max_searches: int = MAX_SEARCHES,
-                 avoid_radius: float | None = AVOID_RADIUS):
+                 avoid_radius: float | None = AVOID_RADIUS, seen_only: bool = False):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -332,6 +336,9 @@ class GpdPlanner:
             raise ValueError(f"GpdPlanner: max_searches must be >= 1, got {max_searches}")
         self.max_searches = int(max_searches)
         self.avoid_radius = None if avoid_radius is None else float(avoid_radius)
+        if seen_only and max_unseen is None:
+            raise ValueError("GpdPlanner: seen_only needs max_unseen")
+        self.seen_only = bool(seen_only)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
@@ -418,15 +425,15 @@ class GpdPlanner:
         leaves a grasp (None: no limit). For each overlap (``min_overlap``, then
         ``fallback_overlap``) and each width preference (``prefer_width``, then none): the first
         tier (``max_unseen``, with the inner-face and contact-depth conditions), the middle one
-        (``fallback_unseen``), then any hand. A preference that is None drops out; without
-        ``max_unseen`` there is no middle tier either."""
+        (``fallback_unseen``), then any hand (neither with ``seen_only``). A preference that is
+        None drops out; without ``max_unseen`` there is no middle tier either."""
         overlaps = [self.min_overlap] + ([self.fallback_overlap] if self.fallback_overlap is not None
                                          and self.fallback_overlap < self.min_overlap else [])
         unseens = [None]
         if self.max_unseen is not None:
             middle = ([self.fallback_unseen] if self.fallback_unseen is not None
                       and self.fallback_unseen > self.max_unseen else [])
-            unseens = [self.max_unseen] + middle + [None]
+            unseens = [self.max_unseen] + ([] if self.seen_only else middle + [None])
         prefs = []
         for width in (self.prefer_width, None):
             for unseen in unseens:
