@@ -23,10 +23,8 @@ import numpy as np
 def main() -> None:
     from gpd.bench.clutter import object_pool
     from gpd.dataset.meshes import mesh_list
-    from gpd.sim import cameras
-    from gpd.sim.clutter import camera_poses, draw_objects, vgn_protocol
-    from gpd.sim.planners import Observation, planner_from_name, workspace_box
-    from gpd.sim.scenes import SCENES, SceneParams
+    from gpd.sim.clutter import draw_objects, scene_view, vgn_protocol
+    from gpd.sim.planners import planner_from_name
     from gpd.sim.world import SimWorld
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -39,7 +37,6 @@ def main() -> None:
 
     pool = object_pool(mesh_list(args.objects))
     protocol = vgn_protocol(args.scene)
-    ws = workspace_box(protocol.workspace_half, protocol.workspace_height)
     totals = {"full": 0.0, "pruned": 0.0, "call": 0.0}
     same_all = True
     print("scene  hands fitted (all / pruned)  feasible s (all / pruned)  same selection  "
@@ -47,13 +44,9 @@ def main() -> None:
     for s, rng in enumerate(np.random.default_rng(args.seed).spawn(args.scenes)):
         chosen = draw_objects(pool, protocol.objects, rng)
         with SimWorld() as world:
-            SCENES[args.scene](world, [m for _, m in chosen], [n for n, _ in chosen], rng,
-                               SceneParams(workspace_half=protocol.workspace_half))
-            if not world.objects:
+            obs = scene_view(world, chosen, protocol, rng)
+            if obs is None:
                 continue
-            cams = camera_poses("side", [0.0, 0.0, 0.05])
-            obs = Observation(cameras.capture_world(world, cams, rng), ws, cams,
-                              tuple(world.wall_meshes(include_table=False)))
         state = rng.bit_generator.state
         runs = {}
         for prune in (False, True):

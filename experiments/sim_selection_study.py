@@ -97,12 +97,10 @@ RULES = {
 def main() -> None:
     from gpd.bench.clutter import object_pool
     from gpd.dataset.meshes import mesh_list
-    from gpd.sim import cameras
-    from gpd.sim.clutter import camera_poses, draw_objects, failure_counts, vgn_protocol
+    from gpd.sim.clutter import draw_objects, failure_counts, scene_view, vgn_protocol
     from gpd.sim.execute import execute_grasp
     from gpd.sim.hand import PandaHand
-    from gpd.sim.planners import Observation, planner_from_name, workspace_box
-    from gpd.sim.scenes import SCENES, SceneParams
+    from gpd.sim.planners import planner_from_name
     from gpd.sim.world import SimWorld
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -121,7 +119,6 @@ def main() -> None:
 
     pool = object_pool(mesh_list(args.objects))
     protocol = vgn_protocol(args.scene)
-    ws = workspace_box(protocol.workspace_half, protocol.workspace_height)
     trials, t0 = [], time.perf_counter()
     for s, rng in enumerate(np.random.default_rng(args.seed).spawn(args.scenes)):
         planner = planner_from_name("gpd", rng, model=args.model, max_advance=args.max_advance,
@@ -130,13 +127,9 @@ def main() -> None:
         with SimWorld() as world:
             hand = PandaHand(world)
             hand.park()
-            SCENES[args.scene](world, [m for _, m in chosen], [n for n, _ in chosen], rng,
-                               SceneParams(workspace_half=protocol.workspace_half))
-            if not world.objects:
+            obs = scene_view(world, chosen, protocol, rng)
+            if obs is None:
                 continue
-            cams = camera_poses("side", [0.0, 0.0, 0.05])
-            obs = Observation(cameras.capture_world(world, cams, rng), ws, cams,
-                              tuple(world.wall_meshes(include_table=False)))
             g, f = candidate_features(planner, obs, world, rng)
             if not len(g):
                 print(f"scene {s}: no candidate", flush=True)

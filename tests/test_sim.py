@@ -612,6 +612,23 @@ def _round(planner, protocol, k=2):
     return clutter.run_round(planner, meshes, names, protocol, np.random.default_rng(3)).to_dict()
 
 
+def test_scene_view_is_what_a_round_sees():
+    """scene_view lays out the protocol's scene and returns the planner's observation: the side
+    camera's cloud over the workspace (points above the table), the walls as obstacles; the same
+    seed gives the same cloud."""
+    meshes, names = _meshes(2)
+    clouds = []
+    for _ in range(2):
+        with SimWorld() as world:
+            obs = clutter.scene_view(world, list(zip(names, meshes)), clutter.vgn_protocol("packed"),
+                                     np.random.default_rng(4))
+            assert len(world.objects) == 2
+        clouds.append(obs.cloud.points)
+    assert obs.workspace == clutter.workspace_box(0.15, 0.3) and obs.T_world_cameras.shape == (1, 4, 4)
+    assert clutter.cloud_has_objects(obs.cloud, obs.workspace) and obs.obstacles == ()
+    np.testing.assert_array_equal(clouds[0], clouds[1])
+
+
 def test_round_ends_when_cleared():
     log = _round(OraclePlanner(), clutter.vgn_protocol("packed"), k=2)
     assert log["end"] == "cleared"

@@ -212,6 +212,25 @@ def run_round(planner: Callable[[Observation], object], meshes: Sequence, names:
     return log
 
 
+def scene_view(world, chosen: Sequence, protocol: Protocol, rng: np.random.Generator, cameras: str = "side",
+               sensor=None) -> Observation | None:
+    """Lay out ``protocol``'s scene in ``world`` with ``chosen`` ((name, mesh) pairs, e.g. from
+    :func:`draw_objects`) and capture it from ``cameras`` (:func:`camera_poses`): the
+    observation a planner gets (the tray's walls as obstacles), or None when no object stayed
+    in the workspace. For studies that run a planner's steps on one view."""
+    from .cameras import capture_world
+    from .scenes import SCENES, SceneParams
+
+    SCENES[protocol.scene](world, [m for _, m in chosen], [n for n, _ in chosen], rng,
+                           SceneParams(workspace_half=protocol.workspace_half))
+    if not world.objects:
+        return None
+    cams = camera_poses(cameras, [0.0, 0.0, 0.05])
+    ws = workspace_box(protocol.workspace_half, protocol.workspace_height)
+    cloud = capture_world(world, cams, rng) if sensor is None else capture_world(world, cams, rng, sensor)
+    return Observation(cloud, ws, cams, tuple(world.wall_meshes(include_table=False)))
+
+
 def failure_counts(attempts: Sequence[dict]) -> dict[str, int]:
     """How many of ``attempts`` (dicts with "success" and "failure") failed by each class, sorted
     by class name."""
