@@ -432,7 +432,7 @@ def test_gpd_planner_seen_only_sends_nothing_outside_the_first_tier():
     np.testing.assert_allclose(strict(obs).T_cloud_hand, T[[1]])
     hidden = _fixed_planner(g, overlap, unseen, face, keep=(0, 2), contact_depth=depth, seen_only=True)
     assert len(hidden(obs)) == 0 and hidden.last["max_unseen"] == 0.05
-    assert len(_fixed_planner(g, overlap, unseen, face, keep=(0, 2), contact_depth=depth)(obs)) == 2  # both unseen
+    assert len(_fixed_planner(g, overlap, unseen, face, keep=(0, 2), contact_depth=depth, max_searches=1)(obs)) == 2
     with pytest.raises(ValueError, match="seen_only"):
         _fixed_planner(g, overlap, unseen, face, seen_only=True, max_unseen=None)
 
