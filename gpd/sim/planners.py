@@ -116,8 +116,8 @@ MAX_SEARCHES = 3
 #: after the others in each tier, until a grasp succeeds (:class:`GpdPlanner` ``avoid_radius``;
 #: None: off). Off: with 0.05 on the YCB test objects (5 x 10 VGN rounds, 3 searches) piles gave
 #: GSR 76.6 +/- 6.9 and DR 68.2 against 76.6 and 67.8 without, packed 85.0 +/- 11.3 and 68.5
-#: against 83.4 and 67.3. The 0.05 came from the retries in earlier runs: within 22 mm of a
-#: failed grasp 1 of 10 succeeded.
+#: against 83.4 and 67.3. The 0.05 came from the retries on the same object in earlier runs:
+#: within 22 mm of the failed grasp 2 of 14 succeeded, beyond 55 mm 5 of 8.
 AVOID_RADIUS = None
 
 #: The width preference, off (None). On the train objects (the same 600 candidates as
