@@ -394,7 +394,8 @@ class GpdPlanner:
         self.last = {"candidates": f.candidates, "searches": searches, "tier": tier, "panda_feasible": int(keep.sum()),
                      "min_overlap": overlap, "max_unseen": unseen, "max_face_unseen": face, "min_contact_depth": depth,
                      "max_width": width, "failures_avoided": len(self._failed),
-                     "near_failure": bool(len(self._failed)) and rank % 2 == 1, "selection": selection.counts}
+                     "near_failure": bool(self._failed) and rank % 2 == 1 and len(selection.grasps) > 0,
+                     "selection": selection.counts}
         grasps = selection.grasps
         if self.strategy == "random" and len(grasps):
             grasps = grasps[[int(self.rng.integers(len(grasps)))]]
