@@ -144,11 +144,16 @@ def kept_wherever(grasps: Grasps, hand: HandGeometry = HandGeometry(), cfg: Sele
     are dropped by selection wherever the hand is pushed or slid, so they may be dropped first."""
     if len(grasps) == 0:
         return np.zeros(0, dtype=bool)
-    ok = width_ok(grasps, hand, cfg.min_width, cfg.max_width) & (grasps.score >= cfg.min_score)
-    if cfg.approach_direction is not None:
-        T = None if cfg.T_cloud_frame is None else np.array(cfg.T_cloud_frame).reshape(4, 4)
-        ok &= approach_ok(grasps, cfg.approach_direction, cfg.approach_max_angle, T)
-    return ok
+    return (width_ok(grasps, hand, cfg.min_width, cfg.max_width) & (grasps.score >= cfg.min_score)
+            & _in_approach_cone(grasps, cfg))
+
+
+def _in_approach_cone(grasps: Grasps, cfg: SelectionConfig) -> np.ndarray:
+    """(M,) bool: :func:`approach_ok` with ``cfg``'s cone and frame (all, without a direction)."""
+    if cfg.approach_direction is None:
+        return np.ones(len(grasps), dtype=bool)
+    T = None if cfg.T_cloud_frame is None else np.array(cfg.T_cloud_frame).reshape(4, 4)
+    return approach_ok(grasps, cfg.approach_direction, cfg.approach_max_angle, T)
 
 
 def select_grasps(grasps: Grasps, cloud: Cloud, hand: HandGeometry = HandGeometry(),
@@ -162,9 +167,7 @@ def select_grasps(grasps: Grasps, cloud: Cloud, hand: HandGeometry = HandGeometr
     counts["width"] = len(g)
     g = g[collision_free(g, hand, cloud.points, cfg.collision_margin, obstacles)]
     counts["collision"] = len(g)
-    if cfg.approach_direction is not None:
-        T = None if cfg.T_cloud_frame is None else np.array(cfg.T_cloud_frame).reshape(4, 4)
-        g = g[approach_ok(g, cfg.approach_direction, cfg.approach_max_angle, T)]
+    g = g[_in_approach_cone(g, cfg)]
     counts["approach"] = len(g)
     g = g[g.score >= cfg.min_score]
     counts["score"] = len(g)

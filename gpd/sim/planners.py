@@ -385,8 +385,8 @@ class GpdPlanner:
         f = self.feasible(obs, prune=True)
         searches = 1
         while True:
-            rank, tier, keep, selection, limits = self._select(f, obs)
-            if rank == 0 or searches >= self.max_searches:
+            tier, away, keep, selection, limits = self._select(f, obs)
+            if (tier == 0 and away) or searches >= self.max_searches:
                 break
             f = f.merged(self.feasible(obs, prune=True))  # nothing in the first tier: a fresh draw of samples
             searches += 1
@@ -394,7 +394,7 @@ class GpdPlanner:
         self.last = {"candidates": f.candidates, "searches": searches, "tier": tier, "panda_feasible": int(keep.sum()),
                      "min_overlap": overlap, "max_unseen": unseen, "max_face_unseen": face, "min_contact_depth": depth,
                      "max_width": width, "failures_avoided": len(self._failed),
-                     "near_failure": bool(self._failed) and rank % 2 == 1 and len(selection.grasps) > 0,
+                     "near_failure": not away and len(selection.grasps) > 0,
                      "selection": selection.counts}
         grasps = selection.grasps
         if self.strategy == "random" and len(grasps):
@@ -408,32 +408,32 @@ class GpdPlanner:
 
     def _select(self, f: FeasibleHands, obs: Observation):
         """Selection (step 6) over the :meth:`tiers` in turn until one leaves a grasp, each tier's
-        hands away from remembered failures first (:meth:`outcome`). Returns the rank of the pass
-        that did (0: the first tier, away from failures; the last pass when none did), the index
-        of its tier in :meth:`tiers`, the hands it admitted (M,) bool, the
-        :class:`~gpd.selection.Selection`, and the tier's limits (min overlap, max unseen, max
-        face unseen, min contact depth, max width; None: no limit)."""
+        hands away from remembered failures first (:meth:`outcome`; one pass per tier while none
+        is remembered). Returns, for the pass that left a grasp (the last pass when none did):
+        the index of its tier in :meth:`tiers`, whether it held the hands away from failures,
+        the hands it admitted (M,) bool, the :class:`~gpd.selection.Selection`, and the tier's
+        limits (min overlap, max unseen, max face unseen, min contact depth, max width; None: no
+        limit)."""
         from ..selection import select_grasps
 
         far = np.ones(len(f.grasps), dtype=bool)
         if self._failed and len(f.grasps):
             gap = np.linalg.norm(self._grip_centres(f.grasps.T_cloud_hand)[:, None] - np.array(self._failed)[None], axis=2)
             far = gap.min(axis=1) > self.avoid_radius
-        rank = -1
+        passes = (True, False) if self._failed else (True,)
         for tier, (overlap, unseen, width) in enumerate(self.tiers()):
             first_tier = unseen is not None and unseen == self.max_unseen
             face = self.max_face_unseen if first_tier else None
             depth = self.min_contact_depth if first_tier else None
             admitted = ((f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth)
                         & (f.grasps.width <= (np.inf if width is None else width)))
-            for away in (True, False):  # the near pass only holds hands while failures are remembered
-                rank += 1
+            for away in passes:
                 keep = admitted & (far if away else ~far)
                 selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection, f.table_plane,
                                           list(obs.obstacles))
                 if len(selection.grasps):
-                    return rank, tier, keep, selection, (overlap, unseen, face, depth, width)
-        return rank, tier, keep, selection, (overlap, unseen, face, depth, width)
+                    return tier, away, keep, selection, (overlap, unseen, face, depth, width)
+        return tier, away, keep, selection, (overlap, unseen, face, depth, width)
 
     def tiers(self) -> list[tuple[float, float | None, float | None]]:
         """The ``(min_overlap, max_unseen, max_width)`` limits selection tries in turn until one
