@@ -485,14 +485,43 @@ def test_gpd_planner_prefers_narrow_grasps_whose_fingers_go_where_the_camera_saw
     assert _fixed_planner(g, overlap, unseen, prefer_width=0.05, fallback_unseen=None).tiers() == [
         (0.02, 0.05, 0.05), (0.02, None, 0.05), (0.02, 0.05, None), (0.02, None, None),
         (0.01, 0.05, 0.05), (0.01, None, 0.05), (0.01, 0.05, None), (0.01, None, None)]
-    # the defaults: seen first, no middle tier, no width preference
-    assert _fixed_planner(g, overlap, unseen).tiers() == [
+    # by overlap first: seen first within it, no middle tier, no width preference
+    assert _fixed_planner(g, overlap, unseen, seen_first=False).tiers() == [
         (0.02, 0.05, None), (0.02, None, None), (0.01, 0.05, None), (0.01, None, None)]
     assert _fixed_planner(g, overlap, unseen, fallback_unseen=0.1).tiers() == [
         (0.02, 0.05, None), (0.02, 0.1, None), (0.02, None, None),
         (0.01, 0.05, None), (0.01, 0.1, None), (0.01, None, None)]
     assert _fixed_planner(g, overlap, unseen, max_unseen=None, prefer_width=None).tiers() == [
         (0.02, None, None), (0.01, None, None)]
+
+
+def test_gpd_planner_seen_first_tries_seen_hands_at_the_fallback_overlap_before_unseen_ones():
+    """With ``seen_first`` the tiers loop over the overlaps innermost: a seen hand overlapping by
+    12 mm comes before an unseen one overlapping by 30 mm, which wins by overlap first; a seen hand
+    at 30 mm comes before both either way."""
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
+    g = Grasps(T, [0.03] * 3, [0.9, 0.6, 0.99], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
+    overlap, unseen = np.array([0.03, 0.03, 0.012]), np.array([0.4, 0.0, 0.0])
+    unseen_deep, seen_deep, seen_shallow = range(3)
+
+    def first(keep, seen_first):
+        planner = _fixed_planner(g, overlap, unseen, keep=keep, seen_first=seen_first, max_searches=1)
+        out = planner(_fixed_observation())
+        return int(np.flatnonzero(np.all(np.isclose(T, out.T_cloud_hand[0]), axis=(1, 2)))[0]), planner.last
+
+    got, last = first((unseen_deep, seen_shallow), True)
+    assert got == seen_shallow and (last["tier"], last["min_overlap"], last["max_unseen"]) == (1, 0.01, 0.05)
+    got, last = first((unseen_deep, seen_shallow), False)
+    assert got == unseen_deep and (last["tier"], last["min_overlap"], last["max_unseen"]) == (1, 0.02, None)
+    for seen_first in (True, False):
+        assert first(range(3), seen_first)[0] == seen_deep
+    assert _fixed_planner(g, overlap, unseen, seen_first=True).tiers() == [
+        (0.02, 0.05, None), (0.01, 0.05, None), (0.02, None, None), (0.01, None, None)]
+    assert _fixed_planner(g, overlap, unseen, seen_first=True, prefer_width=0.05).tiers() == [
+        (0.02, 0.05, 0.05), (0.01, 0.05, 0.05), (0.02, None, 0.05), (0.01, None, 0.05),
+        (0.02, 0.05, None), (0.01, 0.05, None), (0.02, None, None), (0.01, None, None)]
+    seen_only = _fixed_planner(g, overlap, unseen, seen_first=True, seen_only=True)
+    assert seen_only.tiers() == [(0.02, 0.05, None), (0.01, 0.05, None)]
 
 
 def test_box_rests_on_table_and_hand_pose_round_trips():

@@ -1,6 +1,7 @@
 """``gpd bench ...``: the command-line face of :mod:`gpd.bench`."""
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 
@@ -176,7 +177,7 @@ def cmd_bench_clutter(args) -> int:
                                  max_advance=max_advance, max_unseen=max_unseen, prefer_width=prefer_width,
                                  max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth,
                                  fallback_unseen=fallback_unseen, max_searches=args.max_searches,
-                                 avoid_radius=avoid_radius, seen_only=args.seen_only)
+                                 avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -196,7 +197,8 @@ def cmd_bench_clutter(args) -> int:
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
     res.update(planner=planner_name, model=args.model, samples=args.samples, max_advance=max_advance, max_unseen=max_unseen,
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
-               max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, prefer_width=prefer_width,
+               max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
+               prefer_width=prefer_width,
                objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
@@ -208,7 +210,7 @@ def cmd_bench_clutter(args) -> int:
 
 
 def _add_bench_clutter_parser(bsub) -> None:
-    from ..sim.planners import AVOID_RADIUS, FALLBACK_UNSEEN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN, MIN_CONTACT_DEPTH, PREFER_WIDTH
+    from ..sim.planners import AVOID_RADIUS, FALLBACK_UNSEEN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN, MIN_CONTACT_DEPTH, PREFER_WIDTH, SEEN_FIRST
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -257,6 +259,9 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--seen-only", action="store_true",
                    help="send only grasps of the first tier (fingers' way in and inner faces seen, pads inside the "
                         "tips); find nothing otherwise, which ends a VGN round: fewer failures, fewer objects removed")
+    c.add_argument("--seen-first", action=argparse.BooleanOptionalAction, default=SEEN_FIRST,
+                   help="try the first tier's conditions at the 10 mm fallback overlap before any grasp at 20 mm "
+                        f"(default: {'on' if SEEN_FIRST else 'off'})")
     c.add_argument("--prefer-width-mm", type=float, default=0.0 if PREFER_WIDTH is None else PREFER_WIDTH * 1000,
                    help="prefer grasps at most this many millimetres wide, as measured on the cloud "
                         "(default 0: no preference; 50 helped on the train objects and hurt on the test ones)")

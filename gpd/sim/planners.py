@@ -120,6 +120,11 @@ MAX_SEARCHES = 3
 #: within 22 mm of the failed grasp 2 of 14 succeeded, beyond 55 mm 5 of 8.
 AVOID_RADIUS = None
 
+#: Whether the selection tiers put the first tier's conditions (seen, inner faces seen, pads
+#: inside the tips) at the fallback overlap before any hand at the full overlap
+#: (:class:`GpdPlanner` ``seen_first``). Off: the order is by overlap first.
+SEEN_FIRST = False
+
 #: The width preference, off (None). On the train objects (the same 600 candidates as
 #: :data:`MAX_UNSEEN`), grasps under 0.05 m wide as measured on the cloud succeeded 347 of 439
 #: times (79%), wider ones 84 of 161 (52%). On the YCB test objects, preferring them (0.05 m) did
@@ -319,6 +324,9 @@ class GpdPlanner:
             ``min_contact_depth``) at each overlap: no unseen or middle tier, so that when no
             such hand is found the planner returns nothing (a precision operating point; under
             the VGN protocol that ends the round).
+        seen_first: order the :meth:`tiers` by their unseen and width preferences first and by
+            overlap within each: the first tier's conditions at ``fallback_overlap`` come before
+            any hand at ``min_overlap`` (:data:`SEEN_FIRST`).
         roi_inset: samples are drawn only inside the workspace shrunk by this many metres (the
             region of interest), so that none lies on a tray's walls; and a grasp whose closing
             region holds part of a known obstacle (a wall between the fingers) is dropped.
@@ -331,7 +339,8 @@ class GpdPlanner:
                  prefer_width: float | None = PREFER_WIDTH, max_face_unseen: float | None = MAX_FACE_UNSEEN,
                  min_contact_depth: float | None = MIN_CONTACT_DEPTH,
                  fallback_unseen: float | None = FALLBACK_UNSEEN, max_searches: int = MAX_SEARCHES,
-                 avoid_radius: float | None = AVOID_RADIUS, seen_only: bool = False):
+                 avoid_radius: float | None = AVOID_RADIUS, seen_only: bool = False,
+                 seen_first: bool = SEEN_FIRST):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -353,6 +362,7 @@ class GpdPlanner:
         if seen_only and max_unseen is None:
             raise ValueError("GpdPlanner: seen_only needs max_unseen")
         self.seen_only = bool(seen_only)
+        self.seen_first = bool(seen_first)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
@@ -441,7 +451,10 @@ class GpdPlanner:
         ``fallback_overlap``) and each width preference (``prefer_width``, then none): the first
         tier (``max_unseen``, with the inner-face and contact-depth conditions), the middle one
         (``fallback_unseen``), then any hand (neither with ``seen_only``). A preference that is
-        None drops out; without ``max_unseen`` there is no middle tier either."""
+        None drops out; without ``max_unseen`` there is no middle tier either. With
+        ``seen_first`` the overlaps are the innermost loop instead: each unseen and width
+        preference at ``min_overlap`` and then at ``fallback_overlap`` before the next
+        preference."""
         overlaps = [self.min_overlap] + ([self.fallback_overlap] if self.fallback_overlap is not None
                                          and self.fallback_overlap < self.min_overlap else [])
         unseens = [None]
@@ -454,6 +467,8 @@ class GpdPlanner:
             for unseen in unseens:
                 if (unseen, width) not in prefs:
                     prefs.append((unseen, width))
+        if self.seen_first:
+            return [(o, u, w) for u, w in prefs for o in overlaps]
         return [(o, u, w) for o in overlaps for u, w in prefs]
 
     def feasible(self, obs: Observation, prune: bool = False) -> FeasibleHands:
@@ -558,4 +573,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "PREFER_WIDTH", "Observation", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
