@@ -804,9 +804,24 @@ def test_cli_bench_clutter_errors(tmp_path):
     assert r.returncode != 0 and "--contingency" in r.stderr
     for flag, value in (("--max-unseen", "1.5"), ("--max-face-unseen", "-0.1"), ("--prefer-width-mm", "-5"),
                         ("--max-advance-mm", "200"), ("--min-contact-depth-mm", "-1"),
-                        ("--fallback-unseen", "2"), ("--max-searches", "0"), ("--avoid-failures-mm", "-3")):
+                        ("--fallback-unseen", "2"), ("--max-searches", "0"), ("--avoid-failures-mm", "-3"),
+                        ("--min-score", "1.0")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_planner_from_name_passes_the_score_floor_to_selection():
+    """``min_score`` reaches the selection config of every contingency, and a hand under it is
+    dropped before the Panda's fit (kept_wherever)."""
+    from gpd.selection import kept_wherever
+    from gpd.sim.planners import MIN_SCORE, planner_from_name
+
+    assert planner_from_name("antipodal", np.random.default_rng(0)).config.selection.min_score == MIN_SCORE
+    strict = planner_from_name("antipodal", np.random.default_rng(0), min_score=0.7)
+    assert strict.config.selection.min_score == 0.7
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
+    g = Grasps(T, [0.03] * 3, [0.69, 0.7, 0.95], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
+    np.testing.assert_array_equal(kept_wherever(g, strict.config.hand, strict.config.selection), [False, True, True])
 
 
 def test_execution_params_side_angle_in_radians():

@@ -129,6 +129,8 @@ def cmd_bench_clutter(args) -> int:
         raise GpdInputError(f"--samples: must be >= 1, got {args.samples}")
     if args.threads is not None and args.threads < 1:
         raise GpdInputError(f"--threads: must be >= 1, got {args.threads}")
+    if not 0.0 <= args.min_score < 1.0:
+        raise GpdInputError(f"--min-score: must be within [0, 1), got {args.min_score}")
     if args.max_searches < 1:
         raise GpdInputError(f"--max-searches: must be >= 1, got {args.max_searches}")
     if not 0 <= args.max_advance_mm <= 100:
@@ -174,6 +176,7 @@ def cmd_bench_clutter(args) -> int:
 
     def factory(rng):
         return planner_from_name(planner_name, rng, model=args.model, threads=args.threads or 1, samples=args.samples,
+                                 min_score=args.min_score,
                                  max_advance=max_advance, max_unseen=max_unseen, prefer_width=prefer_width,
                                  max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth,
                                  fallback_unseen=fallback_unseen, max_searches=args.max_searches,
@@ -195,7 +198,7 @@ def cmd_bench_clutter(args) -> int:
     on_attempt = _snapshot_writer(args.video, HandGeometry()) if args.video else None
     seeds = list(range(args.seed, args.seed + args.seeds))
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
-    res.update(planner=planner_name, model=args.model, samples=args.samples, max_advance=max_advance, max_unseen=max_unseen,
+    res.update(planner=planner_name, model=args.model, samples=args.samples, min_score=args.min_score, max_advance=max_advance, max_unseen=max_unseen,
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
                prefer_width=prefer_width,
@@ -210,7 +213,7 @@ def cmd_bench_clutter(args) -> int:
 
 
 def _add_bench_clutter_parser(bsub) -> None:
-    from ..sim.planners import AVOID_RADIUS, FALLBACK_UNSEEN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN, MIN_CONTACT_DEPTH, PREFER_WIDTH, SEEN_FIRST
+    from ..sim.planners import AVOID_RADIUS, FALLBACK_UNSEEN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN, MIN_CONTACT_DEPTH, MIN_SCORE, PREFER_WIDTH, SEEN_FIRST
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -233,6 +236,8 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--model", metavar="PATH", help="LeNet checkpoint (default: the shipped model)")
     c.add_argument("--samples", type=int, help="points sampled per detection (default: the config's, 500)")
     c.add_argument("--threads", type=int, help="CPU threads for torch (default 1)")
+    c.add_argument("--min-score", type=float, default=MIN_SCORE,
+                   help=f"drop grasps the scorer rates under this before selection (default {MIN_SCORE})")
     c.add_argument("--max-advance-mm", type=float, default=40.0,
                    help="push each grasp forward until the Panda's palm or fingertips near the cloud, at most this "
                         "many millimetres (default 40; 0 keeps the detector's poses)")

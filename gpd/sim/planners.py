@@ -135,6 +135,10 @@ SEEN_FIRST = False
 #: an option (``prefer_width``, ``gpd bench clutter --prefer-width-mm``) for experiments.
 PREFER_WIDTH = None
 
+#: The score under which the simulated planners drop a scored hand before selection
+#: (:func:`sim_config` ``min_score``; the LeNet's output is a probability).
+MIN_SCORE = 0.5
+
 #: Points less than this many metres above the fitted table plane are the table (noise included:
 #: the sensor model's depth noise has a sigma of 1.3 mm at 0.6 m, so this is about 4 sigma), not
 #: an object to hold; the Panda's grip test leaves them out.
@@ -208,7 +212,7 @@ class FeasibleHands:
 
 
 def sim_config(base: Config = Config(), max_width: float = PANDA_MAX_WIDTH, approach_max_angle_deg: float = 60.0,
-               height_weight: float = 0.25, top_weight: float = 0.5, min_score: float = 0.5) -> Config:
+               height_weight: float = 0.25, top_weight: float = 0.5, min_score: float = MIN_SCORE) -> Config:
     """``base`` adapted to the simulated Panda over a table: the table plane fitted and only points
     above it sampled; objects at most ``max_width`` metres wide (search and selection); approaches
     within ``approach_max_angle_deg`` of straight down (world -z; nothing from under the table);
@@ -544,16 +548,17 @@ class GpdPlanner:
 
 
 def planner_from_name(name: str, rng: np.random.Generator, model: str | None = None, threads: int = 1,
-                      samples: int | None = None, base: Config = Config(), **options):
+                      samples: int | None = None, base: Config = Config(), min_score: float = MIN_SCORE,
+                      **options):
     """A :class:`GpdPlanner` by contingency name: "gpd" (the LeNet ``model``, default the shipped
     one, with selection), "random" (the same, no selection strategy), "antipodal" (no
     classification: the antipodal scorer with selection). ``options`` go to :class:`GpdPlanner`
-    (e.g. ``max_advance``)."""
+    (e.g. ``max_advance``); ``min_score`` goes to :func:`sim_config`."""
     from ..cli import shipped_model_path
     from ..config import ImageConfig
     from ..scoring.scorers import AntipodalScorer, LeNetScorer
 
-    cfg = sim_config(base)
+    cfg = sim_config(base, min_score=min_score)
     if samples is not None:
         cfg = cfg.replace(search=dataclasses.replace(cfg.search, num_samples=int(samples)))
     if name == "antipodal":
@@ -573,4 +578,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MIN_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
