@@ -57,11 +57,11 @@ def candidate_features(planner, obs, world, rng):
     from gpd.sim.hand import panda_contact_depth, panda_face_unseen, panda_grip, panda_unseen
     from gpd.sim.planners import above_table, workspace_unobserved
 
-    count, overlap, offset, _ = panda_grip(g.T_cloud_hand, cloud.points)
+    count, overlap, offset, _, span = panda_grip(g.T_cloud_hand, cloud.points)
     volume = workspace_unobserved(cloud, obs.workspace)
     view = g.position - cloud.camera_positions[0]
     view_cos = np.abs(np.einsum("mi,mi->m", g.T_cloud_hand[:, :3, 1], view / np.linalg.norm(view, axis=1, keepdims=True)))
-    feats = {"count": count, "overlap": overlap, "offset": offset, "score": g.score, "observed": observed.astype(int), "true": true.astype(int), "width": g.width,
+    feats = {"count": count, "overlap": overlap, "offset": offset, "span": span, "score": g.score, "observed": observed.astype(int), "true": true.astype(int), "width": g.width,
              "angle_deg": angle, "height": g.sample[:, 2], "utility": utility(g, up, sel),
              "unseen": panda_unseen(g.T_cloud_hand, volume), "unseen_final": panda_unseen(g.T_cloud_hand, volume, 0.0),
              "face_unseen": panda_face_unseen(g.T_cloud_hand, volume), "view_cos": view_cos,

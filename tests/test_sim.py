@@ -130,12 +130,13 @@ def test_panda_grip_counts_overlap_and_centre_of_the_points_between_the_fingers(
     T = top_grasp(0.0, 0.0, 0.2)  # hand x = world -z, hand y = world y
     inside = np.array([[0.0, y, 0.2 - x] for x in (0.01, 0.02, 0.03) for y in (-0.01, 0.0, 0.02)])
     beside = np.array([[0.0, 0.05, 0.19], [0.02, 0.0, 0.19], [0.0, 0.0, 0.2 - tips - 0.01]])  # past a finger, off the pads, past the tips
-    count, overlap, offset, _ = panda_grip(T[None], np.concatenate([inside, beside]))
+    count, overlap, offset, _, span = panda_grip(T[None], np.concatenate([inside, beside]))
     assert count[0] == 9
     assert overlap[0] == pytest.approx(tips - 0.01)
     assert offset[0] == pytest.approx(0.005)
-    count, overlap, offset, _ = panda_grip(T[None], beside)
-    assert (count[0], overlap[0], offset[0]) == (0, 0.0, 0.0)
+    assert span[0] == pytest.approx(0.03)
+    count, overlap, offset, _, span = panda_grip(T[None], beside)
+    assert (count[0], overlap[0], offset[0], span[0]) == (0, 0.0, 0.0, 0.0)
 
 
 def test_panda_grip_finds_the_widest_section_of_a_ball_along_the_hand_axis():
@@ -143,12 +144,12 @@ def test_panda_grip_finds_the_widest_section_of_a_ball_along_the_hand_axis():
 
     T = top_grasp(0.0, 0.0, 0.2)  # hand z (axis) = world x
     ball = trimesh.creation.icosphere(4, 0.03).vertices + [0.008, 0.0, 0.2 - 0.033]  # 8 mm along the axis
-    *_, axis_offset = panda_grip(T[None], ball, contact_band=0.001)
+    _, _, _, axis_offset, _ = panda_grip(T[None], ball, contact_band=0.001)
     assert axis_offset[0] == pytest.approx(0.008, abs=0.001)
     # a slab with flat faces across the whole reach: no preferred section
     ys, zs, xs = np.meshgrid([-0.02, 0.02], np.linspace(-0.03, 0.03, 13), np.linspace(0.0, 0.04, 5), indexing="ij")
     slab = np.stack([zs.ravel(), ys.ravel(), 0.2 - xs.ravel()], axis=1)
-    *_, axis_offset = panda_grip(T[None], slab)
+    _, _, _, axis_offset, _ = panda_grip(T[None], slab)
     assert axis_offset[0] == pytest.approx(0.0, abs=1e-12)
 
 
@@ -238,7 +239,7 @@ def test_panda_face_unseen_sees_a_sliver_of_shadow_along_the_pad():
     assert 0.0 < panda_face_unseen(T[:1], vol)[0] < pad[0]  # the way in from 5 cm back passes over the shadow
 
 
-def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_depth=None, **options):
+def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_depth=None, span=None, **options):
     """A GpdPlanner (the antipodal scorer, sim_config without clustering) whose ``feasible()``
     returns the given hands (those indexed by ``keep``, default all), so that selection's tiers
     can be tested on them."""
@@ -257,7 +258,7 @@ def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_dept
         def feasible(self, obs, prune=False):
             return FeasibleHands(g[k], overlap[k], unseen[k], Cloud.from_points(np.array([[0.0, 0.0, -1.0]])), None,
                                  cfg, len(g), None if face_unseen is None else face_unseen[k],
-                                 None if contact_depth is None else contact_depth[k])
+                                 None if contact_depth is None else contact_depth[k], None if span is None else span[k])
 
     return Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), **options)
 
@@ -282,7 +283,8 @@ def test_gpd_planner_prefers_hands_whose_inner_faces_were_seen():
     planner = _fixed_planner(g, overlap, unseen, face)
     np.testing.assert_allclose(planner(obs).T_cloud_hand[0], T[1])
     assert planner.last["max_face_unseen"] == MAX_FACE_UNSEEN
-    assert planner.last["first"] == {"overlap": 0.03, "unseen": 0.0, "face_unseen": 0.0, "contact_depth": None}
+    assert planner.last["first"] == {"overlap": 0.03, "unseen": 0.0, "face_unseen": 0.0, "contact_depth": None,
+                                     "span": None}
     off = _fixed_planner(g, overlap, unseen, face, max_face_unseen=None)
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
     assert off.last["first"]["face_unseen"] == 0.5
@@ -449,10 +451,11 @@ def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():
     block = np.stack([xs.ravel(), ys.ravel(), zs.ravel()], axis=1)
     g = Grasps(top_grasp(0.0, 0.0, 0.08)[None], [0.02], [0.9], [[0.0, 0.02, 0.05]], [2])
     planner = GpdPlanner(AntipodalScorer(), Config(), np.random.default_rng(0), max_advance=0.04)
-    fitted, overlap = planner._fit_panda(g, block, None)
+    fitted, overlap, span = planner._fit_panda(g, block, None)
     # pushed until the palm is 3 mm over the top, slid along y to the block's middle
     np.testing.assert_allclose(fitted.position[0], [0.0, 0.02, 0.053], atol=1e-9)
     assert overlap[0] == pytest.approx(tips - 0.003)
+    assert span[0] == pytest.approx(0.02)  # the block's width between the fingers
     capped = GpdPlanner(AntipodalScorer(), Config(), np.random.default_rng(0), max_advance=0.01)._fit_panda(g, block, None)[0]
     np.testing.assert_allclose(capped.position[0], [0.0, 0.02, 0.07], atol=1e-9)
     fixed = GpdPlanner(AntipodalScorer(), Config(), np.random.default_rng(0), max_advance=0.0, centre=False)._fit_panda(g, block, None)[0]
@@ -522,6 +525,23 @@ def test_gpd_planner_seen_first_tries_seen_hands_at_the_fallback_overlap_before_
         (0.02, 0.05, None), (0.01, 0.05, None), (0.02, None, None), (0.01, None, None)]
     seen_only = _fixed_planner(g, overlap, unseen, seen_first=True, seen_only=True)
     assert seen_only.tiers() == [(0.02, 0.05, None), (0.01, 0.05, None)]
+
+
+def test_gpd_planner_drops_hands_that_would_close_on_more_than_they_were_scored_on():
+    """With ``max_extra_span`` a hand whose fingers at the fitted pose span more than its scored
+    width plus the limit is dropped in every tier (the best-scoring hand here: scored 20 mm wide,
+    closing on 60 mm); the planner records the first hand's span; without the limit it wins."""
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
+    g = Grasps(T, [0.02, 0.03, 0.03], [0.99, 0.9, 0.8], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
+    overlap, unseen, span = np.full(3, 0.03), np.zeros(3), np.array([0.06, 0.04, 0.031])
+    obs = _fixed_observation()
+    checked = _fixed_planner(g, overlap, unseen, span=span, max_extra_span=0.01)
+    np.testing.assert_allclose(checked(obs).T_cloud_hand[0], T[1])
+    assert checked.last["first"]["span"] == 0.04
+    assert len(_fixed_planner(g, overlap, unseen, span=span, max_extra_span=0.005)(obs)) == 1  # only the last
+    off = _fixed_planner(g, overlap, unseen, span=span)
+    np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
+    assert len(_fixed_planner(g, overlap, unseen, span=span, max_extra_span=0.005, keep=(0, 1))(obs)) == 0
 
 
 def test_box_rests_on_table_and_hand_pose_round_trips():
@@ -805,7 +825,7 @@ def test_cli_bench_clutter_errors(tmp_path):
     for flag, value in (("--max-unseen", "1.5"), ("--max-face-unseen", "-0.1"), ("--prefer-width-mm", "-5"),
                         ("--max-advance-mm", "200"), ("--min-contact-depth-mm", "-1"),
                         ("--fallback-unseen", "2"), ("--max-searches", "0"), ("--avoid-failures-mm", "-3"),
-                        ("--min-score", "1.0")):
+                        ("--min-score", "1.0"), ("--max-extra-span-mm", "-1")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 

@@ -141,6 +141,7 @@ def cmd_bench_clutter(args) -> int:
     fallback_unseen = _share_or_off("--fallback-unseen", args.fallback_unseen)
     min_contact_depth = _mm_or_off("--min-contact-depth-mm", args.min_contact_depth_mm, 40)
     prefer_width = _mm_or_off("--prefer-width-mm", args.prefer_width_mm, 80, "the preference")
+    max_extra_span = _mm_or_off("--max-extra-span-mm", args.max_extra_span_mm, 80, "the check")
     avoid_radius = _mm_or_off("--avoid-failures-mm", args.avoid_failures_mm, 300, "the memory of failed grasps")
     if args.seen_only and max_unseen is None:
         raise GpdInputError("--seen-only: needs the first tier (--max-unseen below 1)")
@@ -180,7 +181,8 @@ def cmd_bench_clutter(args) -> int:
                                  max_advance=max_advance, max_unseen=max_unseen, prefer_width=prefer_width,
                                  max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth,
                                  fallback_unseen=fallback_unseen, max_searches=args.max_searches,
-                                 avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first)
+                                 avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
+                                 max_extra_span=max_extra_span)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -201,7 +203,7 @@ def cmd_bench_clutter(args) -> int:
     res.update(planner=planner_name, model=args.model, samples=args.samples, min_score=args.min_score, max_advance=max_advance, max_unseen=max_unseen,
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
-               prefer_width=prefer_width,
+               max_extra_span=max_extra_span, prefer_width=prefer_width,
                objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
@@ -213,7 +215,8 @@ def cmd_bench_clutter(args) -> int:
 
 
 def _add_bench_clutter_parser(bsub) -> None:
-    from ..sim.planners import AVOID_RADIUS, FALLBACK_UNSEEN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN, MIN_CONTACT_DEPTH, MIN_SCORE, PREFER_WIDTH, SEEN_FIRST
+    from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
+                                MIN_CONTACT_DEPTH, MIN_SCORE, PREFER_WIDTH, SEEN_FIRST)
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -267,6 +270,10 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--seen-first", action=argparse.BooleanOptionalAction, default=SEEN_FIRST,
                    help="try the first tier's conditions at the 10 mm fallback overlap before any grasp at 20 mm "
                         f"(default: {'on' if SEEN_FIRST else 'off'})")
+    c.add_argument("--max-extra-span-mm", type=float, default=0.0 if MAX_EXTRA_SPAN is None else MAX_EXTRA_SPAN * 1000,
+                   help="drop grasps whose fingers, once pushed in and centred, would close on more than this many "
+                        "millimetres beyond the width they were scored on (default "
+                        f"{0 if MAX_EXTRA_SPAN is None else MAX_EXTRA_SPAN * 1000:g}: 0 is off)")
     c.add_argument("--prefer-width-mm", type=float, default=0.0 if PREFER_WIDTH is None else PREFER_WIDTH * 1000,
                    help="prefer grasps at most this many millimetres wide, as measured on the cloud "
                         "(default 0: no preference; 50 helped on the train objects and hurt on the test ones)")

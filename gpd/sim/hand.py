@@ -206,7 +206,7 @@ def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float 
     """What the Panda at each GPD hand pose ``T_cloud_hand`` (M, 4, 4) would close on, from
     ``points`` (N, 3, same frame, metres) in :func:`panda_closing_region`.
 
-    Returns ``(count, overlap, offset, axis_offset)``, each (M,):
+    Returns ``(count, overlap, offset, axis_offset, span)``, each (M,):
 
     * count: how many points lie between the fingers;
     * overlap: how far along the approach the fingers overlap them (metres from the nearest such
@@ -217,7 +217,10 @@ def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float 
       the points within ``contact_band`` of the extreme y on each side, averaged over the two
       sides, looking ``axis_reach`` metres either side of the hand (0 with no point). On a ball
       or a lying cylinder that is its widest section; a hand off it holds the object at a pad's
-      edge, where it slips.
+      edge, where it slips;
+    * span: their extent along the closing direction (metres; 0 with no point): how wide what the
+      pads would close on is, at this pose (a hand pushed past the part it was scored on, such as
+      a bottle's cap, closes on what is below it).
     """
     from ..sampling.collision import hand_local_points
 
@@ -225,6 +228,7 @@ def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float 
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     m = len(T)
     count, overlap, offset, axis_offset = np.zeros(m, dtype=np.int64), np.zeros(m), np.zeros(m), np.zeros(m)
+    span = np.zeros(m)
     lo, hi = panda_closing_region(max_opening)
     wide_lo, wide_hi = lo.copy(), hi.copy()
     wide_lo[2], wide_hi[2] = -axis_reach, axis_reach
@@ -235,11 +239,12 @@ def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float 
             count[k] = len(p)
             overlap[k] = hi[0] - p[:, 0].min()
             offset[k] = (p[:, 1].min() + p[:, 1].max()) / 2
+            span[k] = p[:, 1].max() - p[:, 1].min()
         if len(wide):
             y = wide[:, 1]
             low, high = wide[y <= y.min() + contact_band], wide[y >= y.max() - contact_band]
             axis_offset[k] = (low[:, 2].mean() + high[:, 2].mean()) / 2
-    return count, overlap, offset, axis_offset
+    return count, overlap, offset, axis_offset, span
 
 
 def panda_contact_depth(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float = 0.08,

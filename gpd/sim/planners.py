@@ -125,6 +125,11 @@ AVOID_RADIUS = None
 #: (:class:`GpdPlanner` ``seen_first``). Off: the order is by overlap first.
 SEEN_FIRST = False
 
+#: Metres, or None (off): a hand whose Panda fingers, once pushed and centred, would close on
+#: more than this beyond the width it was scored on is dropped (:class:`GpdPlanner`
+#: ``max_extra_span``; :meth:`FeasibleHands.fits_as_scored`).
+MAX_EXTRA_SPAN = None
+
 #: The width preference, off (None). On the train objects (the same 600 candidates as
 #: :data:`MAX_UNSEEN`), grasps under 0.05 m wide as measured on the cloud succeeded 347 of 439
 #: times (79%), wider ones 84 of 161 (52%). On the YCB test objects, preferring them (0.05 m) did
@@ -169,6 +174,9 @@ class FeasibleHands:
         (:func:`gpd.sim.hand.panda_contact_depth`; None when the planner has no
         ``min_contact_depth``, which then sets no limit).
     cloud: the preprocessed cloud (world frame); table_plane: the fitted plane (4,) or None.
+    span: (M,) metres, the extent along the closing direction of the points between the Panda's
+        fingers at the fitted pose (:func:`gpd.sim.hand.panda_grip`), against ``grasps.width``
+        measured where the hand was scored; None when not measured (read as the width).
     config: the config used (this observation's workspace; for ``strategy="random"`` no ranking).
     candidates: how many candidates the search found.
     """
@@ -182,6 +190,7 @@ class FeasibleHands:
     candidates: int
     face_unseen: np.ndarray | None = None
     contact_depth: np.ndarray | None = None
+    span: np.ndarray | None = None
 
     def seen(self, max_unseen: float | None, max_face_unseen: float | None) -> np.ndarray:
         """(M,) bool: the hands whose fingers' way in is at most ``max_unseen`` unobserved and
@@ -201,7 +210,7 @@ class FeasibleHands:
         return FeasibleHands(Grasps.concatenate([self.grasps, other.grasps]), np.concatenate([self.overlap, other.overlap]),
                              np.concatenate([self.unseen, other.unseen]), self.cloud, self.table_plane, self.config,
                              self.candidates + other.candidates, both(self.face_unseen, other.face_unseen),
-                             both(self.contact_depth, other.contact_depth))
+                             both(self.contact_depth, other.contact_depth), both(self.span, other.span))
 
     def held_by_pads(self, min_contact_depth: float | None) -> np.ndarray:
         """(M,) bool: the hands whose pads would first meet the object at least
@@ -209,6 +218,14 @@ class FeasibleHands:
         if self.contact_depth is None or min_contact_depth is None:
             return np.ones(len(self.overlap), dtype=bool)
         return self.contact_depth >= min_contact_depth
+
+    def fits_as_scored(self, max_extra_span: float | None) -> np.ndarray:
+        """(M,) bool: the hands whose fingers, at the fitted pose, close on at most
+        ``max_extra_span`` metres more than the width they were scored on (None, or no spans:
+        all)."""
+        if self.span is None or max_extra_span is None:
+            return np.ones(len(self.overlap), dtype=bool)
+        return self.span <= self.grasps.width + max_extra_span
 
 
 def sim_config(base: Config = Config(), max_width: float = PANDA_MAX_WIDTH, approach_max_angle_deg: float = 60.0,
@@ -331,6 +348,10 @@ class GpdPlanner:
         seen_first: order the :meth:`tiers` by their unseen and width preferences first and by
             overlap within each: the first tier's conditions at ``fallback_overlap`` come before
             any hand at ``min_overlap`` (:data:`SEEN_FIRST`).
+        max_extra_span: metres or None; in every tier, only the hands whose fingers at the
+            fitted pose close on at most this much more than the width they were scored on
+            (:meth:`FeasibleHands.fits_as_scored`, :data:`MAX_EXTRA_SPAN`): the push forward can
+            carry a hand scored on a bottle's cap down onto its shoulder.
         roi_inset: samples are drawn only inside the workspace shrunk by this many metres (the
             region of interest), so that none lies on a tray's walls; and a grasp whose closing
             region holds part of a known obstacle (a wall between the fingers) is dropped.
@@ -344,7 +365,7 @@ class GpdPlanner:
                  min_contact_depth: float | None = MIN_CONTACT_DEPTH,
                  fallback_unseen: float | None = FALLBACK_UNSEEN, max_searches: int = MAX_SEARCHES,
                  avoid_radius: float | None = AVOID_RADIUS, seen_only: bool = False,
-                 seen_first: bool = SEEN_FIRST):
+                 seen_first: bool = SEEN_FIRST, max_extra_span: float | None = MAX_EXTRA_SPAN):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -367,6 +388,7 @@ class GpdPlanner:
             raise ValueError("GpdPlanner: seen_only needs max_unseen")
         self.seen_only = bool(seen_only)
         self.seen_first = bool(seen_first)
+        self.max_extra_span = None if max_extra_span is None else float(max_extra_span)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
@@ -417,7 +439,8 @@ class GpdPlanner:
             i = int(np.argmin(np.abs(f.grasps.T_cloud_hand - grasps.T_cloud_hand[0]).sum(axis=(1, 2))))
             self.last["first"] = {"overlap": round(float(f.overlap[i]), 5), "unseen": round(float(f.unseen[i]), 4),
                                   "face_unseen": None if f.face_unseen is None else round(float(f.face_unseen[i]), 4),
-                                  "contact_depth": None if f.contact_depth is None else round(float(f.contact_depth[i]), 5)}
+                                  "contact_depth": None if f.contact_depth is None else round(float(f.contact_depth[i]), 5),
+                                  "span": None if f.span is None else round(float(f.span[i]), 5)}
         return grasps
 
     def _select(self, f: FeasibleHands, obs: Observation):
@@ -431,6 +454,7 @@ class GpdPlanner:
         from ..selection import select_grasps
 
         far = np.ones(len(f.grasps), dtype=bool)
+        fits = f.fits_as_scored(self.max_extra_span)
         if self._failed and len(f.grasps):
             gap = np.linalg.norm(self._grip_centres(f.grasps.T_cloud_hand)[:, None] - np.array(self._failed)[None], axis=2)
             far = gap.min(axis=1) > self.avoid_radius
@@ -439,7 +463,7 @@ class GpdPlanner:
             first_tier = unseen is not None and unseen == self.max_unseen
             face = self.max_face_unseen if first_tier else None
             depth = self.min_contact_depth if first_tier else None
-            admitted = ((f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth)
+            admitted = ((f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth) & fits
                         & (f.grasps.width <= (np.inf if width is None else width)))
             for away in passes:
                 keep = admitted & (far if away else ~far)
@@ -505,10 +529,10 @@ class GpdPlanner:
         scored, _, _ = score_candidates(grasps, cand.cloud, cfg, self.scorer, tree=cand.tree)
         if prune:
             scored = scored[kept_wherever(scored, cfg.hand, cfg.selection)]
-        scored, overlap = self._fit_panda(scored, cand.cloud.points, cand.table_plane)
+        scored, overlap, span = self._fit_panda(scored, cand.cloud.points, cand.table_plane)
         if self.panda_check and len(scored):
             free = panda_collision_free(scored.T_cloud_hand, cand.cloud.points)
-            scored, overlap = scored[free], overlap[free]
+            scored, overlap, span = scored[free], overlap[free], span[free]
         unseen, face = np.zeros(len(scored)), None
         if self.max_unseen is not None and len(scored):
             volume = workspace_unobserved(cand.cloud, obs.workspace)
@@ -519,23 +543,24 @@ class GpdPlanner:
         if self.min_contact_depth is not None:
             above = cand.cloud.points[above_table(cand.cloud.points, cand.table_plane)]
             depth = panda_contact_depth(scored.T_cloud_hand, above)
-        return FeasibleHands(scored, overlap, unseen, cand.cloud, cand.table_plane, cfg, len(cand.grasps), face, depth)
+        return FeasibleHands(scored, overlap, unseen, cand.cloud, cand.table_plane, cfg, len(cand.grasps), face, depth,
+                             span)
 
-    def _fit_panda(self, grasps: Grasps, points: np.ndarray, table_plane) -> tuple[Grasps, np.ndarray]:
+    def _fit_panda(self, grasps: Grasps, points: np.ndarray, table_plane) -> tuple[Grasps, np.ndarray, np.ndarray]:
         """The robot's own push (``max_advance``) and centring (``centre``) of the scored hands
-        against the cloud ``points`` (N, 3), and their fingers' overlap with what is between
-        them (M,), metres."""
+        against the cloud ``points`` (N, 3), their fingers' overlap with what is between them
+        (M,) and its span along the closing direction (M,), metres (the table left out)."""
         from .hand import advanced, panda_advance, panda_closing_region, panda_grip
 
         if not len(grasps):
-            return grasps, np.zeros(0)
+            return grasps, np.zeros(0), np.zeros(0)
         pushed = np.zeros(len(grasps))
         if self.max_advance > 0:
             pushed = panda_advance(grasps.T_cloud_hand, points, self.max_advance)
             grasps = advanced(grasps, pushed)
         above = points[above_table(points, table_plane)]  # the table is not something to hold
         if self.centre:
-            _, _, offset, axis_offset = panda_grip(grasps.T_cloud_hand, above)
+            _, _, offset, axis_offset, _ = panda_grip(grasps.T_cloud_hand, above)
             half_pad = float(panda_closing_region()[1][2])
             T = np.array(grasps.T_cloud_hand)
             T[:, :3, 3] += offset[:, None] * T[:, :3, 1] + np.clip(axis_offset, -half_pad, half_pad)[:, None] * T[:, :3, 2]
@@ -543,8 +568,8 @@ class GpdPlanner:
             if self.max_advance > 0:  # what is ahead changed; the push stays within max_advance in all
                 more = np.minimum(panda_advance(grasps.T_cloud_hand, points, self.max_advance), self.max_advance - pushed)
                 grasps = advanced(grasps, more)
-        _, overlap, _, _ = panda_grip(grasps.T_cloud_hand, above)
-        return grasps, overlap
+        _, overlap, _, _, span = panda_grip(grasps.T_cloud_hand, above)
+        return grasps, overlap, span
 
 
 def planner_from_name(name: str, rng: np.random.Generator, model: str | None = None, threads: int = 1,
@@ -578,4 +603,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MIN_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
