@@ -544,6 +544,27 @@ def test_gpd_planner_drops_hands_that_would_close_on_more_than_they_were_scored_
     assert len(_fixed_planner(g, overlap, unseen, span=span, max_extra_span=0.005, keep=(0, 1))(obs)) == 0
 
 
+def test_workspace_unobserved_reaches_the_shadow_length_behind_the_surface():
+    """A wall seen from the origin: a point 0.15 m behind it on a camera ray is unobserved with a
+    0.2 m shadow, observed (free) with a 0.1 m one; one in front of it never is. A planner
+    refuses a shadow length that is not positive."""
+    from gpd.config import Config
+    from gpd.scoring.scorers import AntipodalScorer
+    from gpd.sim.planners import GpdPlanner, workspace_unobserved
+    from gpd.types import Cloud
+
+    ys, zs = np.meshgrid(np.arange(-0.05, 0.0501, 0.002), np.arange(-0.05, 0.0501, 0.002), indexing="ij")
+    wall = Cloud.from_points(np.stack([np.full(ys.size, 0.5), ys.ravel(), zs.ravel()], 1), camera_position=(0, 0, 0))
+    ws = (0.4, 0.8, -0.1, 0.1, -0.1, 0.1)
+    behind, before = np.array([[0.65, 0.001, 0.001]]), np.array([[0.45, 0.001, 0.001]])
+    short, long_ = workspace_unobserved(wall, ws, length=0.1), workspace_unobserved(wall, ws, length=0.2)
+    assert not short.contains(behind)[0] and long_.contains(behind)[0]
+    assert not short.contains(before)[0] and not long_.contains(before)[0]
+    assert short.contains(np.array([[0.55, 0.001, 0.001]]))[0]
+    with pytest.raises(ValueError, match="shadow_length"):
+        GpdPlanner(AntipodalScorer(), Config(), np.random.default_rng(0), shadow_length=0.0)
+
+
 def test_box_rests_on_table_and_hand_pose_round_trips():
     world, hand, obj = box_world()
     with world:
@@ -825,7 +846,8 @@ def test_cli_bench_clutter_errors(tmp_path):
     for flag, value in (("--max-unseen", "1.5"), ("--max-face-unseen", "-0.1"), ("--prefer-width-mm", "-5"),
                         ("--max-advance-mm", "200"), ("--min-contact-depth-mm", "-1"),
                         ("--fallback-unseen", "2"), ("--max-searches", "0"), ("--avoid-failures-mm", "-3"),
-                        ("--min-score", "1.0"), ("--max-extra-span-mm", "-1")):
+                        ("--min-score", "1.0"), ("--max-extra-span-mm", "-1"),
+                        ("--shadow-length-mm", "0")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 

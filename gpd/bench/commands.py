@@ -141,6 +141,8 @@ def cmd_bench_clutter(args) -> int:
     fallback_unseen = _share_or_off("--fallback-unseen", args.fallback_unseen)
     min_contact_depth = _mm_or_off("--min-contact-depth-mm", args.min_contact_depth_mm, 40)
     prefer_width = _mm_or_off("--prefer-width-mm", args.prefer_width_mm, 80, "the preference")
+    if not 0 < args.shadow_length_mm <= 1000:
+        raise GpdInputError(f"--shadow-length-mm: must be within (0, 1000] mm, got {args.shadow_length_mm}")
     max_extra_span = _mm_or_off("--max-extra-span-mm", args.max_extra_span_mm, 80, "the check")
     avoid_radius = _mm_or_off("--avoid-failures-mm", args.avoid_failures_mm, 300, "the memory of failed grasps")
     if args.seen_only and max_unseen is None:
@@ -182,7 +184,7 @@ def cmd_bench_clutter(args) -> int:
                                  max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth,
                                  fallback_unseen=fallback_unseen, max_searches=args.max_searches,
                                  avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
-                                 max_extra_span=max_extra_span)
+                                 max_extra_span=max_extra_span, shadow_length=args.shadow_length_mm / 1000.0)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -203,7 +205,7 @@ def cmd_bench_clutter(args) -> int:
     res.update(planner=planner_name, model=args.model, samples=args.samples, min_score=args.min_score, max_advance=max_advance, max_unseen=max_unseen,
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
-               max_extra_span=max_extra_span, prefer_width=prefer_width,
+               max_extra_span=max_extra_span, shadow_length=args.shadow_length_mm / 1000.0, prefer_width=prefer_width,
                objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
@@ -216,7 +218,7 @@ def cmd_bench_clutter(args) -> int:
 
 def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
-                                MIN_CONTACT_DEPTH, MIN_SCORE, PREFER_WIDTH, SEEN_FIRST)
+                                MIN_CONTACT_DEPTH, MIN_SCORE, PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH)
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -247,6 +249,9 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--max-unseen", type=float, default=MAX_UNSEEN,
                    help="prefer grasps whose fingers pass through at most this share of space no camera saw on "
                         f"their way in (default {MAX_UNSEEN}; 1 turns the preference off)")
+    c.add_argument("--shadow-length-mm", type=float, default=SHADOW_LENGTH * 1000,
+                   help="the space no camera saw reaches this many millimetres behind each observed point along "
+                        f"its camera ray (default {SHADOW_LENGTH * 1000:g})")
     c.add_argument("--max-face-unseen", type=float, default=MAX_FACE_UNSEEN,
                    help="with --max-unseen, the preferred grasps must also have at most this share of their "
                         f"fingers' inner faces' way in unseen (default {MAX_FACE_UNSEEN}; 1 turns it off)")

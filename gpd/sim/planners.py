@@ -130,6 +130,10 @@ SEEN_FIRST = False
 #: ``max_extra_span``; :meth:`FeasibleHands.fits_as_scored`).
 MAX_EXTRA_SPAN = None
 
+#: Metres: how far behind each observed point the planner's unobserved volume reaches along the
+#: camera's ray (:func:`workspace_unobserved` ``length``; :class:`GpdPlanner` ``shadow_length``).
+SHADOW_LENGTH = 0.10
+
 #: The width preference, off (None). On the train objects (the same 600 candidates as
 #: :data:`MAX_UNSEEN`), grasps under 0.05 m wide as measured on the cloud succeeded 347 of 439
 #: times (79%), wider ones 84 of 161 (52%). On the YCB test objects, preferring them (0.05 m) did
@@ -352,6 +356,10 @@ class GpdPlanner:
             fitted pose close on at most this much more than the width they were scored on
             (:meth:`FeasibleHands.fits_as_scored`, :data:`MAX_EXTRA_SPAN`): the push forward can
             carry a hand scored on a bottle's cap down onto its shoulder.
+        shadow_length: metres; the unobserved volume behind each observed point reaches this far
+            along the camera's ray (:func:`workspace_unobserved`, :data:`SHADOW_LENGTH`). From
+            GIGA's side view, 30 degrees above the table, a tall object's shadow is longer than
+            0.10 m.
         roi_inset: samples are drawn only inside the workspace shrunk by this many metres (the
             region of interest), so that none lies on a tray's walls; and a grasp whose closing
             region holds part of a known obstacle (a wall between the fingers) is dropped.
@@ -365,7 +373,8 @@ class GpdPlanner:
                  min_contact_depth: float | None = MIN_CONTACT_DEPTH,
                  fallback_unseen: float | None = FALLBACK_UNSEEN, max_searches: int = MAX_SEARCHES,
                  avoid_radius: float | None = AVOID_RADIUS, seen_only: bool = False,
-                 seen_first: bool = SEEN_FIRST, max_extra_span: float | None = MAX_EXTRA_SPAN):
+                 seen_first: bool = SEEN_FIRST, max_extra_span: float | None = MAX_EXTRA_SPAN,
+                 shadow_length: float = SHADOW_LENGTH):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -389,6 +398,9 @@ class GpdPlanner:
         self.seen_only = bool(seen_only)
         self.seen_first = bool(seen_first)
         self.max_extra_span = None if max_extra_span is None else float(max_extra_span)
+        if not shadow_length > 0:
+            raise ValueError(f"GpdPlanner: shadow_length must be positive metres, got {shadow_length}")
+        self.shadow_length = float(shadow_length)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
@@ -535,7 +547,7 @@ class GpdPlanner:
             scored, overlap, span = scored[free], overlap[free], span[free]
         unseen, face = np.zeros(len(scored)), None
         if self.max_unseen is not None and len(scored):
-            volume = workspace_unobserved(cand.cloud, obs.workspace)
+            volume = workspace_unobserved(cand.cloud, obs.workspace, length=self.shadow_length)
             unseen = panda_unseen(scored.T_cloud_hand, volume)
             if self.max_face_unseen is not None:
                 face = panda_face_unseen(scored.T_cloud_hand, volume)
@@ -603,4 +615,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
