@@ -59,15 +59,45 @@ def candidate_features(planner, obs, world, rng):
 
     count, overlap, offset, _, span = panda_grip(g.T_cloud_hand, cloud.points)
     volume = workspace_unobserved(cloud, obs.workspace)
+    long_volume = workspace_unobserved(cloud, obs.workspace, length=LONG_SHADOW)
     view = g.position - cloud.camera_positions[0]
     view_cos = np.abs(np.einsum("mi,mi->m", g.T_cloud_hand[:, :3, 1], view / np.linalg.norm(view, axis=1, keepdims=True)))
     feats = {"count": count, "overlap": overlap, "offset": offset, "span": span, "score": g.score, "observed": observed.astype(int), "true": true.astype(int), "width": g.width,
              "angle_deg": angle, "height": g.sample[:, 2], "utility": utility(g, up, sel),
              "unseen": panda_unseen(g.T_cloud_hand, volume), "unseen_final": panda_unseen(g.T_cloud_hand, volume, 0.0),
              "face_unseen": panda_face_unseen(g.T_cloud_hand, volume), "view_cos": view_cos,
+             "unseen_long": panda_unseen(g.T_cloud_hand, long_volume),
+             "face_unseen_long": panda_face_unseen(g.T_cloud_hand, long_volume),
              "contact_depth": panda_contact_depth(g.T_cloud_hand, cloud.points[above_table(cloud.points, table_plane)])}
     return g, feats
 
+
+#: Metres: the longer shadow behind observed points that the ``*_long`` unseen shares use.
+LONG_SHADOW = 0.30
+
+
+def _planner_rule(min_score=0.5, max_extra_span=None, long_shadow=False):
+    """The planner's first tier, then any hand (both at 20 mm of overlap), by utility, with a
+    score floor, a span check (:meth:`gpd.sim.planners.FeasibleHands.fits_as_scored`) and the
+    unseen shares from :data:`LONG_SHADOW` shadows as options."""
+    def rule(f):
+        unseen, face = (f["unseen_long"], f["face_unseen_long"]) if long_shadow else (f["unseen"], f["face_unseen"])
+        ok = f["score"] >= min_score
+        if max_extra_span is not None:
+            ok &= f["span"] <= f["width"] + max_extra_span
+        first = (unseen <= MAX_UNSEEN) & (face <= MAX_FACE_UNSEEN) & (f["contact_depth"] >= MIN_CONTACT_DEPTH)
+        return np.where(ok, f["utility"] + 1e3 * first, -np.inf)
+    return rule
+
+
+#: The planner's rule and its variants (``--rules planner``).
+PLANNER_RULES = {
+    "planner: first tier, then any": _planner_rule(),
+    "planner, score>=0.7": _planner_rule(min_score=0.7),
+    "planner, span <= width + 10 mm": _planner_rule(max_extra_span=0.01),
+    "planner, 0.3 m shadows": _planner_rule(long_shadow=True),
+    "planner, all three": _planner_rule(min_score=0.7, max_extra_span=0.01, long_shadow=True),
+}
 
 #: Selection rules: name -> (M,) priority (higher first; -inf = not allowed), from the features.
 RULES = {
@@ -114,8 +144,11 @@ def main() -> None:
                     help="metres the planner may push the Panda forward (GpdPlanner.max_advance; 0: off)")
     ap.add_argument("--no-centre", action="store_true", help="no centring of the hands (GpdPlanner.centre)")
     ap.add_argument("--min-overlap", type=float, default=0.02, help="metres (GpdPlanner.min_overlap; 0: off)")
+    ap.add_argument("--rules", choices=("all", "planner"), default="all",
+                    help="all: every rule (RULES and PLANNER_RULES); planner: the planner's rule and its variants")
     ap.add_argument("--json")
     args = ap.parse_args()
+    rules = PLANNER_RULES if args.rules == "planner" else {**RULES, **PLANNER_RULES}
 
     pool = object_pool(mesh_list(args.objects))
     protocol = vgn_protocol(args.scene)
@@ -135,7 +168,7 @@ def main() -> None:
                 print(f"scene {s}: no candidate", flush=True)
                 continue
             picks: dict[int, list[str]] = {}
-            for name, rule in RULES.items():
+            for name, rule in rules.items():
                 p = rule(f)
                 if np.isfinite(p).any():
                     picks.setdefault(int(np.argmax(p)), []).append(name)
@@ -174,6 +207,12 @@ def main() -> None:
     first_tier = lambda r: r["unseen"] <= MAX_UNSEEN and r["face_unseen"] <= MAX_FACE_UNSEEN  # noqa: E731
     bins.append(("seen, depth < 3 mm", lambda r: first_tier(r) and r["contact_depth"] < MIN_CONTACT_DEPTH))
     bins.append(("seen, depth >= 3 mm", lambda r: first_tier(r) and r["contact_depth"] >= MIN_CONTACT_DEPTH))
+    for lo, hi in ((-1.0, 0.005), (0.005, 0.01), (0.01, 1.0)):
+        bins.append((f"span - width {1000 * lo:.0f}-{1000 * hi:.0f} mm", lambda r, lo=lo, hi=hi: lo <= r["span"] - r["width"] < hi))
+    bins.append(("seen, seen with 0.3 m shadows too", lambda r: first_tier(r) and r["unseen_long"] <= MAX_UNSEEN
+                 and r["face_unseen_long"] <= MAX_FACE_UNSEEN))
+    bins.append(("seen, unseen with 0.3 m shadows", lambda r: first_tier(r) and not (
+        r["unseen_long"] <= MAX_UNSEEN and r["face_unseen_long"] <= MAX_FACE_UNSEEN)))
     for lo, hi in ((0, 0.3), (0.3, 0.6), (0.6, 0.85), (0.85, 1.01)):
         bins.append((f"|closing . view| {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: lo <= r["view_cos"] < hi))
     for name, keep in bins:
@@ -181,10 +220,22 @@ def main() -> None:
         short = sum(r["shortfall"] > 0.005 for r in rows)
         print(f"  {name:34s} {rate(rows)}  stopped > 5 mm short {short}/{len(rows)}")
     print("\nfirst grasp of each rule:")
-    for name in RULES:
+    for name in rules:
         rows = [t for t in trials if name in t["picked_by"]]
         print(f"  {name:62s} {rate(rows)}  true-positive {sum(r['true'] for r in rows)}/{len(rows)}  "
               f"failures {failure_counts(rows)}")
+    base = next(iter(PLANNER_RULES))
+    print(f"\npaired against {base!r}, on the scenes where the two pick different grasps:")
+    by_scene: dict[int, dict[str, dict]] = {}
+    for t in trials:
+        for name in t["picked_by"]:
+            by_scene.setdefault(t["scene"], {})[name] = t
+    for name in PLANNER_RULES:
+        if name == base or name not in rules:
+            continue
+        pairs = [(p[base], p[name]) for p in by_scene.values() if base in p and name in p and p[base] is not p[name]]
+        print(f"  {name:40s} {len(pairs)} scenes: {base} {sum(a['success'] for a, _ in pairs)}, "
+              f"this rule {sum(b['success'] for _, b in pairs)}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"args": vars(args), "trials": trials}, fh, indent=1)
