@@ -5,9 +5,13 @@ each attempt whose hand stopped more than ``--short`` metres before its pose, lo
 contact (``stop_contact`` of :class:`gpd.sim.execute.AttemptResult`): the hand's part (palm, the
 +y or the -y finger), where on it (hand frame), what it touched (the target, another object, the
 table), how far that point is from the nearest point of the cloud the planner saw, and whether it
-lies in the unobserved volume (:func:`gpd.sim.planners.workspace_unobserved`). A contact far from
-every observed point and in unobserved space is an object the camera did not see; one next to
-observed points is the planner's own geometry (its boxes, its margins) being wrong.
+lies in the unobserved volume (:func:`gpd.sim.planners.workspace_unobserved`), and how far behind
+the first surface the camera saw along its ray it lies (``behind_surface``: the contact's range
+from the first camera less the nearest range of the observed points within ``RAY_CONE_DEG`` of
+that ray). A contact far from every observed point and in unobserved space is an object the
+camera did not see; one next to observed points is the planner's own geometry (its boxes, its
+margins) being wrong; one more than the shadow length (:data:`gpd.sim.planners.SHADOW_LENGTH`)
+behind the surface is in space the planner counted as seen.
 
     .venv/bin/python experiments/sim_contact_study.py /tmp/test_meshes.txt --scene pile --rounds 10 --seed 0 --json out.json
 """
@@ -19,6 +23,22 @@ import os
 from collections import Counter
 
 import numpy as np
+
+#: Degrees: the observed points within this angle of the camera's ray through a contact are the
+#: ray's (0.4 degrees is about 4 mm at 0.6 m, a little more than the cloud's spacing).
+RAY_CONE_DEG = 0.4
+
+
+def behind_surface(point: np.ndarray, cloud) -> float | None:
+    """Metres by which ``point`` (3,) lies behind the nearest observed point on its ray from the
+    cloud's first camera (within :data:`RAY_CONE_DEG`); None when no observed point is on it."""
+    cam = np.asarray(cloud.camera_positions[0], dtype=np.float64)
+    ray = point - cam
+    dist = float(np.linalg.norm(ray))
+    v = cloud.points - cam
+    r = np.linalg.norm(v, axis=1)
+    on_ray = (v @ (ray / dist)) > np.cos(np.radians(RAY_CONE_DEG)) * r
+    return None if not on_ray.any() else dist - float(r[on_ray].min())
 
 
 def contact_row(entry: dict, obs, short: float) -> dict | None:
@@ -37,8 +57,9 @@ def contact_row(entry: dict, obs, short: float) -> dict | None:
     first = (entry.get("planner") or {}).get("first") or {}
     return {"success": entry["success"], "target": entry["target"], "touched": stop["body"], "part": stop["part"],
             "in_hand": stop["in_hand"], "shortfall": entry["shortfall"], "width": entry["width"],
-            "cloud_distance": distance, "in_unobserved": unseen, "planner_unseen": first.get("unseen"),
-            "planner_face_unseen": first.get("face_unseen")}
+            "cloud_distance": distance, "in_unobserved": unseen, "behind_surface": behind_surface(point, obs.cloud),
+            "planner_unseen": first.get("unseen"), "planner_face_unseen": first.get("face_unseen"),
+            "tier": (entry.get("planner") or {}).get("tier")}
 
 
 def summary(rows: list[dict], attempts: list[dict], short: float) -> str:
@@ -58,6 +79,13 @@ def summary(rows: list[dict], attempts: list[dict], short: float) -> str:
     d = np.array([r["cloud_distance"] for r in rows]) * 1000
     lines.append(f"  contact to the nearest observed point: median {np.median(d):.1f} mm, range {d.min():.1f}-{d.max():.1f} mm; "
                  f"in the unobserved volume: {sum(r['in_unobserved'] for r in rows)}")
+    behind = np.array([r["behind_surface"] for r in rows if r["behind_surface"] is not None])
+    if len(behind):
+        from gpd.sim.planners import SHADOW_LENGTH
+
+        lines.append(f"  behind the first observed surface on the camera ray: median {1000 * np.median(behind):.0f} mm, "
+                     f"range {1000 * behind.min():.0f}-{1000 * behind.max():.0f} mm; beyond the planner's "
+                     f"{1000 * SHADOW_LENGTH:.0f} mm shadow: {int((behind > SHADOW_LENGTH).sum())} of {len(behind)}")
     lines.append(f"  targets: {dict(Counter(r['target'] for r in rows).most_common(8))}")
     return "\n".join(lines)
 
