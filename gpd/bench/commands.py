@@ -115,6 +115,11 @@ def _mm_or_off(flag: str, value: float, upper: float, what: str = "it") -> float
     return None if value == 0 else value / 1000.0
 
 
+def _off_mm(metres: float | None) -> float:
+    """A metre constant as the millimetre default of an option where 0 means off (None)."""
+    return 0.0 if metres is None else metres * 1000
+
+
 def cmd_bench_clutter(args) -> int:
     from ..dataset.meshes import mesh_list
     from .clutter import CONTINGENCIES, object_pool
@@ -265,21 +270,20 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--max-searches", type=int, default=MAX_SEARCHES,
                    help="search for candidates again (fresh samples, hands pooled) while no grasp is in the first "
                         f"tier, at most this many searches per attempt (default {MAX_SEARCHES})")
-    c.add_argument("--avoid-failures-mm", type=float, default=0.0 if AVOID_RADIUS is None else AVOID_RADIUS * 1000,
+    c.add_argument("--avoid-failures-mm", type=float, default=_off_mm(AVOID_RADIUS),
                    help="after a failed grasp, try grasps closing farther than this many millimetres from it first, "
-                        "until one succeeds (the planner is told each grasp's outcome; default "
-                        f"{0 if AVOID_RADIUS is None else AVOID_RADIUS * 1000:g}: 0 is off)")
+                        f"until one succeeds (the planner is told each grasp's outcome; default {_off_mm(AVOID_RADIUS):g}: "
+                        "0 is off)")
     c.add_argument("--seen-only", action="store_true",
                    help="send only grasps of the first tier (fingers' way in and inner faces seen, pads inside the "
                         "tips); find nothing otherwise, which ends a VGN round: fewer failures, fewer objects removed")
     c.add_argument("--seen-first", action=argparse.BooleanOptionalAction, default=SEEN_FIRST,
                    help="try the first tier's conditions at the 10 mm fallback overlap before any grasp at 20 mm "
                         f"(default: {'on' if SEEN_FIRST else 'off'})")
-    c.add_argument("--max-extra-span-mm", type=float, default=0.0 if MAX_EXTRA_SPAN is None else MAX_EXTRA_SPAN * 1000,
+    c.add_argument("--max-extra-span-mm", type=float, default=_off_mm(MAX_EXTRA_SPAN),
                    help="drop grasps whose fingers, once pushed in and centred, would close on more than this many "
-                        "millimetres beyond the width they were scored on (default "
-                        f"{0 if MAX_EXTRA_SPAN is None else MAX_EXTRA_SPAN * 1000:g}: 0 is off)")
-    c.add_argument("--prefer-width-mm", type=float, default=0.0 if PREFER_WIDTH is None else PREFER_WIDTH * 1000,
+                        f"millimetres beyond the width they were scored on (default {_off_mm(MAX_EXTRA_SPAN):g}: 0 is off)")
+    c.add_argument("--prefer-width-mm", type=float, default=_off_mm(PREFER_WIDTH),
                    help="prefer grasps at most this many millimetres wide, as measured on the cloud "
                         "(default 0: no preference; 50 helped on the train objects and hurt on the test ones)")
     c.add_argument("--json", metavar="FILE", help="write every attempt and the summaries here")
