@@ -207,7 +207,8 @@ def cmd_bench_clutter(args) -> int:
     on_attempt = _snapshot_writer(args.video, HandGeometry()) if args.video else None
     seeds = list(range(args.seed, args.seed + args.seeds))
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
-    res.update(planner=planner_name, model=args.model, samples=args.samples, min_score=args.min_score, max_advance=max_advance, max_unseen=max_unseen,
+    res.update(planner=planner_name, model=args.model, samples=args.samples, min_score=args.min_score,
+               max_advance=max_advance, max_unseen=max_unseen,
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
                max_extra_span=max_extra_span, shadow_length=args.shadow_length_mm / 1000.0, prefer_width=prefer_width,

@@ -122,12 +122,18 @@ AVOID_RADIUS = None
 
 #: Whether the selection tiers put the first tier's conditions (seen, inner faces seen, pads
 #: inside the tips) at the fallback overlap before any hand at the full overlap
-#: (:class:`GpdPlanner` ``seen_first``). Off: the order is by overlap first.
+#: (:class:`GpdPlanner` ``seen_first``). Off: the order is by overlap first. On the YCB test
+#: objects (5 x 10 VGN rounds, the S runs' scenes) it moved few attempts between tiers and left
+#: the GSR within the runs' noise: piles 74.0 +/- 7.0 against 76.6 +/- 5.9, packed 84.3 +/- 8.3
+#: against 83.4 +/- 12.7 (experiments/README.md).
 SEEN_FIRST = False
 
 #: Metres, or None (off): a hand whose Panda fingers, once pushed and centred, would close on
 #: more than this beyond the width it was scored on is dropped (:class:`GpdPlanner`
-#: ``max_extra_span``; :meth:`FeasibleHands.fits_as_scored`).
+#: ``max_extra_span``; :meth:`FeasibleHands.fits_as_scored`). Off: with 0.01 and a 0.7 score
+#: floor together (5 x 10 VGN rounds, YCB test objects) no executed hand had 10 mm or more of
+#: extra span; piles GSR 75.3 +/- 4.4 and DR 59.7 against 76.6 and 67.8 without, packed 86.3 +/-
+#: 6.3 and 62.4 against 83.4 and 67.3.
 MAX_EXTRA_SPAN = None
 
 #: Metres: how far behind each observed point the planner's unobserved volume reaches along the
@@ -145,7 +151,9 @@ SHADOW_LENGTH = 0.10
 PREFER_WIDTH = None
 
 #: The score under which the simulated planners drop a scored hand before selection
-#: (:func:`sim_config` ``min_score``; the LeNet's output is a probability).
+#: (:func:`sim_config` ``min_score``; the LeNet's output is a probability). 0.7 (with a 10 mm
+#: span check, :data:`MAX_EXTRA_SPAN`) left the first tier's success where it was (piles 86.4%
+#: against 86.3%) and ended more rounds with no grasp, so 0.5 stays.
 MIN_SCORE = 0.5
 
 #: Points less than this many metres above the fitted table plane are the table (noise included:
