@@ -138,6 +138,8 @@ MAX_EXTRA_SPAN = None
 
 #: Metres: how far behind each observed point the planner's unobserved volume reaches along the
 #: camera's ray (:func:`workspace_unobserved` ``length``; :class:`GpdPlanner` ``shadow_length``).
+#: 0.30 on the YCB test piles (5 x 10 VGN rounds) repeated 42 of the 50 rounds attempt for
+#: attempt: GSR 77.2 +/- 5.1 against 76.6 +/- 5.9, so 0.10 stays.
 SHADOW_LENGTH = 0.10
 
 #: The width preference, off (None). On the train objects (the same 600 candidates as
