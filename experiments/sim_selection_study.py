@@ -57,7 +57,9 @@ def candidate_features(planner, obs, world, rng):
     from gpd.sim.hand import panda_contact_depth, panda_face_unseen, panda_grip, panda_unseen
     from gpd.sim.planners import above_table, workspace_unobserved
 
-    count, overlap, offset, _, span = panda_grip(g.T_cloud_hand, cloud.points)
+    count, overlap, offset, _, _ = panda_grip(g.T_cloud_hand, cloud.points)
+    above = cloud.points[above_table(cloud.points, table_plane)]
+    span = panda_grip(g.T_cloud_hand, above)[4]  # as the planner measures it: the table left out
     volume = workspace_unobserved(cloud, obs.workspace)
     long_volume = workspace_unobserved(cloud, obs.workspace, length=LONG_SHADOW)
     view = g.position - cloud.camera_positions[0]
@@ -68,7 +70,7 @@ def candidate_features(planner, obs, world, rng):
              "face_unseen": panda_face_unseen(g.T_cloud_hand, volume), "view_cos": view_cos,
              "unseen_long": panda_unseen(g.T_cloud_hand, long_volume),
              "face_unseen_long": panda_face_unseen(g.T_cloud_hand, long_volume),
-             "contact_depth": panda_contact_depth(g.T_cloud_hand, cloud.points[above_table(cloud.points, table_plane)])}
+             "contact_depth": panda_contact_depth(g.T_cloud_hand, above)}
     return g, feats
 
 
