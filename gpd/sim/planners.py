@@ -133,7 +133,8 @@ SEEN_FIRST = False
 #: ``max_extra_span``; :meth:`FeasibleHands.fits_as_scored`). Off: with 0.01 and a 0.7 score
 #: floor together (5 x 10 VGN rounds, YCB test objects) no executed hand had 10 mm or more of
 #: extra span; piles GSR 75.3 +/- 4.4 and DR 59.7 against 76.6 and 67.8 without, packed 86.3 +/-
-#: 6.3 and 62.4 against 83.4 and 67.3.
+#: 6.3 and 62.4 against 83.4 and 67.3. With 0.005 alone: piles 78.2 +/- 5.8 and 68.2, packed 84.4
+#: +/- 10.2 and 69.6, up on all four but within the runs' noise, and chosen on those test objects.
 MAX_EXTRA_SPAN = None
 
 #: Metres: how far behind each observed point the planner's unobserved volume reaches along the
