@@ -31,7 +31,8 @@ RAY_CONE_DEG = 0.4
 
 def behind_surface(point: np.ndarray, cloud) -> float | None:
     """Metres by which ``point`` (3,) lies behind the nearest observed point on its ray from the
-    cloud's first camera (within :data:`RAY_CONE_DEG`); None when no observed point is on it."""
+    cloud's first camera (within :data:`RAY_CONE_DEG`; negative: in front of it, in space the
+    camera saw through); None when no observed point is on it."""
     cam = np.asarray(cloud.camera_positions[0], dtype=np.float64)
     ray = point - cam
     dist = float(np.linalg.norm(ray))
@@ -54,12 +55,13 @@ def contact_row(entry: dict, obs, short: float) -> dict | None:
     point = np.asarray(stop["point"], dtype=np.float64)
     distance = float(cKDTree(obs.cloud.points).query(point)[0]) if len(obs.cloud.points) else float("inf")
     unseen = bool(workspace_unobserved(obs.cloud, obs.workspace).contains(point[None])[0])
-    first = (entry.get("planner") or {}).get("first") or {}
+    planner = entry.get("planner") or {}
+    first = planner.get("first") or {}
     return {"success": entry["success"], "target": entry["target"], "touched": stop["body"], "part": stop["part"],
             "in_hand": stop["in_hand"], "shortfall": entry["shortfall"], "width": entry["width"],
             "cloud_distance": distance, "in_unobserved": unseen, "behind_surface": behind_surface(point, obs.cloud),
             "planner_unseen": first.get("unseen"), "planner_face_unseen": first.get("face_unseen"),
-            "tier": (entry.get("planner") or {}).get("tier")}
+            "tier": planner.get("tier")}
 
 
 def summary(rows: list[dict], attempts: list[dict], short: float) -> str:

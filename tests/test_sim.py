@@ -853,12 +853,13 @@ def test_cli_bench_clutter_errors(tmp_path):
 
 
 def test_planner_from_name_passes_the_score_floor_to_selection():
-    """``min_score`` reaches the selection config of every contingency, and a hand under it is
-    dropped before the Panda's fit (kept_wherever)."""
+    """``min_score`` reaches the selection config of the LeNet and the antipodal contingencies,
+    and a hand under it is dropped before the Panda's fit (kept_wherever)."""
     from gpd.selection import kept_wherever
     from gpd.sim.planners import MIN_SCORE, planner_from_name
 
     assert planner_from_name("antipodal", np.random.default_rng(0)).config.selection.min_score == MIN_SCORE
+    assert planner_from_name("gpd", np.random.default_rng(0), min_score=0.7).config.selection.min_score == 0.7
     strict = planner_from_name("antipodal", np.random.default_rng(0), min_score=0.7)
     assert strict.config.selection.min_score == 0.7
     T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])

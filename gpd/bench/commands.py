@@ -148,6 +148,7 @@ def cmd_bench_clutter(args) -> int:
     prefer_width = _mm_or_off("--prefer-width-mm", args.prefer_width_mm, 80, "the preference")
     if not 0 < args.shadow_length_mm <= 1000:
         raise GpdInputError(f"--shadow-length-mm: must be within (0, 1000] mm, got {args.shadow_length_mm}")
+    shadow_length = args.shadow_length_mm / 1000.0
     max_extra_span = _mm_or_off("--max-extra-span-mm", args.max_extra_span_mm, 80, "the check")
     avoid_radius = _mm_or_off("--avoid-failures-mm", args.avoid_failures_mm, 300, "the memory of failed grasps")
     if args.seen_only and max_unseen is None:
@@ -189,7 +190,7 @@ def cmd_bench_clutter(args) -> int:
                                  max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth,
                                  fallback_unseen=fallback_unseen, max_searches=args.max_searches,
                                  avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
-                                 max_extra_span=max_extra_span, shadow_length=args.shadow_length_mm / 1000.0)
+                                 max_extra_span=max_extra_span, shadow_length=shadow_length)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -211,7 +212,7 @@ def cmd_bench_clutter(args) -> int:
                max_advance=max_advance, max_unseen=max_unseen,
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
-               max_extra_span=max_extra_span, shadow_length=args.shadow_length_mm / 1000.0, prefer_width=prefer_width,
+               max_extra_span=max_extra_span, shadow_length=shadow_length, prefer_width=prefer_width,
                objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
