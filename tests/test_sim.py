@@ -653,6 +653,70 @@ def test_scene_with_a_fixed_seed_is_reproducible(scene):
         np.testing.assert_array_equal(a, b)
 
 
+def test_scaled_object_is_simulated_at_its_scale():
+    """A 0.04 x 0.06 x 0.10 m box whose frame is 0.01 m off its centre, added at scale 0.5: its
+    mesh, centre of mass and collision shape are half size (pybullet's bounding box adds its
+    contact margin), and it comes to rest standing 0.05 m tall on the table."""
+    m = trimesh.creation.box(extents=(0.04, 0.06, 0.10))
+    m.apply_translation((0.01, 0.0, 0.05))
+    with SimWorld() as world:
+        T = np.eye(4)
+        T[:3, 3] = (0.0, 0.0, 0.002)
+        o = world.add_object(m, T, "box", scale=0.5)
+        np.testing.assert_allclose(o.mesh.extents, (0.02, 0.03, 0.05), atol=1e-12)
+        np.testing.assert_allclose(o.com, (0.005, 0.0, 0.025), atol=1e-12)
+        assert o.scale == 0.5
+        lo, hi = world.pb.getAABB(o.body, physicsClientId=world.client)
+        np.testing.assert_allclose(np.subtract(hi, lo), (0.02, 0.03, 0.05), atol=0.003)
+        world.settle()
+        bounds = world.meshes_in_world()[0].bounds
+        assert bounds[0, 2] == pytest.approx(0.0, abs=0.002) and bounds[1, 2] == pytest.approx(0.05, abs=0.002)
+        with pytest.raises(ValueError, match="scale"):
+            world.add_object(m, T, "bad", scale=0.0)
+
+
+@pytest.mark.parametrize("scene", ["pile", "packed"])
+def test_scene_scales_each_object_within_its_range(scene):
+    """With ``object_scale`` (0.7, 0.9) every object's scale is in that range and its mesh is the
+    source mesh times it; a single value draws nothing, so (1, 1) lays out the same scene as the
+    default parameters."""
+    from gpd.sim.scenes import SCENES, SceneParams
+
+    meshes, names = _meshes(3)
+    source = dict(zip(names, meshes))
+    with SimWorld() as world:
+        SCENES[scene](world, meshes, names, np.random.default_rng(7), SceneParams(object_scale=(0.7, 0.9)))
+        assert len(world.objects) >= 2
+        for o in world.objects:
+            assert 0.7 <= o.scale <= 0.9
+            np.testing.assert_allclose(o.mesh.vertices, o.scale * source[o.name].vertices, atol=1e-12)
+        assert len({o.scale for o in world.objects}) == len(world.objects)
+    poses = []
+    for params in (SceneParams(), SceneParams(object_scale=(1.0, 1.0))):
+        with SimWorld() as world:
+            SCENES[scene](world, meshes, names, np.random.default_rng(7), params)
+            assert all(o.scale == 1.0 for o in world.objects)
+            poses.append([world.object_pose(o) for o in world.objects])
+    for a, b in zip(*poses):
+        np.testing.assert_array_equal(a, b)
+    for bad in ((0.0, 1.0), (0.9, 0.8)):
+        with pytest.raises(ValueError, match="object_scale"):
+            SceneParams(object_scale=bad)
+
+
+def test_vgn_protocol_scales_objects_as_vgn_does():
+    """VGN's scenes scale objects by U(0.8, 1.0) in piles and U(0.7, 0.9) packed; (1, 1) keeps
+    them full size; the paper's protocol does not scale; a round records each object's scale."""
+    assert clutter.vgn_protocol("pile").object_scale == (0.8, 1.0)
+    assert clutter.vgn_protocol("packed").object_scale == (0.7, 0.9)
+    assert clutter.vgn_protocol("pile", object_scale=(1, 1)).object_scale == (1.0, 1.0)
+    assert clutter.paper_protocol().object_scale == (1.0, 1.0)
+    log = _round(NothingPlanner(), clutter.vgn_protocol("packed"))
+    assert len(log["scales"]) == len(log["objects"]) == 2 and all(0.7 <= v <= 0.9 for v in log["scales"])
+    log = _round(NothingPlanner(), clutter.vgn_protocol("packed", object_scale=(1.0, 1.0)))
+    assert log["scales"] == [1.0, 1.0]
+
+
 class OraclePlanner:
     """Knows the scene holds upright boxes: a top grasp at the centre of the highest top face."""
 
@@ -850,6 +914,11 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--shadow-length-mm", "0")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],
+                  ["--protocol", "paper", "--object-scale", "0.8", "1.0"]):
+        r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", *extra], capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode != 0 and "--object-scale" in r.stderr and "Traceback" not in r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1
 
 
 def test_planner_from_name_passes_the_score_floor_to_selection():

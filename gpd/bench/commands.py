@@ -159,14 +159,21 @@ def cmd_bench_clutter(args) -> int:
         planner_name, cameras = CONTINGENCIES[args.contingency or "active"]
         planner_name = args.planner or planner_name
         cameras = args.cameras or cameras
+        if args.object_scale is not None:
+            raise GpdInputError("--object-scale: only for --protocol vgn (the paper's objects are full size)")
         protocol = paper_protocol(cameras, objects=args.objects_per_round or 10)
         label = f"paper, {args.contingency or 'active'}"
     else:
         if args.contingency:
             raise GpdInputError("--contingency: only for --protocol paper (use --planner and --cameras)")
         planner_name = args.planner or "gpd"
-        protocol = vgn_protocol(args.scene or "pile", args.cameras or "side", objects=args.objects_per_round or 5)
-        label = f"vgn {protocol.scene}, {protocol.cameras} view(s), planner {planner_name}"
+        if args.object_scale is not None and not 0 < args.object_scale[0] <= args.object_scale[1] <= 10:
+            raise GpdInputError(f"--object-scale: need 0 < LOW <= HIGH <= 10, got {args.object_scale[0]:g} {args.object_scale[1]:g}")
+        protocol = vgn_protocol(args.scene or "pile", args.cameras or "side", objects=args.objects_per_round or 5,
+                                object_scale=args.object_scale)
+        lo, hi = protocol.object_scale
+        label = (f"vgn {protocol.scene}, {protocol.cameras} view(s), objects scaled {lo:g}-{hi:g}, "
+                 f"planner {planner_name}")
     if planner_name != "gpd" and planner_name != "random" and args.model:
         raise GpdInputError("--model: only for the gpd and random planners")
     paths = mesh_list(args.objects)
@@ -235,6 +242,9 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--objects", required=True, metavar="DIR_OR_LIST",
                    help="a folder of meshes or a text file listing them (metres); each round draws from them")
     c.add_argument("--objects-per-round", type=int, help="default 5 (vgn) or 10 (paper)")
+    c.add_argument("--object-scale", type=float, nargs=2, metavar=("LOW", "HIGH"),
+                   help="vgn: scale each object's mesh by a factor drawn uniformly from LOW-HIGH (default the "
+                        "protocol's, as VGN's scenes do: 0.8 1.0 in piles, 0.7 0.9 packed; 1 1 keeps full size)")
     c.add_argument("--rounds", type=int, default=10, help="rounds per seed (default 10)")
     c.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     c.add_argument("--seeds", type=int, default=1, help="how many seeds from --seed (default 1)")

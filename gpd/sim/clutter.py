@@ -40,6 +40,9 @@ class Protocol:
     cameras: "side" (GIGA's single side view), "six" (VGN's 6 views), "passive" (two fixed
         cameras), "active" (a wrist sweep of 5 views).
     workspace_half, workspace_height: metres, the region the objects are in (and the cloud crop).
+    object_scale: (low, high), each object's mesh is scaled by a factor drawn uniformly from it
+        (dimensionless; :class:`~gpd.sim.scenes.SceneParams`): :data:`VGN_OBJECT_SCALE` for
+        the VGN protocol, 1 (full size) for the paper's.
     max_attempts: safety limit per round (3 x objects + 5).
     """
 
@@ -52,17 +55,29 @@ class Protocol:
     same_failure_limit: int | None
     workspace_half: float = 0.15
     workspace_height: float = 0.3
+    object_scale: tuple[float, float] = (1.0, 1.0)
 
     @property
     def max_attempts(self) -> int:
         return 3 * self.objects + 5
 
 
-def vgn_protocol(scene: str = "pile", cameras: str = "side", objects: int = 5) -> Protocol:
+#: The VGN protocol's object scaling, by scene: VGN's ``ClutterRemovalSim`` (which GIGA's
+#: benchmark reuses) loads each object with a scale drawn uniformly from 0.8-1.0 in piles and
+#: 0.7-0.9 in packed scenes (times a global scaling of 1 for every object set but its blocks).
+#: ``../shared/docs/benchmarks.md`` does not list it; the published figures were made with it.
+VGN_OBJECT_SCALE = {"pile": (0.8, 1.0), "packed": (0.7, 0.9)}
+
+
+def vgn_protocol(scene: str = "pile", cameras: str = "side", objects: int = 5,
+                 object_scale: tuple[float, float] | None = None) -> Protocol:
+    """The VGN/GIGA protocol (benchmarks.md section 3); ``object_scale`` None: the protocol's own
+    (:data:`VGN_OBJECT_SCALE`), (1, 1): the meshes at full size."""
     if scene not in ("pile", "packed"):
         raise ValueError(f"vgn protocol: scene must be pile or packed, got {scene!r}")
+    scale = VGN_OBJECT_SCALE[scene] if object_scale is None else (float(object_scale[0]), float(object_scale[1]))
     return Protocol("vgn", scene, objects, cameras, max_consecutive_failures=2, max_no_grasp=1,
-                    same_failure_limit=None)
+                    same_failure_limit=None, object_scale=scale)
 
 
 def paper_protocol(cameras: str = "active", objects: int = 10) -> Protocol:
@@ -87,11 +102,13 @@ def camera_poses(kind: str, target) -> np.ndarray:
 
 @dataclass
 class RoundLog:
-    """One round: the objects present after the scene settled, each attempt, and why it ended."""
+    """One round: the objects present after the scene settled (``scales``: the factor each one's
+    mesh was scaled by, in the same order), each attempt, and why it ended."""
 
     index: int
     objects: list[str]
     seed: int = 0
+    scales: list[float] = field(default_factory=list)
     attempts: list[dict] = field(default_factory=list)
     removed: list[str] = field(default_factory=list)
     fell_out: list[str] = field(default_factory=list)
@@ -100,7 +117,8 @@ class RoundLog:
     seconds: float = 0.0
 
     def to_dict(self) -> dict:
-        return {"index": self.index, "seed": self.seed, "objects": list(self.objects), "attempts": list(self.attempts),
+        return {"index": self.index, "seed": self.seed, "objects": list(self.objects),
+                "scales": [round(float(v), 4) for v in self.scales], "attempts": list(self.attempts),
                 "removed": list(self.removed), "fell_out": list(self.fell_out),
                 "dropped_at_setup": list(self.dropped_at_setup), "end": self.end, "seconds": round(self.seconds, 2)}
 
@@ -136,7 +154,7 @@ def run_round(planner: Callable[[Observation], object], meshes: Sequence, names:
 
     t0 = time.perf_counter()
     sensor = sensor if sensor is not None else DepthSensor()
-    params = SceneParams(workspace_half=protocol.workspace_half)
+    params = SceneParams(workspace_half=protocol.workspace_half, object_scale=protocol.object_scale)
     ws = workspace_box(protocol.workspace_half, protocol.workspace_height)
     log = RoundLog(index, [], seed=int(seed))
     with SimWorld(physics=physics if physics is not None else ObjectPhysics()) as world:
@@ -145,6 +163,7 @@ def run_round(planner: Callable[[Observation], object], meshes: Sequence, names:
         gone = SCENES[protocol.scene](world, meshes, names, rng, params)
         log.dropped_at_setup = [o.name for o in gone]
         log.objects = [o.name for o in world.objects]
+        log.scales = [o.scale for o in world.objects]
         obstacles = tuple(world.wall_meshes(include_table=False))
         target = np.array([0.0, 0.0, 0.05])
         cams = camera_poses(protocol.cameras, target)
@@ -222,7 +241,7 @@ def scene_view(world, chosen: Sequence, protocol: Protocol, rng: np.random.Gener
     from .scenes import SCENES, SceneParams
 
     SCENES[protocol.scene](world, [m for _, m in chosen], [n for n, _ in chosen], rng,
-                           SceneParams(workspace_half=protocol.workspace_half))
+                           SceneParams(workspace_half=protocol.workspace_half, object_scale=protocol.object_scale))
     if not world.objects:
         return None
     cams = camera_poses(cameras, [0.0, 0.0, 0.05])
@@ -334,5 +353,5 @@ def format_table(result: dict, label: str) -> str:
             f"{pct(o['cleared_rate'])} | {pm(o['gsr_mean'], o['gsr_std'])} | {pm(o['dr_mean'], o['dr_std'])} |")
 
 
-__all__ = ["Protocol", "RoundLog", "camera_poses", "cloud_has_objects", "draw_objects", "failure_counts", "format_table", "mean_std",
+__all__ = ["Protocol", "RoundLog", "VGN_OBJECT_SCALE", "camera_poses", "cloud_has_objects", "draw_objects", "failure_counts", "format_table", "mean_std",
            "paper_protocol", "run_benchmark", "run_round", "summarise", "vgn_protocol"]

@@ -88,14 +88,16 @@ class ObjectPhysics:
 class SimObject:
     """One object in the world: its pybullet body and its mesh.
 
-    mesh: trimesh, the object's own frame, metres. com: (3,) its centre of mass in that frame (the
-    body's frame is the mesh frame moved to the centre of mass, axes unchanged).
+    mesh: trimesh, the object's own frame, metres, as simulated (scaled). com: (3,) its centre of
+    mass in that frame (the body's frame is the mesh frame moved to the centre of mass, axes
+    unchanged). scale: the factor the source mesh was scaled by about its frame's origin.
     """
 
     name: str
     body: int
     mesh: object
     com: np.ndarray
+    scale: float = 1.0
 
 
 #: Margin pybullet keeps around every shape, metres (its default, 1 mm per shape, would leave
@@ -270,24 +272,34 @@ class SimWorld:
                 self.walls.remove(b)
             self.objects = [o for o in self.objects if o.body != b]
 
-    def add_object(self, mesh, T_world_object: np.ndarray, name: str = "") -> SimObject:
-        """Add ``mesh`` (trimesh, its own frame, metres) at ``T_world_object`` (4, 4), at rest."""
+    def add_object(self, mesh, T_world_object: np.ndarray, name: str = "", scale: float = 1.0) -> SimObject:
+        """Add ``mesh`` (trimesh, its own frame, metres), scaled by ``scale`` about its frame's
+        origin, at ``T_world_object`` (4, 4), at rest. The collision geometry is the unscaled
+        mesh's (cached, :func:`collision_file`) with pybullet's mesh scale, so a scaled object
+        costs no new convex decomposition."""
         import trimesh
 
+        if not scale > 0:
+            raise ValueError(f"SimWorld.add_object: scale must be positive, got {scale}")
         pb, c = self.pb, self.client
         com = _com(mesh)
         local = trimesh.Trimesh(vertices=np.asarray(mesh.vertices, dtype=np.float64) - com,
                                 faces=np.asarray(mesh.faces), process=False)
         path = collision_file(pb, local, self.physics)
-        shape = pb.createCollisionShape(pb.GEOM_MESH, fileName=path, physicsClientId=c)
+        s = float(scale)
+        shape = pb.createCollisionShape(pb.GEOM_MESH, fileName=path, meshScale=[s, s, s], physicsClientId=c)
         if shape < 0:
             raise RuntimeError(f"SimWorld: pybullet refused the collision shape of {name or 'a mesh'}")
+        if s != 1.0:
+            mesh = trimesh.Trimesh(vertices=np.asarray(mesh.vertices, dtype=np.float64) * s,
+                                   faces=np.asarray(mesh.faces), process=False)
+            com = com * s
         T = np.asarray(T_world_object, dtype=np.float64)
         body = pb.createMultiBody(baseMass=self.physics.mass, baseCollisionShapeIndex=shape,
                                   basePosition=(T[:3, :3] @ com + T[:3, 3]).tolist(),
                                   baseOrientation=quaternion_xyzw(T[:3, :3]), physicsClientId=c)
         self._contact(body)
-        obj = SimObject(name, body, mesh, com)
+        obj = SimObject(name, body, mesh, com, s)
         self.objects.append(obj)
         return obj
 
