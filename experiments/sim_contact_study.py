@@ -106,6 +106,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--short", type=float, default=0.005, help="metres; shorter stops are not counted")
     ap.add_argument("--json")
+    ap.add_argument("--object-scale", type=float, nargs=2, metavar=("LOW", "HIGH"),
+                    help="scale range of the objects (default the VGN protocol's, gpd.sim.clutter.VGN_OBJECT_SCALE; 1 1: full size)")
     args = ap.parse_args()
 
     rows: list[dict] = []
@@ -116,7 +118,7 @@ def main() -> None:
             rows.append({"seed": log.seed, "round": log.index, "attempt": entry["attempt"], **row})
 
     res = run_benchmark(lambda rng: planner_from_name("gpd", rng), object_pool(mesh_list(args.objects)),
-                        vgn_protocol(args.scene), args.rounds, list(range(args.seed, args.seed + args.seeds)),
+                        vgn_protocol(args.scene, object_scale=args.object_scale), args.rounds, list(range(args.seed, args.seed + args.seeds)),
                         on_attempt=on_attempt)
     attempts = [a for s in res["per_seed"] for r in s["rounds"] for a in r["attempts"] if a["planned"]]
     print(summary(rows, attempts, args.short))

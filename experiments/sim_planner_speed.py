@@ -33,10 +33,12 @@ def main() -> None:
     ap.add_argument("--scene", choices=("pile", "packed"), default="pile")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-searches", type=int, default=3)
+    ap.add_argument("--object-scale", type=float, nargs=2, metavar=("LOW", "HIGH"),
+                    help="scale range of the objects (default the VGN protocol's, gpd.sim.clutter.VGN_OBJECT_SCALE; 1 1: full size)")
     args = ap.parse_args()
 
     pool = object_pool(mesh_list(args.objects))
-    protocol = vgn_protocol(args.scene)
+    protocol = vgn_protocol(args.scene, object_scale=args.object_scale)
     totals = {"full": 0.0, "pruned": 0.0, "call": 0.0}
     same_all = True
     print("scene  hands fitted (all / pruned)  feasible s (all / pruned)  same selection  "

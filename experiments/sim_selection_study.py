@@ -149,11 +149,13 @@ def main() -> None:
     ap.add_argument("--rules", choices=("all", "planner"), default="all",
                     help="all: every rule (RULES and PLANNER_RULES); planner: the planner's rule and its variants")
     ap.add_argument("--json")
+    ap.add_argument("--object-scale", type=float, nargs=2, metavar=("LOW", "HIGH"),
+                    help="scale range of the objects (default the VGN protocol's, gpd.sim.clutter.VGN_OBJECT_SCALE; 1 1: full size)")
     args = ap.parse_args()
     rules = PLANNER_RULES if args.rules == "planner" else {**RULES, **PLANNER_RULES}
 
     pool = object_pool(mesh_list(args.objects))
-    protocol = vgn_protocol(args.scene)
+    protocol = vgn_protocol(args.scene, object_scale=args.object_scale)
     trials, t0 = [], time.perf_counter()
     for s, rng in enumerate(np.random.default_rng(args.seed).spawn(args.scenes)):
         planner = planner_from_name("gpd", rng, model=args.model, max_advance=args.max_advance,
