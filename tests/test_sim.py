@@ -239,7 +239,8 @@ def test_panda_face_unseen_sees_a_sliver_of_shadow_along_the_pad():
     assert 0.0 < panda_face_unseen(T[:1], vol)[0] < pad[0]  # the way in from 5 cm back passes over the shadow
 
 
-def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_depth=None, span=None, **options):
+def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_depth=None, span=None, tip_height=None,
+                   **options):
     """A GpdPlanner (the antipodal scorer, sim_config without clustering) whose ``feasible()``
     returns the given hands (those indexed by ``keep``, default all), so that selection's tiers
     can be tested on them."""
@@ -258,7 +259,8 @@ def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_dept
         def feasible(self, obs, prune=False):
             return FeasibleHands(g[k], overlap[k], unseen[k], Cloud.from_points(np.array([[0.0, 0.0, -1.0]])), None,
                                  cfg, len(g), None if face_unseen is None else face_unseen[k],
-                                 None if contact_depth is None else contact_depth[k], None if span is None else span[k])
+                                 None if contact_depth is None else contact_depth[k], None if span is None else span[k],
+                                 None if tip_height is None else tip_height[k])
 
     return Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), **options)
 
@@ -284,7 +286,7 @@ def test_gpd_planner_prefers_hands_whose_inner_faces_were_seen():
     np.testing.assert_allclose(planner(obs).T_cloud_hand[0], T[1])
     assert planner.last["max_face_unseen"] == MAX_FACE_UNSEEN
     assert planner.last["first"] == {"overlap": 0.03, "unseen": 0.0, "face_unseen": 0.0, "contact_depth": None,
-                                     "span": None}
+                                     "span": None, "tip_height": None}
     off = _fixed_planner(g, overlap, unseen, face, max_face_unseen=None)
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
     assert off.last["first"]["face_unseen"] == 0.5
@@ -430,13 +432,57 @@ def test_gpd_planner_seen_only_sends_nothing_outside_the_first_tier():
     overlap, unseen, face, depth = np.full(3, 0.03), np.array([0.3, 0.0, 0.2]), np.zeros(3), np.full(3, 0.01)
     obs = _fixed_observation()
     strict = _fixed_planner(g, overlap, unseen, face, contact_depth=depth, seen_only=True)
-    assert strict.tiers() == [(0.02, 0.05, None), (0.01, 0.05, None)]
+    assert strict.tiers() == [(0.02, 0.05, None), (0.01, 0.05, None), (0.005, 0.05, None)]
     np.testing.assert_allclose(strict(obs).T_cloud_hand, T[[1]])
     hidden = _fixed_planner(g, overlap, unseen, face, keep=(0, 2), contact_depth=depth, seen_only=True)
     assert len(hidden(obs)) == 0 and hidden.last["max_unseen"] == 0.05
     assert len(_fixed_planner(g, overlap, unseen, face, keep=(0, 2), contact_depth=depth, max_searches=1)(obs)) == 2
     with pytest.raises(ValueError, match="seen_only"):
         _fixed_planner(g, overlap, unseen, face, seen_only=True, max_unseen=None)
+
+
+def test_panda_tip_height_over_the_table():
+    """A hand approaching straight down with its base at z has its fingertips (0.0463 m past the
+    base) at z - 0.0463 over the table z = 0; turned 90 degrees about its approach, the same; tilted
+    by 30 degrees about its closing axis, the lowest tip corner is lower by the fingers' half
+    thickness (0.0105 m) times sin 30."""
+    from gpd.sim.hand import FINGER_JOINT_Z, panda_tip_height
+
+    tips = FINGER_LENGTH + FINGER_JOINT_Z - PALM_Z
+    table = np.array([0.0, 0.0, 1.0, 0.0])
+    T = np.stack([top_grasp(0.0, 0.0, 0.06), top_grasp(0.1, 0.0, 0.06, closing=(1.0, 0.0, 0.0))])
+    np.testing.assert_allclose(panda_tip_height(T, table), [0.06 - tips] * 2, atol=1e-12)
+    a = np.radians(30.0)
+    R = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])  # about world y
+    tilted = T[0].copy()
+    tilted[:3, :3] = R @ tilted[:3, :3]
+    expected = 0.06 - tips * np.cos(a) - 0.0105 * np.sin(a)
+    assert panda_tip_height(tilted[None], table)[0] == pytest.approx(expected, abs=1e-12)
+    raised = np.array([0.0, 0.0, 1.0, -0.01])  # the plane z = 0.01
+    assert panda_tip_height(T[:1], raised)[0] == pytest.approx(0.05 - tips, abs=1e-12)
+
+
+def test_gpd_planner_floor_tier_takes_flat_objects_only_with_the_tips_on_the_table():
+    """No hand overlaps the object by 10 mm: the floor tier takes a 7 mm one whose fingertips reach
+    the table (within FLOOR_REACH) over a better-scored one held 30 mm up; without tip heights,
+    or with the tier off, the planner finds nothing; the tier must lie below the other overlaps."""
+    from gpd.sim.planners import FLOOR_OVERLAP, FLOOR_REACH
+
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
+    g = Grasps(T, [0.03] * 3, [0.99, 0.9, 0.8], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
+    overlap, unseen = np.array([0.007, 0.007, 0.004]), np.zeros(3)
+    tips = np.array([0.03, FLOOR_REACH - 0.001, 0.002])  # the third overlaps too little
+    obs = _fixed_observation()
+    planner = _fixed_planner(g, overlap, unseen, tip_height=tips, max_searches=1)
+    np.testing.assert_allclose(planner(obs).T_cloud_hand[0], T[1])
+    assert planner.last["min_overlap"] == FLOOR_OVERLAP and planner.last["first"]["tip_height"] == FLOOR_REACH - 0.001
+    assert len(_fixed_planner(g, overlap, unseen, max_searches=1)(obs)) == 0
+    assert len(_fixed_planner(g, overlap, unseen, tip_height=tips, floor_overlap=None, max_searches=1)(obs)) == 0
+    high = _fixed_planner(g, overlap, unseen, tip_height=np.full(3, FLOOR_REACH + 0.001), max_searches=1)
+    assert len(high(obs)) == 0
+    for bad in (0.0, 0.01, 0.02):
+        with pytest.raises(ValueError, match="floor_overlap"):
+            _fixed_planner(g, overlap, unseen, floor_overlap=bad)
 
 
 def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():
@@ -487,15 +533,17 @@ def test_gpd_planner_prefers_narrow_grasps_whose_fingers_go_where_the_camera_saw
     assert first(keep=range(4), prefer_width=None)[0] == wide
     assert _fixed_planner(g, overlap, unseen, prefer_width=0.05, fallback_unseen=None).tiers() == [
         (0.02, 0.05, 0.05), (0.02, None, 0.05), (0.02, 0.05, None), (0.02, None, None),
-        (0.01, 0.05, 0.05), (0.01, None, 0.05), (0.01, 0.05, None), (0.01, None, None)]
+        (0.01, 0.05, 0.05), (0.01, None, 0.05), (0.01, 0.05, None), (0.01, None, None),
+        (0.005, 0.05, 0.05), (0.005, None, 0.05), (0.005, 0.05, None), (0.005, None, None)]
     # by overlap first: seen first within it, no middle tier, no width preference
     assert _fixed_planner(g, overlap, unseen, seen_first=False).tiers() == [
-        (0.02, 0.05, None), (0.02, None, None), (0.01, 0.05, None), (0.01, None, None)]
-    assert _fixed_planner(g, overlap, unseen, fallback_unseen=0.1).tiers() == [
+        (0.02, 0.05, None), (0.02, None, None), (0.01, 0.05, None), (0.01, None, None),
+        (0.005, 0.05, None), (0.005, None, None)]
+    assert _fixed_planner(g, overlap, unseen, fallback_unseen=0.1, floor_overlap=None).tiers() == [
         (0.02, 0.05, None), (0.02, 0.1, None), (0.02, None, None),
         (0.01, 0.05, None), (0.01, 0.1, None), (0.01, None, None)]
     assert _fixed_planner(g, overlap, unseen, max_unseen=None, prefer_width=None).tiers() == [
-        (0.02, None, None), (0.01, None, None)]
+        (0.02, None, None), (0.01, None, None), (0.005, None, None)]
 
 
 def test_gpd_planner_seen_first_tries_seen_hands_at_the_fallback_overlap_before_unseen_ones():
@@ -519,12 +567,13 @@ def test_gpd_planner_seen_first_tries_seen_hands_at_the_fallback_overlap_before_
     for seen_first in (True, False):
         assert first(range(3), seen_first)[0] == seen_deep
     assert _fixed_planner(g, overlap, unseen, seen_first=True).tiers() == [
-        (0.02, 0.05, None), (0.01, 0.05, None), (0.02, None, None), (0.01, None, None)]
-    assert _fixed_planner(g, overlap, unseen, seen_first=True, prefer_width=0.05).tiers() == [
+        (0.02, 0.05, None), (0.01, 0.05, None), (0.005, 0.05, None), (0.02, None, None), (0.01, None, None),
+        (0.005, None, None)]
+    assert _fixed_planner(g, overlap, unseen, seen_first=True, prefer_width=0.05, floor_overlap=None).tiers() == [
         (0.02, 0.05, 0.05), (0.01, 0.05, 0.05), (0.02, None, 0.05), (0.01, None, 0.05),
         (0.02, 0.05, None), (0.01, 0.05, None), (0.02, None, None), (0.01, None, None)]
     seen_only = _fixed_planner(g, overlap, unseen, seen_first=True, seen_only=True)
-    assert seen_only.tiers() == [(0.02, 0.05, None), (0.01, 0.05, None)]
+    assert seen_only.tiers() == [(0.02, 0.05, None), (0.01, 0.05, None), (0.005, 0.05, None)]
 
 
 def test_gpd_planner_drops_hands_that_would_close_on_more_than_they_were_scored_on():
@@ -911,7 +960,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--max-advance-mm", "200"), ("--min-contact-depth-mm", "-1"),
                         ("--fallback-unseen", "2"), ("--max-searches", "0"), ("--avoid-failures-mm", "-3"),
                         ("--min-score", "1.0"), ("--max-extra-span-mm", "-1"),
-                        ("--shadow-length-mm", "0")):
+                        ("--shadow-length-mm", "0"), ("--floor-overlap-mm", "10")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],

@@ -151,6 +151,7 @@ def cmd_bench_clutter(args) -> int:
     shadow_length = args.shadow_length_mm / 1000.0
     max_extra_span = _mm_or_off("--max-extra-span-mm", args.max_extra_span_mm, 80, "the check")
     avoid_radius = _mm_or_off("--avoid-failures-mm", args.avoid_failures_mm, 300, "the memory of failed grasps")
+    floor_overlap = _mm_or_off("--floor-overlap-mm", args.floor_overlap_mm, 9, "the floor tier")
     if args.seen_only and max_unseen is None:
         raise GpdInputError("--seen-only: needs the first tier (--max-unseen below 1)")
     if args.protocol == "paper":
@@ -197,7 +198,8 @@ def cmd_bench_clutter(args) -> int:
                                  max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth,
                                  fallback_unseen=fallback_unseen, max_searches=args.max_searches,
                                  avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
-                                 max_extra_span=max_extra_span, shadow_length=shadow_length)
+                                 max_extra_span=max_extra_span, shadow_length=shadow_length,
+                                 floor_overlap=floor_overlap)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -220,6 +222,7 @@ def cmd_bench_clutter(args) -> int:
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
                max_extra_span=max_extra_span, shadow_length=shadow_length, prefer_width=prefer_width,
+               floor_overlap=floor_overlap,
                objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
@@ -231,7 +234,7 @@ def cmd_bench_clutter(args) -> int:
 
 
 def _add_bench_clutter_parser(bsub) -> None:
-    from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
+    from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH)
     from .clutter import CONTINGENCIES
 
@@ -279,6 +282,10 @@ def _add_bench_clutter_parser(bsub) -> None:
                    help="with --max-unseen, when no grasp is in the first tier, try those with at most this share of "
                         "their fingers' way in unseen before any (default 1: off; 0.1 helped on the train objects "
                         "and the primitives, not on the test ones)")
+    c.add_argument("--floor-overlap-mm", type=float, default=_off_mm(FLOOR_OVERLAP),
+                   help="when no grasp overlaps the object by 10 mm, try those overlapping it by this many millimetres "
+                        f"whose fingertips reach within {FLOOR_REACH * 1000:g} mm of the table: objects lying flat "
+                        f"(default {_off_mm(FLOOR_OVERLAP):g}; 0 is off; below 10)")
     c.add_argument("--max-searches", type=int, default=MAX_SEARCHES,
                    help="search for candidates again (fresh samples, hands pooled) while no grasp is in the first "
                         f"tier, at most this many searches per attempt (default {MAX_SEARCHES})")

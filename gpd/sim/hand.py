@@ -306,6 +306,18 @@ def panda_face_unseen(T_cloud_hand: np.ndarray, volume, pregrasp: float = 0.05) 
     return unobserved_fraction(volume, T_cloud_hand, panda_finger_faces(pregrasp)).max(axis=1)
 
 
+def panda_tip_height(T_cloud_hand: np.ndarray, table_plane: np.ndarray) -> np.ndarray:
+    """(M,) metres: how high above ``table_plane`` (4,: unit normal up, offset; the frame of
+    ``T_cloud_hand``) the lowest corner of the open Panda's fingertips is, for each GPD hand pose
+    ``T_cloud_hand`` (M, 4, 4); negative below it. A hand pushed down onto an object lying flat
+    has its tips a few millimetres over the table."""
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    n, d = np.asarray(table_plane, dtype=np.float64)[:3], float(table_plane[3])
+    corners = np.array([[hi[0], y, z] for lo, hi in panda_finger_boxes() for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    world = np.einsum("mij,kj->mki", T[:, :3, :3], corners) + T[:, None, :3, 3]
+    return (world @ n + d).min(axis=1)
+
+
 def advanced(grasps, advance: np.ndarray):
     """``grasps`` (:class:`gpd.types.Grasps`) with each hand moved ``advance`` (M,) metres forward
     along its approach; everything else kept."""
@@ -473,4 +485,4 @@ class PandaHand:
         return self.opening()
 
 
-__all__ = ["advanced", "FINGER_JOINT_Z", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_finger_faces", "panda_palm_boxes", "panda_collision_free", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
+__all__ = ["advanced", "FINGER_JOINT_Z", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_finger_faces", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]

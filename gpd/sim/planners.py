@@ -143,6 +143,24 @@ MAX_EXTRA_SPAN = None
 #: attempt: GSR 77.2 +/- 5.1 against 76.6 +/- 5.9, so 0.10 stays.
 SHADOW_LENGTH = 0.10
 
+#: Metres, or None (off): the last overlap level of the selection tiers, after ``min_overlap``
+#: and ``fallback_overlap``, for objects lying too flat for those: it admits only hands whose
+#: fingertips reach within :data:`FLOOR_REACH` of the table plane, so that the fingers hold
+#: all there is of the object above the table, overlapping it by at least this much
+#: (:class:`GpdPlanner` ``floor_overlap``). Why: with the VGN protocol's object scaling, 27 of
+#: 50 packed rounds on the YCB test objects ended with no grasp while flat objects were left (a
+#: marker, spoons, knives, scissors, a wrench, dice, a sponge); the fingertips stop 3 mm over the
+#: table, so a 12 mm object lying there overlaps them by 9 mm. On 16 packed scenes of one such
+#: object each (seed 0), a plain 5 mm fallback cleared 5 of them (5 successes in 7 attempts),
+#: against 1 with 10 mm.
+FLOOR_OVERLAP = 0.005
+
+#: Metres: how high over the fitted table plane the fingertips' lowest corner may be for a hand
+#: of the floor tier (:data:`FLOOR_OVERLAP`): the push stops the tips 3 mm from the nearest
+#: point, the table's included, whose points scatter by about 1.3 mm (the sensor model's sigma
+#: at 0.6 m).
+FLOOR_REACH = 0.008
+
 #: The width preference, off (None). On the train objects (the same 600 candidates as
 #: :data:`MAX_UNSEEN`), grasps under 0.05 m wide as measured on the cloud succeeded 347 of 439
 #: times (79%), wider ones 84 of 161 (52%). On the YCB test objects, preferring them (0.05 m) did
@@ -192,6 +210,9 @@ class FeasibleHands:
     span: (M,) metres, the extent along the closing direction of the points between the Panda's
         fingers at the fitted pose (:func:`gpd.sim.hand.panda_grip`), against ``grasps.width``
         measured where the hand was scored; None when not measured (read as the width).
+    tip_height: (M,) metres, how high over the table plane the fingertips' lowest corner is
+        (:func:`gpd.sim.hand.panda_tip_height`); None without a table plane or a floor tier
+        (then no hand is on the floor).
     config: the config used (this observation's workspace; for ``strategy="random"`` no ranking).
     candidates: how many candidates the search found.
     """
@@ -206,6 +227,7 @@ class FeasibleHands:
     face_unseen: np.ndarray | None = None
     contact_depth: np.ndarray | None = None
     span: np.ndarray | None = None
+    tip_height: np.ndarray | None = None
 
     def seen(self, max_unseen: float | None, max_face_unseen: float | None) -> np.ndarray:
         """(M,) bool: the hands whose fingers' way in is at most ``max_unseen`` unobserved and
@@ -225,7 +247,15 @@ class FeasibleHands:
         return FeasibleHands(Grasps.concatenate([self.grasps, other.grasps]), np.concatenate([self.overlap, other.overlap]),
                              np.concatenate([self.unseen, other.unseen]), self.cloud, self.table_plane, self.config,
                              self.candidates + other.candidates, both(self.face_unseen, other.face_unseen),
-                             both(self.contact_depth, other.contact_depth), both(self.span, other.span))
+                             both(self.contact_depth, other.contact_depth), both(self.span, other.span),
+                             both(self.tip_height, other.tip_height))
+
+    def on_floor(self, max_tip_height: float) -> np.ndarray:
+        """(M,) bool: the hands whose fingertips reach within ``max_tip_height`` metres of the
+        table plane (none without tip heights)."""
+        if self.tip_height is None:
+            return np.zeros(len(self.overlap), dtype=bool)
+        return self.tip_height <= max_tip_height
 
     def held_by_pads(self, min_contact_depth: float | None) -> np.ndarray:
         """(M,) bool: the hands whose pads would first meet the object at least
@@ -327,6 +357,10 @@ class GpdPlanner:
         fallback_overlap: metres or None; when no hand with ``min_overlap`` survives selection,
             selection runs again on the hands overlapping by this much (objects lying flat are
             often lower than ``min_overlap`` plus the fingertips' clearance over the table).
+        floor_overlap: metres or None; after that, the hands overlapping by this much whose
+            fingertips reach within ``floor_reach`` metres of the table plane: objects too flat
+            for ``fallback_overlap`` (:data:`FLOOR_OVERLAP`, :data:`FLOOR_REACH`). Below both
+            other overlaps.
         max_unseen: a share in [0, 1] or None; within each overlap tier, selection prefers the
             hands whose fingers, on their way in from the pre-grasp, pass through at most this
             share of unobserved space (:func:`gpd.sim.hand.panda_unseen`). From a single view the
@@ -385,7 +419,8 @@ class GpdPlanner:
                  fallback_unseen: float | None = FALLBACK_UNSEEN, max_searches: int = MAX_SEARCHES,
                  avoid_radius: float | None = AVOID_RADIUS, seen_only: bool = False,
                  seen_first: bool = SEEN_FIRST, max_extra_span: float | None = MAX_EXTRA_SPAN,
-                 shadow_length: float = SHADOW_LENGTH):
+                 shadow_length: float = SHADOW_LENGTH, floor_overlap: float | None = FLOOR_OVERLAP,
+                 floor_reach: float = FLOOR_REACH):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -412,6 +447,12 @@ class GpdPlanner:
         if not shadow_length > 0:
             raise ValueError(f"GpdPlanner: shadow_length must be positive metres, got {shadow_length}")
         self.shadow_length = float(shadow_length)
+        above = min([self.min_overlap] + ([] if self.fallback_overlap is None else [self.fallback_overlap]))
+        if floor_overlap is not None and not 0 < floor_overlap < above:
+            raise ValueError(f"GpdPlanner: floor_overlap must be positive and below the other overlaps ({above} m), "
+                             f"got {floor_overlap}")
+        self.floor_overlap = None if floor_overlap is None else float(floor_overlap)
+        self.floor_reach = float(floor_reach)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
@@ -463,7 +504,8 @@ class GpdPlanner:
             self.last["first"] = {"overlap": round(float(f.overlap[i]), 5), "unseen": round(float(f.unseen[i]), 4),
                                   "face_unseen": None if f.face_unseen is None else round(float(f.face_unseen[i]), 4),
                                   "contact_depth": None if f.contact_depth is None else round(float(f.contact_depth[i]), 5),
-                                  "span": None if f.span is None else round(float(f.span[i]), 5)}
+                                  "span": None if f.span is None else round(float(f.span[i]), 5),
+                                  "tip_height": None if f.tip_height is None else round(float(f.tip_height[i]), 5)}
         return grasps
 
     def _select(self, f: FeasibleHands, obs: Observation):
@@ -488,6 +530,8 @@ class GpdPlanner:
             depth = self.min_contact_depth if first_tier else None
             admitted = ((f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth) & fits
                         & (f.grasps.width <= (np.inf if width is None else width)))
+            if self.floor_overlap is not None and overlap == self.floor_overlap:
+                admitted &= f.on_floor(self.floor_reach)
             for away in passes:
                 keep = admitted & (far if away else ~far)
                 selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection, f.table_plane,
@@ -499,7 +543,8 @@ class GpdPlanner:
     def tiers(self) -> list[tuple[float, float | None, float | None]]:
         """The ``(min_overlap, max_unseen, max_width)`` limits selection tries in turn until one
         leaves a grasp (None: no limit). For each overlap (``min_overlap``, then
-        ``fallback_overlap``) and each width preference (``prefer_width``, then none): the first
+        ``fallback_overlap``, then ``floor_overlap``, whose tiers also ask for the fingertips
+        on the floor) and each width preference (``prefer_width``, then none): the first
         tier (``max_unseen``, with the inner-face and contact-depth conditions), the middle one
         (``fallback_unseen``), then any hand (neither with ``seen_only``). A preference that is
         None drops out; without ``max_unseen`` there is no middle tier either. With
@@ -508,6 +553,7 @@ class GpdPlanner:
         preference."""
         overlaps = [self.min_overlap] + ([self.fallback_overlap] if self.fallback_overlap is not None
                                          and self.fallback_overlap < self.min_overlap else [])
+        overlaps += [] if self.floor_overlap is None else [self.floor_overlap]
         unseens = [None]
         if self.max_unseen is not None:
             middle = ([self.fallback_unseen] if self.fallback_unseen is not None
@@ -534,7 +580,7 @@ class GpdPlanner:
         selection unchanged and skips most of their cost."""
         from ..pipeline import find_candidates, score_candidates
         from ..selection import kept_wherever
-        from .hand import panda_collision_free, panda_contact_depth, panda_face_unseen, panda_unseen
+        from .hand import panda_collision_free, panda_contact_depth, panda_face_unseen, panda_tip_height, panda_unseen
 
         ws = np.asarray(obs.workspace, dtype=np.float64) + self.margin * np.array([-1, 1, -1, 1, -1, 1])
         cfg = self.config.replace(preprocess=dataclasses.replace(self.config.preprocess, workspace=tuple(ws)))
@@ -566,8 +612,11 @@ class GpdPlanner:
         if self.min_contact_depth is not None:
             above = cand.cloud.points[above_table(cand.cloud.points, cand.table_plane)]
             depth = panda_contact_depth(scored.T_cloud_hand, above)
+        tips = None
+        if self.floor_overlap is not None and cand.table_plane is not None:
+            tips = panda_tip_height(scored.T_cloud_hand, cand.table_plane)
         return FeasibleHands(scored, overlap, unseen, cand.cloud, cand.table_plane, cfg, len(cand.grasps), face, depth,
-                             span)
+                             span, tips)
 
     def _fit_panda(self, grasps: Grasps, points: np.ndarray, table_plane) -> tuple[Grasps, np.ndarray, np.ndarray]:
         """The robot's own push (``max_advance``) and centring (``centre``) of the scored hands
@@ -626,4 +675,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
