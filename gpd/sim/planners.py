@@ -152,7 +152,9 @@ SHADOW_LENGTH = 0.10
 #: marker, spoons, knives, scissors, a wrench, dice, a sponge); the fingertips stop 3 mm over the
 #: table, so a 12 mm object lying there overlaps them by 9 mm. On 16 packed scenes of one such
 #: object each (seed 0), a plain 5 mm fallback cleared 5 of them (5 successes in 7 attempts),
-#: against 1 with 10 mm.
+#: against 1 with 10 mm. In 5 x 10 scaled VGN rounds on those objects, packed: 11 attempts came
+#: from this tier and 10 succeeded, no-grasp endings fell from 27 to 19, DR rose from 71.7 to
+#: 76.3 and GSR from 86.6 to 87.2; piles: 2 attempts, both lifted (experiments/README.md).
 FLOOR_OVERLAP = 0.005
 
 #: Metres: how high over the fitted table plane the fingertips' lowest corner may be for a hand
