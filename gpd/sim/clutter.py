@@ -301,8 +301,10 @@ def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], po
     """``rounds`` rounds per seed; ``planner_factory(rng)`` makes the planner for a seed.
 
     ``pool``: (name, mesh) pairs to draw each round's objects from. Round r of seed s draws its
-    objects and scene from ``np.random.default_rng(s).spawn(rounds)[r]`` and the planner gets a
-    generator of its own, so a round does not depend on the ones before it.
+    objects and scene from ``np.random.default_rng(s).spawn(rounds)[r]``, so its scene does not
+    depend on the rounds before it. The planner gets one generator per seed
+    (``np.random.default_rng([s, 1])``), which runs on through the seed's rounds: two planners
+    that differ in one call draw differently in every later round of that seed.
 
     Returns a JSON-ready dict: ``protocol``, ``per_seed`` (each seed's :func:`summarise` and its
     rounds), and ``overall``: the totals over every round plus the mean and standard deviation
