@@ -929,6 +929,38 @@ def test_benchmark_takes_any_planner_and_is_reproducible():
     assert o["rounds"] == 2 and o["objects"] == 4 and o["gsr_mean"] == 1.0 and o["gsr_std"] == 0.0
 
 
+def test_benchmark_gives_each_round_its_own_planner_generator():
+    """Round r of seed s gets a planner made with default_rng([s, 1, r]): its draws do not
+    depend on what the planners of earlier rounds drew, and a round's draws are the same whether
+    or not more rounds follow."""
+    meshes, names = _meshes(2)
+    pool = list(zip(names, meshes))
+
+    class Drawing(NothingPlanner):
+        def __init__(self, rng, greedy):
+            self.rng, self.greedy = rng, greedy
+
+        def __call__(self, obs):
+            self.rng.random(1000 if self.greedy else 1)  # an earlier round drawing more changes nothing later
+            draws.append(float(self.rng.random()))
+            return super().__call__(obs)
+
+    runs = []
+    for greedy, rounds in ((False, 3), (True, 3), (False, 2)):
+        draws = []
+        clutter.run_benchmark(lambda rng: Drawing(rng, greedy and not draws), pool,
+                              clutter.vgn_protocol("packed", objects=1), rounds=rounds, seeds=[5])
+        runs.append(draws)
+    def second_draw(r):
+        g = np.random.default_rng([5, 1, r])
+        g.random(1)
+        return float(g.random())
+
+    expected = [second_draw(r) for r in range(3)]
+    assert runs[0] == expected and runs[1][1:] == expected[1:] and runs[1][0] != expected[0]
+    assert runs[2] == expected[:2]
+
+
 def test_cli_bench_clutter_tiny_round(tmp_path):
     kit = os.path.join(ROOT, "..", "shared", "data", "meshes", "kit")
     if not os.path.isdir(kit):

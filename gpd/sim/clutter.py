@@ -298,13 +298,12 @@ def draw_objects(pool: Sequence, k: int, rng: np.random.Generator) -> list:
 def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], pool: Sequence, protocol: Protocol,
                   rounds: int, seeds: Sequence[int], physics=None, execution: ExecutionParams = ExecutionParams(),
                   on_round: Callable | None = None, on_attempt: Callable | None = None) -> dict:
-    """``rounds`` rounds per seed; ``planner_factory(rng)`` makes the planner for a seed.
+    """``rounds`` rounds per seed; ``planner_factory(rng)`` makes the planner for a round.
 
     ``pool``: (name, mesh) pairs to draw each round's objects from. Round r of seed s draws its
-    objects and scene from ``np.random.default_rng(s).spawn(rounds)[r]``, so its scene does not
-    depend on the rounds before it. The planner gets one generator per seed
-    (``np.random.default_rng([s, 1])``), which runs on through the seed's rounds: two planners
-    that differ in one call draw differently in every later round of that seed.
+    objects and scene from ``np.random.default_rng(s).spawn(rounds)[r]`` and its planner is made
+    with ``np.random.default_rng([s, 1, r])``, so a round does not depend on the ones before it:
+    two planners that differ in one decision of a round still start every other round alike.
 
     Returns a JSON-ready dict: ``protocol``, ``per_seed`` (each seed's :func:`summarise` and its
     rounds), and ``overall``: the totals over every round plus the mean and standard deviation
@@ -318,9 +317,9 @@ def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], po
     for s in seeds:
         root = np.random.default_rng(int(s))
         scene_rngs = root.spawn(rounds)
-        planner = planner_factory(np.random.default_rng([int(s), 1]))
         logs = []
         for r, rr in enumerate(scene_rngs):
+            planner = planner_factory(np.random.default_rng([int(s), 1, r]))
             chosen = draw_objects(pool, protocol.objects, rr)
             log = run_round(planner, [m for _, m in chosen], [n for n, _ in chosen], protocol, rr, r, physics,
                             execution, on_attempt=on_attempt, seed=int(s))
