@@ -483,6 +483,8 @@ def test_gpd_planner_floor_tier_takes_flat_objects_only_with_the_tips_on_the_tab
     for bad in (0.0, 0.01, 0.02):
         with pytest.raises(ValueError, match="floor_overlap"):
             _fixed_planner(g, overlap, unseen, floor_overlap=bad)
+    with pytest.raises(ValueError, match="floor_reach"):
+        _fixed_planner(g, overlap, unseen, floor_reach=0.0)
 
 
 def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():

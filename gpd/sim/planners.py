@@ -453,6 +453,8 @@ class GpdPlanner:
         if floor_overlap is not None and not 0 < floor_overlap < above:
             raise ValueError(f"GpdPlanner: floor_overlap must be positive and below the other overlaps ({above} m), "
                              f"got {floor_overlap}")
+        if not floor_reach > 0:
+            raise ValueError(f"GpdPlanner: floor_reach must be positive metres, got {floor_reach}")
         self.floor_overlap = None if floor_overlap is None else float(floor_overlap)
         self.floor_reach = float(floor_reach)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
