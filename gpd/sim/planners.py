@@ -215,6 +215,8 @@ class FeasibleHands:
     tip_height: (M,) metres, how high over the table plane the fingertips' lowest corner is
         (:func:`gpd.sim.hand.panda_tip_height`); None without a table plane or a floor tier
         (then no hand is on the floor).
+    images: (M, C, S, S) uint8, the image each hand was scored on (at the detector's pose, before
+        the Panda's push and centring), with ``feasible(keep_images=True)``; None otherwise.
     config: the config used (this observation's workspace; for ``strategy="random"`` no ranking).
     candidates: how many candidates the search found.
     """
@@ -230,6 +232,7 @@ class FeasibleHands:
     contact_depth: np.ndarray | None = None
     span: np.ndarray | None = None
     tip_height: np.ndarray | None = None
+    images: np.ndarray | None = None
 
     def seen(self, max_unseen: float | None, max_face_unseen: float | None) -> np.ndarray:
         """(M,) bool: the hands whose fingers' way in is at most ``max_unseen`` unobserved and
@@ -250,7 +253,7 @@ class FeasibleHands:
                              np.concatenate([self.unseen, other.unseen]), self.cloud, self.table_plane, self.config,
                              self.candidates + other.candidates, both(self.face_unseen, other.face_unseen),
                              both(self.contact_depth, other.contact_depth), both(self.span, other.span),
-                             both(self.tip_height, other.tip_height))
+                             both(self.tip_height, other.tip_height), both(self.images, other.images))
 
     def on_floor(self, max_tip_height: float) -> np.ndarray:
         """(M,) bool: the hands whose fingertips reach within ``max_tip_height`` metres of the
@@ -572,7 +575,7 @@ class GpdPlanner:
             return [(o, u, w) for u, w in prefs for o in overlaps]
         return [(o, u, w) for o in overlaps for u, w in prefs]
 
-    def feasible(self, obs: Observation, prune: bool = False) -> FeasibleHands:
+    def feasible(self, obs: Observation, prune: bool = False, keep_images: bool = False) -> FeasibleHands:
         """Algorithm 1 up to selection, with the robot's own steps between scoring and selection:
         the scored hands the Panda can reach, pushed forward (``max_advance``), centred
         (``centre``) and collision-free, with their fingers' overlap and unseen shares (whole
@@ -581,11 +584,14 @@ class GpdPlanner:
         the hands that selection would drop wherever they are pushed or slid (score under the
         config's ``min_score``, width or approach out of its limits:
         :func:`gpd.selection.kept_wherever`) are dropped before those steps, which leaves the
-        selection unchanged and skips most of their cost."""
+        selection unchanged and skips most of their cost. With ``keep_images``, each hand's scored
+        image is kept (:attr:`FeasibleHands.images`; with a scorer that needs images)."""
         from ..pipeline import find_candidates, score_candidates
         from ..selection import kept_wherever
         from .hand import panda_collision_free, panda_contact_depth, panda_face_unseen, panda_tip_height, panda_unseen
 
+        if keep_images and not self.scorer.needs_images:
+            raise ValueError("GpdPlanner.feasible: keep_images needs a scorer that scores images")
         ws = np.asarray(obs.workspace, dtype=np.float64) + self.margin * np.array([-1, 1, -1, 1, -1, 1])
         cfg = self.config.replace(preprocess=dataclasses.replace(self.config.preprocess, workspace=tuple(ws)))
         if self.strategy == "random":
@@ -599,13 +605,16 @@ class GpdPlanner:
         grasps = cand.grasps
         if obs.obstacles and len(grasps):
             grasps = grasps[~obstacle_between_fingers(grasps.T_cloud_hand, obs.obstacles, cfg.hand)]
-        scored, _, _ = score_candidates(grasps, cand.cloud, cfg, self.scorer, tree=cand.tree)
+        scored, images, _ = score_candidates(grasps, cand.cloud, cfg, self.scorer, tree=cand.tree,
+                                             keep_images=keep_images)
+        rows = np.arange(len(scored))  # which scored hand (and image) each remaining one is
         if prune:
-            scored = scored[kept_wherever(scored, cfg.hand, cfg.selection)]
+            rows = rows[kept_wherever(scored, cfg.hand, cfg.selection)]
+            scored = scored[rows]
         scored, overlap, span = self._fit_panda(scored, cand.cloud.points, cand.table_plane)
         if self.panda_check and len(scored):
             free = panda_collision_free(scored.T_cloud_hand, cand.cloud.points)
-            scored, overlap, span = scored[free], overlap[free], span[free]
+            scored, overlap, span, rows = scored[free], overlap[free], span[free], rows[free]
         unseen, face = np.zeros(len(scored)), None
         if self.max_unseen is not None and len(scored):
             volume = workspace_unobserved(cand.cloud, obs.workspace, length=self.shadow_length)
@@ -619,8 +628,13 @@ class GpdPlanner:
         tips = None
         if self.floor_overlap is not None and cand.table_plane is not None:
             tips = panda_tip_height(scored.T_cloud_hand, cand.table_plane)
+        kept = None
+        if images is not None:
+            kept = images[rows]
+        elif keep_images:
+            kept = np.zeros((0, cfg.image.channels, cfg.image.size, cfg.image.size), np.uint8)
         return FeasibleHands(scored, overlap, unseen, cand.cloud, cand.table_plane, cfg, len(cand.grasps), face, depth,
-                             span, tips)
+                             span, tips, kept)
 
     def _fit_panda(self, grasps: Grasps, points: np.ndarray, table_plane) -> tuple[Grasps, np.ndarray, np.ndarray]:
         """The robot's own push (``max_advance``) and centring (``centre``) of the scored hands
