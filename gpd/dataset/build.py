@@ -478,6 +478,7 @@ def add_dataset_parser(sub) -> None:
                         f"in x and y (default {BuildConfig.scene_margin})")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
     b.set_defaults(func=cmd_dataset_build)
+    add_sim_parser(dsub)
     v = dsub.add_parser("verify", help="check a dataset's shards against its manifest")
     v.add_argument("out", metavar="OUT")
     v.set_defaults(func=cmd_dataset_verify)
@@ -504,6 +505,53 @@ def cmd_dataset_build(args) -> int:
     dt = time.perf_counter() - t
     print(f"{c['objects']} objects ({c['skipped']} skipped), {c['exemplars']} exemplars "
           f"({c['positive']} positive, {c['negative']} negative) in {args.out}; {dt:.1f} s")
+    return 0
+
+
+def add_sim_parser(dsub) -> None:
+    """``gpd dataset sim``: labels by execution in the simulator (:mod:`gpd.sim.labels`)."""
+    d = {f.name: f.default for f in dataclasses.fields(_sim_label_config())}
+    s = dsub.add_parser("sim", help="label the clutter planner's hands by executing them in pybullet (Panda hand); "
+                                    "writes a dataset for gpd train --init ... --split object")
+    s.add_argument("meshes", metavar="MESHES", help="a folder of meshes or a text file listing them (train objects)")
+    s.add_argument("out", metavar="OUT", help="dataset directory (created; a rerun resumes)")
+    s.add_argument("--scenes", type=int, default=100, help="scenes to label (default 100)")
+    s.add_argument("--scene", choices=("pile", "packed", "mixed"), default=d["scene"],
+                   help="VGN scene kind; mixed alternates pile and packed (default)")
+    s.add_argument("--objects-per-scene", type=int, default=d["objects"],
+                   help=f"objects drawn per scene (default {d['objects']}, the VGN protocol's)")
+    s.add_argument("--states", type=int, default=d["states"], help=f"states per scene, one object removed between "
+                                                                   f"two (default {d['states']})")
+    s.add_argument("--random", type=int, default=d["random"], help=f"hands drawn uniformly per state (default {d['random']})")
+    s.add_argument("--top", type=int, default=d["top"], help=f"further hands per state by utility (default {d['top']})")
+    s.add_argument("--object-scale", type=float, nargs=2, metavar=("LOW", "HIGH"),
+                   help="scale range of the objects (default the VGN protocol's)")
+    s.add_argument("--model", help="LeNet checkpoint that scores the hands (default the shipped one)")
+    s.add_argument("--workers", type=int, default=1)
+    s.add_argument("--seed", type=int, default=0)
+    s.set_defaults(func=cmd_dataset_sim)
+
+
+def _sim_label_config():
+    from ..sim.labels import SimLabelConfig
+
+    return SimLabelConfig
+
+
+def cmd_dataset_sim(args) -> int:
+    from ..sim.labels import build_sim_dataset
+    from .meshes import mesh_list
+
+    config = _sim_label_config()(scene=args.scene, objects=args.objects_per_scene, states=args.states, random=args.random, top=args.top,
+                                 object_scale=None if args.object_scale is None else tuple(args.object_scale))
+    if args.model is not None and not os.path.isfile(args.model):
+        raise GpdInputError(f"{args.model}: no such model file")
+    t = time.perf_counter()
+    manifest = build_sim_dataset(mesh_list(args.meshes), args.out, args.scenes, config, args.seed, args.model,
+                                 args.workers, log=lambda line: print(line, flush=True))
+    c = manifest["counts"]
+    print(f"{c['objects']} scenes, {c['exemplars']} exemplars ({c['positive']} positive, {c['negative']} negative) "
+          f"in {args.out}; {time.perf_counter() - t:.1f} s")
     return 0
 
 

@@ -8,6 +8,8 @@
 * :mod:`gpd.sim.execute`: one grasp attempt (pre-grasp, approach, close, retreat) and its outcome.
 * :mod:`gpd.sim.clutter`: the clutter-removal protocols (the dense-clutter paper's and VGN/GIGA's)
   for any grasp-planning callable; :mod:`gpd.sim.planners` holds ours.
+* :mod:`gpd.sim.labels`: labels by execution: the planner's own hands tried from saved states,
+  written as a dataset (``gpd dataset sim``) for fine-tuning the LeNet.
 
 Nothing here runs at import time and pybullet is imported only when a world is made.
 """

@@ -54,8 +54,8 @@ class SimLabelConfig:
     scene: str = "mixed"
     objects: int = 5
     states: int = 3
-    random: int = 12
-    top: int = 4
+    random: int = 10
+    top: int = 6
     min_overlap: float = 0.005
     object_scale: tuple[float, float] | None = None
     val_every: int = 10
@@ -268,6 +268,9 @@ def _finished(path: str, settings: dict):
     return shard if stored is not None and json.loads(stored) == settings else None
 
 
+_POOLS: dict = {}  # per process: the object pool of each mesh list, loaded once
+
+
 def _task(args):
     index, paths, config, seed, model, settings, out, image = args
     import torch
@@ -276,7 +279,11 @@ def _task(args):
     from ..bench.clutter import object_pool
     from ..dataset.shards import shard_path, write_shard
 
-    pool = object_pool(paths)
+    key = tuple(paths)
+    if key not in _POOLS:
+        _POOLS.clear()
+        _POOLS[key] = object_pool(paths)
+    pool = _POOLS[key]
     labels = label_scene(index, pool, config, seed, model)
     path = shard_path(out, labels.name)
     write_shard(path, _shard(labels, settings, index, config, image))
@@ -290,7 +297,7 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
     each written whole or not at all; a rerun with the same settings keeps the finished scenes and
     labels the rest). ``workers`` processes label scenes in parallel. Returns the manifest."""
     import hashlib
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ProcessPoolExecutor, as_completed
     import multiprocessing
 
     from ..bench.clutter import object_pool
@@ -343,8 +350,8 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
             report(_task(job))
     elif jobs:
         with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as ex:
-            for res in ex.map(_task, jobs):
-                report(res)
+            for fut in as_completed([ex.submit(_task, job) for job in jobs]):
+                report(fut.result())
     entries = []
     for i in sorted(done):
         name, n, pos, sec = done[i]

@@ -1,0 +1,156 @@
+"""Labels by execution in the simulator (gpd.sim.labels, ``gpd dataset sim``): the images kept with
+the planner's hands are the ones they were scored on, the hands executed are those selection
+could choose, and a tiny labelled dataset reads back, resumes and fine-tunes."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet", reason="the sim extra is part of the test install (pip install -e '.[test]')")
+trimesh = pytest.importorskip("trimesh")
+
+from gpd.errors import GpdInputError  # noqa: E402
+from gpd.sim.labels import SimLabelConfig, pick_hands, selectable  # noqa: E402
+from gpd.sim.planners import Observation  # noqa: E402
+from gpd.sim.world import SimWorld  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+GPD = os.path.join(os.path.dirname(sys.executable), "gpd")
+KIT = os.path.join(ROOT, "..", "shared", "data", "meshes", "kit")
+
+
+def test_sim_label_config_alternates_scenes_and_holds_out_every_tenth():
+    c = SimLabelConfig()
+    assert [c.scene_kind(i) for i in range(4)] == ["pile", "packed", "pile", "packed"]
+    assert SimLabelConfig(scene="packed").scene_kind(0) == "packed"
+    assert [i for i in range(30) if c.is_val(i)] == [9, 19, 29]
+    assert not any(SimLabelConfig(val_every=0).is_val(i) for i in range(30))
+    for bad in ({"scene": "tray"}, {"objects": 0}, {"states": 0}, {"random": -1}, {"random": 0, "top": 0},
+                {"min_overlap": -0.001}, {"object_scale": (0.9, 0.8)}, {"val_every": 1.5}):
+        with pytest.raises(GpdInputError):
+            SimLabelConfig(**bad)
+
+
+@pytest.fixture(scope="module")
+def packed_view():
+    """A packed scene of three boxes, its side view, and the default planner's feasible hands
+    with their images (60 samples)."""
+    from gpd.sim.cameras import capture_world
+    from gpd.sim.clutter import camera_poses
+    from gpd.sim.planners import planner_from_name
+    from gpd.sim.scenes import packed_scene
+
+    sizes = [(0.04, 0.05, 0.08), (0.05, 0.05, 0.05), (0.03, 0.06, 0.07)]
+    with SimWorld() as world:
+        packed_scene(world, [trimesh.creation.box(extents=s) for s in sizes], ["a", "b", "c"], np.random.default_rng(5))
+        cams = camera_poses("side", [0.0, 0.0, 0.05])
+        obs = Observation(capture_world(world, cams, np.random.default_rng(6)), (-0.15, 0.15, -0.15, 0.15, 0.0, 0.3), cams)
+    planner = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1)
+    return planner, obs, planner.feasible(obs, keep_images=True)
+
+
+def test_feasible_keeps_the_image_each_hand_was_scored_on(packed_view):
+    """The hands are pushed and centred after scoring, so their poses no longer give their
+    images; the kept image must still give back each hand's score."""
+    planner, obs, f = packed_view
+    m = len(f.grasps)
+    assert m > 10 and f.images.shape == (m, 15, 60, 60) and f.images.dtype == np.uint8
+    np.testing.assert_allclose(planner.scorer.score_images(f.images), f.grasps.score, atol=1e-6)
+    both = f.merged(f)
+    assert both.images.shape[0] == 2 * m
+    assert planner.feasible(obs).images is None
+
+
+def test_feasible_keep_images_needs_an_image_scorer(packed_view):
+    from gpd.sim.planners import planner_from_name
+
+    _, obs, _ = packed_view
+    with pytest.raises(ValueError, match="keep_images"):
+        planner_from_name("antipodal", np.random.default_rng(0), samples=20).feasible(obs, keep_images=True)
+
+
+def test_picked_hands_are_selectable_and_distinct(packed_view):
+    from gpd.selection import approach_ok, width_ok
+
+    planner, _, f = packed_view
+    ok = selectable(f, 0.005)
+    assert ok.sum() > 5
+    deep = selectable(f, 0.03)
+    assert 0 < deep.sum() < ok.sum()
+    np.testing.assert_array_equal(deep, ok & (f.overlap >= 0.03))
+    sel = f.config.selection
+    assert np.all(f.overlap[ok] >= 0.005)
+    assert np.all(width_ok(f.grasps[ok], f.config.hand, sel.min_width, sel.max_width))
+    assert np.all(approach_ok(f.grasps[ok], sel.approach_direction, sel.approach_max_angle, None))
+    idx, why = pick_hands(f, ok, 3, 2, 0.5, np.random.default_rng(0))
+    assert len(idx) == len(why) == min(5, int(ok.sum())) and len(set(idx.tolist())) == len(idx)
+    assert np.all(ok[idx]) and why[:3] == ["random"] * 3
+    assert all(f.grasps.score[i] >= 0.5 for i, w in zip(idx, why) if w == "top")
+    again, _ = pick_hands(f, ok, 3, 2, 0.5, np.random.default_rng(0))
+    np.testing.assert_array_equal(idx, again)
+    none, _ = pick_hands(f, np.zeros_like(ok), 3, 2, 0.5, np.random.default_rng(0))
+    assert len(none) == 0
+
+
+def test_cli_dataset_sim_labels_resumes_and_fine_tunes(tmp_path):
+    """One scene of two KIT objects, two states: the shards hold one exemplar per executed hand,
+    the kept image reproduces the recorded score, a rerun relabels nothing, and ``gpd train
+    --init`` fine-tunes on it."""
+    from gpd.cli import shipped_model_path
+    from gpd.dataset.shards import read_shard
+    from gpd.scoring.scorers import LeNetScorer
+    from gpd.training_data import DatasetIndex
+
+    if not os.path.isdir(KIT):
+        pytest.skip("../shared/data is not beside the checkout")
+    listing = tmp_path / "objects.txt"
+    listing.write_text("\n".join(os.path.join(KIT, n) for n in ("Amicelli.obj", "BakingSoda.obj")) + "\n")
+    out = tmp_path / "sim"
+    cmd = [GPD, "dataset", "sim", str(listing), str(out), "--scenes", "1", "--objects-per-scene", "2", "--states", "2",
+           "--random", "2", "--top", "1", "--scene", "packed"]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    manifest = json.loads((out / "manifest.json").read_text())
+    shard = read_shard(str(out / manifest["objects"][0]["shard"]))
+    trials = json.loads(shard.attrs["trials"])
+    n = len(shard.labels)
+    assert 1 <= n <= 6 and len(trials) == n and set(np.unique(shard.labels)) <= {0, 1}
+    assert [t["success"] for t in trials] == [bool(v) for v in shard.labels]
+    assert set(shard.view.tolist()) <= {0, 1} and shard.views_T.shape[0] == len(shard.views_points)
+    assert manifest["counts"]["exemplars"] == n == len(DatasetIndex(str(out), "all", "object"))
+    assert manifest["split"]["val_objects"] == []  # scene 0 is a training scene
+    scores = LeNetScorer.from_path(shipped_model_path(), threads=1).score_images(shard.images)
+    np.testing.assert_allclose(scores, [t["score"] for t in trials], atol=1e-4)
+    before = (out / manifest["objects"][0]["shard"]).read_bytes()
+
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert "1 scene(s) already labelled" in r.stdout
+    assert (out / manifest["objects"][0]["shard"]).read_bytes() == before
+
+    model = tmp_path / "tuned.pt"
+    r = subprocess.run([GPD, "train", str(out), "-o", str(model), "--init", shipped_model_path(), "--split", "object",
+                        "--epochs", "1", "--lr", "1e-4", "--threads", "1", "--progress", "never"],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert model.is_file()
+
+
+def test_cli_dataset_sim_errors(tmp_path):
+    missing = tmp_path / "nothing.txt"
+    r = subprocess.run([GPD, "dataset", "sim", str(missing), str(tmp_path / "out")], capture_output=True, text=True,
+                       cwd=ROOT)
+    assert r.returncode != 0 and str(missing) in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    listing = tmp_path / "two.txt"
+    box = tmp_path / "box.obj"
+    trimesh.creation.box(extents=(0.04, 0.05, 0.06)).export(box)
+    listing.write_text(f"{box}\n")
+    r = subprocess.run([GPD, "dataset", "sim", str(listing), str(tmp_path / "out")], capture_output=True, text=True,
+                       cwd=ROOT)
+    assert r.returncode != 0 and "fewer than the 5 objects" in r.stderr
+    assert not (tmp_path / "out").exists()
