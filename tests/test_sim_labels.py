@@ -24,11 +24,12 @@ GPD = os.path.join(os.path.dirname(sys.executable), "gpd")
 KIT = os.path.join(ROOT, "..", "shared", "data", "meshes", "kit")
 
 
-def test_sim_label_config_alternates_scenes_and_holds_out_every_tenth():
+def test_sim_label_config_alternates_scenes_and_holds_out_both_kinds():
     c = SimLabelConfig()
     assert [c.scene_kind(i) for i in range(4)] == ["pile", "packed", "pile", "packed"]
     assert SimLabelConfig(scene="packed").scene_kind(0) == "packed"
-    assert [i for i in range(30) if c.is_val(i)] == [9, 19, 29]
+    assert [i for i in range(60) if c.is_val(i)] == [18, 19, 38, 39, 58, 59]  # a pile and a packed scene
+    assert [i for i in range(30) if SimLabelConfig(scene="pile").is_val(i)] == [9, 19, 29]
     assert not any(SimLabelConfig(val_every=0).is_val(i) for i in range(30))
     for bad in ({"scene": "tray"}, {"objects": 0}, {"states": 0}, {"random": -1}, {"random": 0, "top": 0},
                 {"min_overlap": -0.001}, {"object_scale": (0.9, 0.8)}, {"val_every": 1.5}):
@@ -124,6 +125,9 @@ def test_cli_dataset_sim_labels_resumes_and_fine_tunes(tmp_path):
     assert set(shard.view.tolist()) <= {0, 1} and shard.views_T.shape[0] == len(shard.views_points)
     assert manifest["counts"]["exemplars"] == n == len(DatasetIndex(str(out), "all", "object"))
     assert manifest["split"]["val_objects"] == []  # scene 0 is a training scene
+    assert manifest["objects"][0]["views"] == len(shard.views_points) >= 1
+    v = subprocess.run([GPD, "dataset", "verify", str(out)], capture_output=True, text=True, cwd=ROOT)
+    assert v.returncode == 0 and "OK" in v.stdout, v.stdout + v.stderr
     scores = LeNetScorer.from_path(shipped_model_path(), threads=1).score_images(shard.images)
     np.testing.assert_allclose(scores, [t["score"] for t in trials], atol=1e-4)
     before = (out / manifest["objects"][0]["shard"]).read_bytes()

@@ -19,7 +19,10 @@ succeeded, a random object is taken away, and the next state is captured.
 
 :func:`build_sim_dataset` writes the scenes as a dataset directory in :mod:`gpd.dataset`'s format
 (one shard per scene, the state index as the view, scenes held out whole for validation), so
-that ``gpd train --init MODEL --split object`` fine-tunes the LeNet on it.
+that ``gpd train --init MODEL --split object`` fine-tunes the LeNet on it. In these shards
+``T_cloud_hand`` holds the executed (fitted) poses in the world frame, ``view`` the state index and
+``views/T_world_camera`` each state's camera; the attribute ``trials`` (JSON) has one record per
+exemplar (:class:`SceneLabels`).
 """
 from __future__ import annotations
 
@@ -48,7 +51,7 @@ class SimLabelConfig:
     the approach for a hand to be executed (the planner's lowest tier,
     :data:`gpd.sim.planners.FLOOR_OVERLAP`); object_scale: (low, high) or None for the
     protocol's (:data:`gpd.sim.clutter.VGN_OBJECT_SCALE`); val_every: every this-many-th scene
-    (index ``val_every - 1``, ``2 val_every - 1``, ...) is held out for validation (0: none).
+    (pair of scenes with "mixed") is held out for validation (0: none; :meth:`is_val`).
     """
 
     scene: str = "mixed"
@@ -87,7 +90,10 @@ class SimLabelConfig:
         return "pile" if index % 2 == 0 else "packed"
 
     def is_val(self, index: int) -> bool:
-        return self.val_every > 0 and index % self.val_every == self.val_every - 1
+        """Whether scene ``index`` is held out: every ``val_every``-th scene, or with "mixed" every
+        ``val_every``-th pair of scenes (a pile and a packed scene), so both kinds are held out."""
+        k = index // 2 if self.scene == "mixed" else index
+        return self.val_every > 0 and k % self.val_every == self.val_every - 1
 
 
 @dataclass(frozen=True)
@@ -287,7 +293,7 @@ def _task(args):
     labels = label_scene(index, pool, config, seed, model)
     path = shard_path(out, labels.name)
     write_shard(path, _shard(labels, settings, index, config, image))
-    return index, labels.name, int(len(labels.labels)), int(labels.labels.sum()), labels.seconds
+    return index, labels.name, int(len(labels.labels)), int(labels.labels.sum()), labels.seconds, len(labels.points)
 
 
 def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabelConfig = SimLabelConfig(),
@@ -332,15 +338,16 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
         if shard is None:
             todo.append(i)
         else:
-            done[i] = (shard.object, len(shard), int(shard.labels.sum()), float(shard.attrs.get("seconds", 0.0)))
+            done[i] = (shard.object, len(shard), int(shard.labels.sum()), float(shard.attrs.get("seconds", 0.0)),
+                       len(shard.views_points))
     if done:
         log(f"{out}: {len(done)} scene(s) already labelled with these settings; {len(todo)} to go")
     t0 = time.perf_counter()
     jobs = [(i, paths, config, seed, model, settings, out, image) for i in todo]
 
     def report(res):
-        i, name, n, pos, sec = res
-        done[i] = (name, n, pos, sec)
+        i, name, n, pos, sec, states = res
+        done[i] = (name, n, pos, sec, states)
         total = sum(v[1] for v in done.values())
         log(f"scene {i}: {n} exemplars ({pos} positive) in {sec:.0f} s; {len(done)}/{scenes} scenes, {total} "
             f"exemplars, {time.perf_counter() - t0:.0f} s")
@@ -354,11 +361,11 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
                 report(fut.result())
     entries = []
     for i in sorted(done):
-        name, n, pos, sec = done[i]
+        name, n, pos, sec, states = done[i]
         path = shard_path(out, name)
         entries.append({"object": name, "status": "done", "reason": "", "shard": os.path.relpath(path, out),
                         "shard_sha256": shard_checksum(path), "counts": {"negative": n - pos, "positive": pos},
-                        "views": None, "seconds": round(sec, 2), "val_object": config.is_val(i),
+                        "views": states, "seconds": round(sec, 2), "val_object": config.is_val(i),
                         "mesh_path": "", "mesh_sha256": ""})
     neg = sum(e["counts"]["negative"] for e in entries)
     pos = sum(e["counts"]["positive"] for e in entries)
