@@ -1024,17 +1024,17 @@ def test_execution_params_side_angle_in_radians():
     assert HandGeometry().depth == 0.06
 
 
-def test_gpd_planner_with_the_shipped_model_respects_the_panda_limits():
+def test_gpd_planner_with_its_default_model_respects_the_panda_limits():
     from gpd.cli import shipped_model_path
     from gpd.sim.cameras import capture_world
     from gpd.sim.clutter import camera_poses
     from gpd.sim.hand import panda_collision_free
-    from gpd.sim.planners import PANDA_MAX_WIDTH, planner_from_name
+    from gpd.sim.planners import PANDA_MAX_WIDTH, planner_from_name, sim_model_path
     from gpd.sim.scenes import packed_scene
     from gpd.selection import kept_wherever
 
-    if not os.path.isfile(shipped_model_path()):
-        pytest.fail(f"the shipped model {shipped_model_path()} is missing")
+    if not os.path.isfile(shipped_model_path()) or not os.path.isfile(sim_model_path()):
+        pytest.fail(f"the shipped model {shipped_model_path()} or the planner's {sim_model_path()} is missing")
     meshes, names = _meshes(3)
     with SimWorld() as world:
         packed_scene(world, meshes, names, np.random.default_rng(5))

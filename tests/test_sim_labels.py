@@ -105,6 +105,7 @@ def test_cli_dataset_sim_labels_resumes_and_fine_tunes(tmp_path):
     from gpd.cli import shipped_model_path
     from gpd.dataset.shards import read_shard
     from gpd.scoring.scorers import LeNetScorer
+    from gpd.sim.planners import sim_model_path
     from gpd.training_data import DatasetIndex
 
     if not os.path.isdir(KIT):
@@ -128,7 +129,7 @@ def test_cli_dataset_sim_labels_resumes_and_fine_tunes(tmp_path):
     assert manifest["objects"][0]["views"] == len(shard.views_points) >= 1
     v = subprocess.run([GPD, "dataset", "verify", str(out)], capture_output=True, text=True, cwd=ROOT)
     assert v.returncode == 0 and "OK" in v.stdout, v.stdout + v.stderr
-    scores = LeNetScorer.from_path(shipped_model_path(), threads=1).score_images(shard.images)
+    scores = LeNetScorer.from_path(sim_model_path(), threads=1).score_images(shard.images)  # the default scorer
     np.testing.assert_allclose(scores, [t["score"] for t in trials], atol=1e-4)
     before = (out / manifest["objects"][0]["shard"]).read_bytes()
 
@@ -158,3 +159,28 @@ def test_cli_dataset_sim_errors(tmp_path):
                        cwd=ROOT)
     assert r.returncode != 0 and "fewer than the 5 objects" in r.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_the_planner_defaults_to_the_sim_fine_tuned_model():
+    """The clutter planner's default checkpoint is models/gpd_lenet_15_sim.pt: the shipped
+    model's network, hand and images, fine-tuned on a sim-labelled dataset held out by scene;
+    ``gpd detect`` keeps the shipped model."""
+    from gpd.cli import shipped_model_path
+    from gpd.scoring.checkpoint import load_checkpoint
+    from gpd.sim.planners import planner_from_name, sim_config, sim_model_path
+
+    path = sim_model_path()
+    if not os.path.isfile(path):
+        pytest.fail(f"the planner's model {path} is missing")
+    assert os.path.basename(path) == "gpd_lenet_15_sim.pt" and path != shipped_model_path()
+    sim, shipped = load_checkpoint(path), load_checkpoint(shipped_model_path())
+    assert sim.image_config == shipped.image_config and sim.hand == shipped.hand
+    sim.check_compatible(sim_config().image, sim_config().hand)
+    t = sim.training
+    assert os.path.basename(t["init"]) == "gpd_lenet_15.pt" and t["split"] == "object"
+    assert t["dataset"]["counts"]["exemplars"] == sum(t["counts"].values())
+    planner = planner_from_name("gpd", np.random.default_rng(0))
+    for a, b in zip(planner.scorer.checkpoint.model.state_dict().values(), sim.model.state_dict().values()):
+        assert np.array_equal(a.numpy(), b.numpy())
+    assert any(not np.array_equal(a.numpy(), b.numpy()) for a, b in
+               zip(sim.model.state_dict().values(), shipped.model.state_dict().values()))

@@ -124,7 +124,7 @@ def cmd_bench_clutter(args) -> int:
     from ..dataset.meshes import mesh_list
     from .clutter import CONTINGENCIES, object_pool
     from ..sim.clutter import format_table, paper_protocol, run_benchmark, vgn_protocol
-    from ..sim.planners import planner_from_name
+    from ..sim.planners import planner_from_name, sim_model_path
     from ..types import HandGeometry
 
     check_output("--json", args.json)
@@ -217,7 +217,8 @@ def cmd_bench_clutter(args) -> int:
     on_attempt = _snapshot_writer(args.video, HandGeometry()) if args.video else None
     seeds = list(range(args.seed, args.seed + args.seeds))
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
-    res.update(planner=planner_name, model=args.model, samples=args.samples, min_score=args.min_score,
+    model = None if planner_name == "antipodal" else os.path.abspath(args.model or sim_model_path())
+    res.update(planner=planner_name, model=model, samples=args.samples, min_score=args.min_score,
                max_advance=max_advance, max_unseen=max_unseen,
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
@@ -258,7 +259,8 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--cameras", choices=("side", "six", "passive", "active"),
                    help="side: one view 0.6 m away 60 deg from vertical (vgn default); six: VGN's 6 views; "
                         "passive: two fixed cameras; active: a 5-view wrist sweep (paper default)")
-    c.add_argument("--model", metavar="PATH", help="LeNet checkpoint (default: the shipped model)")
+    c.add_argument("--model", metavar="PATH", help="LeNet checkpoint (default: models/gpd_lenet_15_sim.pt, the "
+                                                    "shipped model fine-tuned on this simulator's grasps)")
     c.add_argument("--samples", type=int, help="points sampled per detection (default: the config's, 500)")
     c.add_argument("--threads", type=int, help="CPU threads for torch (default 1)")
     c.add_argument("--min-score", type=float, default=MIN_SCORE,

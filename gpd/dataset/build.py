@@ -526,7 +526,8 @@ def add_sim_parser(dsub) -> None:
     s.add_argument("--top", type=int, default=d["top"], help=f"further hands per state by utility (default {d['top']})")
     s.add_argument("--object-scale", type=float, nargs=2, metavar=("LOW", "HIGH"),
                    help="scale range of the objects (default the VGN protocol's)")
-    s.add_argument("--model", help="LeNet checkpoint that scores the hands (default the shipped one)")
+    s.add_argument("--model", help="LeNet checkpoint that scores the hands (default the clutter planner's, "
+                                   "models/gpd_lenet_15_sim.pt)")
     s.add_argument("--workers", type=int, default=1)
     s.add_argument("--seed", type=int, default=0)
     s.set_defaults(func=cmd_dataset_sim)

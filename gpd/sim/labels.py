@@ -165,7 +165,7 @@ def label_scene(index: int, pool, config: SimLabelConfig, seed: int, model: str 
     """Label the hands of scene ``index`` (see the module doc) with objects drawn from ``pool``
     ((name, trimesh) pairs, e.g. :func:`gpd.bench.clutter.object_pool`); everything random comes
     from ``numpy.random.default_rng([seed, index])``. ``model``: the LeNet checkpoint that scores
-    the hands (default the shipped one)."""
+    the hands (default the planner's, :func:`gpd.sim.planners.sim_model_path`)."""
     from .cameras import capture_world
     from .clutter import camera_poses, draw_objects, scene_view, vgn_protocol
     from .execute import execute_grasp
@@ -307,13 +307,12 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
     import multiprocessing
 
     from ..bench.clutter import object_pool
-    from ..cli import shipped_model_path
     from ..dataset.build import code_version
     from ..dataset.manifest import FORMAT, VERSION, manifest_path
     from ..dataset.shards import shard_checksum, shard_path
     from ..encoding.layout import channel_names
     from ..io.atomic import write_atomic
-    from .planners import planner_from_name
+    from .planners import planner_from_name, sim_model_path
 
     if isinstance(scenes, bool) or not isinstance(scenes, int) or scenes < 1:
         raise GpdInputError(f"scenes: must be a positive integer, got {scenes!r}")
@@ -326,7 +325,7 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
     if len(pool) < config.objects:
         raise GpdInputError(f"{len(pool)} usable meshes, fewer than the {config.objects} objects a scene needs")
     paths = [p for p in meshes if p not in {r[0] for r in rejected}]
-    model = os.path.abspath(model or shipped_model_path())
+    model = os.path.abspath(model or sim_model_path())
     planner = planner_from_name("gpd", np.random.default_rng(0), model=model)
     image = planner.config.image
     meshes_sha = hashlib.sha256("\n".join(shard_checksum(p) for p in paths).encode()).hexdigest()

@@ -26,7 +26,9 @@ options act around the tiers: a call may search again while the first tier is em
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass
+
 import numpy as np
 
 from ..config import Config
@@ -662,14 +664,24 @@ class GpdPlanner:
         return grasps, overlap, span
 
 
+#: The planner's default LeNet, in ``models/``: the shipped model fine-tuned on grasps this
+#: simulator's Panda executed (``gpd dataset sim``; ``models/README.md``).
+SIM_MODEL = "gpd_lenet_15_sim.pt"
+
+
+def sim_model_path() -> str:
+    """Where the planner's default model lives: ``models/`` :data:`SIM_MODEL` beside the package
+    (``gpd detect``'s default is :func:`gpd.cli.shipped_model_path`)."""
+    return os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "models", SIM_MODEL)
+
+
 def planner_from_name(name: str, rng: np.random.Generator, model: str | None = None, threads: int = 1,
                       samples: int | None = None, base: Config = Config(), min_score: float = MIN_SCORE,
                       **options):
-    """A :class:`GpdPlanner` by contingency name: "gpd" (the LeNet ``model``, default the shipped
-    one, with selection), "random" (the same, no selection strategy), "antipodal" (no
-    classification: the antipodal scorer with selection). ``options`` go to :class:`GpdPlanner`
-    (e.g. ``max_advance``); ``min_score`` goes to :func:`sim_config`."""
-    from ..cli import shipped_model_path
+    """A :class:`GpdPlanner` by contingency name: "gpd" (the LeNet ``model``, default
+    :func:`sim_model_path`, with selection), "random" (the same, no selection strategy),
+    "antipodal" (no classification: the antipodal scorer with selection). ``options`` go to
+    :class:`GpdPlanner` (e.g. ``max_advance``); ``min_score`` goes to :func:`sim_config`."""
     from ..config import ImageConfig
     from ..scoring.scorers import AntipodalScorer, LeNetScorer
 
@@ -680,7 +692,7 @@ def planner_from_name(name: str, rng: np.random.Generator, model: str | None = N
         return GpdPlanner(AntipodalScorer(), cfg, rng, **options)
     if name not in ("gpd", "random"):
         raise ValueError(f"unknown planner {name!r}: gpd, random or antipodal")
-    scorer = LeNetScorer.from_path(model or shipped_model_path(), threads=threads)
+    scorer = LeNetScorer.from_path(model or sim_model_path(), threads=threads)
     if cfg.image == ImageConfig():
         cfg = cfg.replace(image=scorer.image_config)
     scorer.check_compatible(cfg.image, cfg.hand)
@@ -693,4 +705,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "SIM_MODEL", "sim_model_path", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
