@@ -31,7 +31,7 @@ from ..config import Config, ImageConfig, PreprocessConfig, SearchConfig
 from ..errors import GpdInputError
 from ..io.atomic import write_atomic
 from .manifest import FORMAT, VERSION, manifest_path, read_manifest
-from .shards import Shard, read_shard, shard_checksum, shard_path, write_shard
+from .shards import Shard, finished_shard, read_shard, shard_checksum, shard_path, write_shard
 
 log = logging.getLogger(__name__)
 
@@ -287,14 +287,8 @@ def write_manifest(out: str, build: BuildConfig, config: Config, seed: int, entr
 
 def _finished(out: str, path: str, name: str, sha: str) -> Shard | None:
     """The complete shard already built for this mesh, or None."""
-    sp = shard_path(out, name)
-    if not os.path.isfile(sp):
-        return None
-    try:
-        shard = read_shard(sp, images=False)
-    except GpdInputError:
-        return None
-    return shard if shard.attrs.get("mesh_sha256") == sha else None
+    shard = finished_shard(shard_path(out, name))
+    return shard if shard is not None and shard.attrs.get("mesh_sha256") == sha else None
 
 
 def build_dataset(meshes: list[str], out: str, build: BuildConfig = BuildConfig(), channels: int = 15,

@@ -108,6 +108,17 @@ def read_shard(path: str, images: bool = True) -> Shard:
         raise GpdInputError(f"{path}: not a readable gpd shard ({' '.join(str(e).split())[:120]})") from None
 
 
+def finished_shard(path: str) -> Shard | None:
+    """The shard at ``path`` without its images when it exists and is complete and readable,
+    else None (a build that resumes relabels it)."""
+    if not os.path.isfile(path):
+        return None
+    try:
+        return read_shard(path, images=False)
+    except GpdInputError:
+        return None
+
+
 def shard_checksum(path: str) -> str:
     """sha256 (hex) of a file's bytes (a shard's, a mesh's)."""
     h = hashlib.sha256()

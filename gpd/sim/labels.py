@@ -262,15 +262,10 @@ def _shard(labels: SceneLabels, settings: dict, index: int, config: SimLabelConf
 
 def _finished(path: str, settings: dict):
     """The complete shard of a scene already labelled with the same settings, or None."""
-    from ..dataset.shards import read_shard
+    from ..dataset.shards import finished_shard
 
-    if not os.path.isfile(path):
-        return None
-    try:
-        shard = read_shard(path, images=False)
-    except GpdInputError:
-        return None
-    stored = shard.attrs.get("settings")
+    shard = finished_shard(path)
+    stored = None if shard is None else shard.attrs.get("settings")
     return shard if stored is not None and json.loads(stored) == settings else None
 
 
