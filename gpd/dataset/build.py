@@ -537,8 +537,9 @@ def cmd_dataset_sim(args) -> int:
     from ..sim.labels import build_sim_dataset
     from .meshes import mesh_list
 
-    config = _sim_label_config()(scene=args.scene, objects=args.objects_per_scene, states=args.states, random=args.random, top=args.top,
-                                 object_scale=None if args.object_scale is None else tuple(args.object_scale))
+    scale = None if args.object_scale is None else tuple(args.object_scale)
+    config = _sim_label_config()(scene=args.scene, objects=args.objects_per_scene, states=args.states,
+                                 random=args.random, top=args.top, object_scale=scale)
     if args.model is not None and not os.path.isfile(args.model):
         raise GpdInputError(f"{args.model}: no such model file")
     t = time.perf_counter()
