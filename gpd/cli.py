@@ -225,9 +225,14 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def models_dir() -> str:
+    """The ``models/`` folder beside the package, where the shipped checkpoints live."""
+    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
+
+
 def shipped_model_path() -> str:
     """Where the default model lives: ``models/gpd_lenet_15.pt`` beside the package."""
-    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models", "gpd_lenet_15.pt")
+    return os.path.join(models_dir(), "gpd_lenet_15.pt")
 
 
 def scorer_from_args(args, cfg):

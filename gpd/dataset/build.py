@@ -503,8 +503,11 @@ def cmd_dataset_build(args) -> int:
 
 
 def add_sim_parser(dsub) -> None:
-    """``gpd dataset sim``: labels by execution in the simulator (:mod:`gpd.sim.labels`)."""
-    d = {f.name: f.default for f in dataclasses.fields(_sim_label_config())}
+    """``gpd dataset sim``: labels by execution in the simulator (:mod:`gpd.sim.labels`; it
+    imports neither pybullet nor torch until it labels)."""
+    from ..sim.labels import SimLabelConfig
+
+    d = {f.name: f.default for f in dataclasses.fields(SimLabelConfig)}
     s = dsub.add_parser("sim", help="label the clutter planner's hands by executing them in pybullet (Panda hand); "
                                     "writes a dataset for gpd train --init ... --split object")
     s.add_argument("meshes", metavar="MESHES", help="a folder of meshes or a text file listing them (train objects)")
@@ -527,19 +530,13 @@ def add_sim_parser(dsub) -> None:
     s.set_defaults(func=cmd_dataset_sim)
 
 
-def _sim_label_config():
-    from ..sim.labels import SimLabelConfig
-
-    return SimLabelConfig
-
-
 def cmd_dataset_sim(args) -> int:
-    from ..sim.labels import build_sim_dataset
+    from ..sim.labels import SimLabelConfig, build_sim_dataset
     from .meshes import mesh_list
 
     scale = None if args.object_scale is None else tuple(args.object_scale)
-    config = _sim_label_config()(scene=args.scene, objects=args.objects_per_scene, states=args.states,
-                                 random=args.random, top=args.top, object_scale=scale)
+    config = SimLabelConfig(scene=args.scene, objects=args.objects_per_scene, states=args.states,
+                            random=args.random, top=args.top, object_scale=scale)
     if args.model is not None and not os.path.isfile(args.model):
         raise GpdInputError(f"{args.model}: no such model file")
     t = time.perf_counter()

@@ -47,5 +47,6 @@ def load_circle_model(path) -> CircleDetector:
 
 def shipped_circle_model_path() -> str:
     """``models/graspcnn_cornell.pt`` of this checkout."""
-    return os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
-                        "models", "graspcnn_cornell.pt")
+    from ..cli import models_dir
+
+    return os.path.join(models_dir(), "graspcnn_cornell.pt")

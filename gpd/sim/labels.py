@@ -319,7 +319,10 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
     pool = object_pool(meshes, report=lambda p, why: rejected.append((p, why)))
     if len(pool) < config.objects:
         raise GpdInputError(f"{len(pool)} usable meshes, fewer than the {config.objects} objects a scene needs")
-    paths = [p for p in meshes if p not in {r[0] for r in rejected}]
+    skipped = {p for p, _ in rejected}
+    paths = [p for p in meshes if p not in skipped]
+    _POOLS.clear()
+    _POOLS[tuple(paths)] = pool  # this process's labelling (workers=1) reuses the pool just loaded
     model = os.path.abspath(model or sim_model_path())
     planner = planner_from_name("gpd", np.random.default_rng(0), model=model)
     image = planner.config.image

@@ -672,7 +672,9 @@ SIM_MODEL = "gpd_lenet_15_sim.pt"
 def sim_model_path() -> str:
     """Where the planner's default model lives: ``models/`` :data:`SIM_MODEL` beside the package
     (``gpd detect``'s default is :func:`gpd.cli.shipped_model_path`)."""
-    return os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "models", SIM_MODEL)
+    from ..cli import models_dir
+
+    return os.path.join(models_dir(), SIM_MODEL)
 
 
 def planner_from_name(name: str, rng: np.random.Generator, model: str | None = None, threads: int = 1,
