@@ -487,6 +487,29 @@ def test_gpd_planner_floor_tier_takes_flat_objects_only_with_the_tips_on_the_tab
         _fixed_planner(g, overlap, unseen, floor_reach=0.0)
 
 
+def test_gpd_planner_score_preference_runs_every_tier_on_the_high_scores_first():
+    """With ``prefer_score`` 0.9 a 0.95 hand held only by the last tier (its fingers' way in
+    unseen) beats a 0.8 hand of the first tier (it is taken by the any-hand tier at 20 mm); with no hand at 0.9 or more, or with the
+    preference off, the selection is the plain one. The planner records the score it asked for;
+    a preference at or under the config's min_score (0.5), or at 1, is refused."""
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
+    g = Grasps(T, [0.03] * 3, [0.95, 0.8, 0.6], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
+    overlap, unseen = np.full(3, 0.03), np.array([0.4, 0.0, 0.0])
+    obs = _fixed_observation()
+    high = _fixed_planner(g, overlap, unseen, prefer_score=0.9, max_searches=1)
+    np.testing.assert_allclose(high(obs).T_cloud_hand[0], T[0])
+    assert high.last["score_floor"] == 0.9 and high.tiers()[high.last["tier"]] == (0.02, None, None)
+    plain = _fixed_planner(g, overlap, unseen, max_searches=1)
+    np.testing.assert_allclose(plain(obs).T_cloud_hand[0], T[1])
+    assert plain.last["score_floor"] is None and plain.last["tier"] == 0
+    low = _fixed_planner(g, overlap, unseen, keep=(1, 2), prefer_score=0.9, max_searches=1)
+    np.testing.assert_allclose(low(obs).T_cloud_hand[0], T[1])
+    assert low.last["score_floor"] is None and low.last["tier"] == 0
+    for bad in (0.5, 0.3, 1.0):
+        with pytest.raises(ValueError, match="prefer_score"):
+            _fixed_planner(g, overlap, unseen, prefer_score=bad)
+
+
 def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():
     from gpd.config import Config
     from gpd.scoring.scorers import AntipodalScorer
@@ -994,7 +1017,8 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--max-advance-mm", "200"), ("--min-contact-depth-mm", "-1"),
                         ("--fallback-unseen", "2"), ("--max-searches", "0"), ("--avoid-failures-mm", "-3"),
                         ("--min-score", "1.0"), ("--max-extra-span-mm", "-1"),
-                        ("--shadow-length-mm", "0"), ("--floor-overlap-mm", "10")):
+                        ("--shadow-length-mm", "0"), ("--floor-overlap-mm", "10"), ("--prefer-score", "0.4"),
+                        ("--prefer-score", "1.0")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],
@@ -1059,7 +1083,7 @@ def test_gpd_planner_with_its_default_model_respects_the_panda_limits():
     np.testing.assert_array_equal(pruned.grasps.T_cloud_hand, full.grasps.T_cloud_hand[kept])
     np.testing.assert_array_equal(pruned.overlap, full.overlap[kept])
     np.testing.assert_array_equal(pruned.contact_depth, full.contact_depth[kept])
-    (_, tier_full, _, sel_full, _), (_, tier, _, sel, _) = planner._select(full, obs), planner._select(pruned, obs)
+    (_, tier_full, _, sel_full, _, _), (_, tier, _, sel, _, _) = planner._select(full, obs), planner._select(pruned, obs)
     assert tier_full == tier
     np.testing.assert_array_equal(sel_full.grasps.T_cloud_hand, sel.grasps.T_cloud_hand)
     np.testing.assert_array_equal(sel.grasps.T_cloud_hand, grasps.T_cloud_hand)

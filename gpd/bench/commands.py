@@ -136,6 +136,10 @@ def cmd_bench_clutter(args) -> int:
         raise GpdInputError(f"--threads: must be >= 1, got {args.threads}")
     if not 0.0 <= args.min_score < 1.0:
         raise GpdInputError(f"--min-score: must be within [0, 1), got {args.min_score}")
+    prefer_score = None if args.prefer_score == 0 else float(args.prefer_score)
+    if prefer_score is not None and not args.min_score < prefer_score < 1:
+        raise GpdInputError(f"--prefer-score: must lie above --min-score ({args.min_score:g}) and below 1, "
+                            f"or be 0 (off), got {args.prefer_score}")
     if args.max_searches < 1:
         raise GpdInputError(f"--max-searches: must be >= 1, got {args.max_searches}")
     if not 0 <= args.max_advance_mm <= 100:
@@ -199,7 +203,7 @@ def cmd_bench_clutter(args) -> int:
                                  fallback_unseen=fallback_unseen, max_searches=args.max_searches,
                                  avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
                                  max_extra_span=max_extra_span, shadow_length=shadow_length,
-                                 floor_overlap=floor_overlap)
+                                 floor_overlap=floor_overlap, prefer_score=prefer_score)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -219,6 +223,7 @@ def cmd_bench_clutter(args) -> int:
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
     model = None if planner_name == "antipodal" else os.path.abspath(args.model or sim_model_path())
     res.update(planner=planner_name, model=model, samples=args.samples, min_score=args.min_score,
+               prefer_score=prefer_score,
                max_advance=max_advance, max_unseen=max_unseen,
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
@@ -236,7 +241,7 @@ def cmd_bench_clutter(args) -> int:
 
 def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
-                                MIN_CONTACT_DEPTH, MIN_SCORE, PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH)
+                                MIN_CONTACT_DEPTH, MIN_SCORE, PREFER_SCORE, PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH)
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -265,6 +270,10 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--threads", type=int, help="CPU threads for torch (default 1)")
     c.add_argument("--min-score", type=float, default=MIN_SCORE,
                    help=f"drop grasps the scorer rates under this before selection (default {MIN_SCORE})")
+    c.add_argument("--prefer-score", type=float, default=0.0 if PREFER_SCORE is None else PREFER_SCORE,
+                   help="run selection on the grasps scoring at least this first, and on all over --min-score "
+                        "only when those leave none (default "
+                        + ("0: off" if PREFER_SCORE is None else f"{PREFER_SCORE}; 0 turns it off") + ")")
     c.add_argument("--max-advance-mm", type=float, default=40.0,
                    help="push each grasp forward until the Panda's palm or fingertips near the cloud, at most this "
                         "many millimetres (default 40; 0 keeps the detector's poses)")

@@ -181,6 +181,14 @@ PREFER_WIDTH = None
 #: against 86.3%) and ended more rounds with no grasp, so 0.5 stays.
 MIN_SCORE = 0.5
 
+#: A score in (``min_score``, 1), or None (off): selection runs all of its :meth:`GpdPlanner.tiers`
+#: on the hands scoring at least this first, and only when none of them leaves a grasp on all the
+#: hands over the config's ``min_score`` (:class:`GpdPlanner` ``prefer_score``). A plain 0.9
+#: floor (``--min-score 0.9``) with the sim-tuned model raised pile GSR from 71.4% to 82.1% on
+#: the 27 rounds it ran, and cost DR on packed scenes (12 of 20 rounds ended with no grasp); the
+#: preference keeps those rounds going with the 0.5 floor's hands.
+PREFER_SCORE = None
+
 #: Points less than this many metres above the fitted table plane are the table (noise included:
 #: the sensor model's depth noise has a sigma of 1.3 mm at 0.6 m, so this is about 4 sigma), not
 #: an object to hold; the Panda's grip test leaves them out.
@@ -385,6 +393,9 @@ class GpdPlanner:
             least this far inside their fingertips (:func:`gpd.sim.hand.panda_contact_depth`,
             :data:`MIN_CONTACT_DEPTH`), not on its near shoulder at the tips. Only with
             ``max_unseen``.
+        prefer_score: a score or None; selection first runs all of its tiers on the hands
+            scoring at least this, then, when none left a grasp, on all of them
+            (:data:`PREFER_SCORE`). Must lie above the config's ``min_score`` and below 1.
         prefer_width: metres or None (default); within each overlap tier, selection prefers
             grasps at most this wide (measured on the cloud), meant to leave the Panda's fingers
             room for the part of the object the cameras did not see. It helped on the train
@@ -427,7 +438,7 @@ class GpdPlanner:
                  avoid_radius: float | None = AVOID_RADIUS, seen_only: bool = False,
                  seen_first: bool = SEEN_FIRST, max_extra_span: float | None = MAX_EXTRA_SPAN,
                  shadow_length: float = SHADOW_LENGTH, floor_overlap: float | None = FLOOR_OVERLAP,
-                 floor_reach: float = FLOOR_REACH):
+                 floor_reach: float = FLOOR_REACH, prefer_score: float | None = PREFER_SCORE):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -462,6 +473,11 @@ class GpdPlanner:
             raise ValueError(f"GpdPlanner: floor_reach must be positive metres, got {floor_reach}")
         self.floor_overlap = None if floor_overlap is None else float(floor_overlap)
         self.floor_reach = float(floor_reach)
+        floor = config.selection.min_score
+        if prefer_score is not None and not floor < prefer_score < 1:
+            raise ValueError(f"GpdPlanner: prefer_score must lie above the config's min_score ({floor:g}) "
+                             f"and below 1, got {prefer_score}")
+        self.prefer_score = None if prefer_score is None else float(prefer_score)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
@@ -494,13 +510,14 @@ class GpdPlanner:
         f = self.feasible(obs, prune=True)
         searches = 1
         while True:
-            tier, away, keep, selection, limits = self._select(f, obs)
-            if (tier == 0 and away) or searches >= self.max_searches:
+            tier, away, keep, selection, limits, score_floor = self._select(f, obs)
+            if (tier == 0 and away and score_floor == self.prefer_score) or searches >= self.max_searches:
                 break
             f = f.merged(self.feasible(obs, prune=True))  # nothing in the first tier: a fresh draw of samples
             searches += 1
         overlap, unseen, face, depth, width = limits
-        self.last = {"candidates": f.candidates, "searches": searches, "tier": tier, "panda_feasible": int(keep.sum()),
+        self.last = {"candidates": f.candidates, "searches": searches, "tier": tier, "score_floor": score_floor,
+                     "panda_feasible": int(keep.sum()),
                      "min_overlap": overlap, "max_unseen": unseen, "max_face_unseen": face, "min_contact_depth": depth,
                      "max_width": width, "failures_avoided": len(self._failed),
                      "near_failure": not away and len(selection.grasps) > 0,
@@ -520,11 +537,13 @@ class GpdPlanner:
     def _select(self, f: FeasibleHands, obs: Observation):
         """Selection (step 6) over the :meth:`tiers` in turn until one leaves a grasp, each tier's
         hands away from remembered failures first (:meth:`outcome`; one pass per tier while none
-        is remembered). Returns, for the pass that left a grasp (the last pass when none did):
-        the index of its tier in :meth:`tiers`, whether it held the hands away from failures,
-        the hands it admitted (M,) bool, the :class:`~gpd.selection.Selection`, and the tier's
-        limits (min overlap, max unseen, max face unseen, min contact depth, max width; None: no
-        limit)."""
+        is remembered); with ``prefer_score``, all of that on the hands scoring at least it
+        first, then on all. Returns, for the pass that left a grasp (the last pass when none
+        did): the index of its tier in :meth:`tiers`, whether it held the hands away from
+        failures, the hands it admitted (M,) bool, the :class:`~gpd.selection.Selection`, the
+        tier's limits (min overlap, max unseen, max face unseen, min contact depth, max width;
+        None: no limit), and the score the pass asked for beyond the config's (``prefer_score``
+        or None)."""
         from ..selection import select_grasps
 
         far = np.ones(len(f.grasps), dtype=bool)
@@ -533,21 +552,24 @@ class GpdPlanner:
             gap = np.linalg.norm(self._grip_centres(f.grasps.T_cloud_hand)[:, None] - np.array(self._failed)[None], axis=2)
             far = gap.min(axis=1) > self.avoid_radius
         passes = (True, False) if self._failed else (True,)
-        for tier, (overlap, unseen, width) in enumerate(self.tiers()):
-            first_tier = unseen is not None and unseen == self.max_unseen
-            face = self.max_face_unseen if first_tier else None
-            depth = self.min_contact_depth if first_tier else None
-            admitted = ((f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth) & fits
-                        & (f.grasps.width <= (np.inf if width is None else width)))
-            if self.floor_overlap is not None and overlap == self.floor_overlap:
-                admitted &= f.on_floor(self.floor_reach)
-            for away in passes:
-                keep = admitted & (far if away else ~far)
-                selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection, f.table_plane,
-                                          list(obs.obstacles))
-                if len(selection.grasps):
-                    return tier, away, keep, selection, (overlap, unseen, face, depth, width)
-        return tier, away, keep, selection, (overlap, unseen, face, depth, width)
+        floors = (None,) if self.prefer_score is None else (self.prefer_score, None)
+        for score_floor in floors:
+            scored = np.ones(len(f.grasps), dtype=bool) if score_floor is None else f.grasps.score >= score_floor
+            for tier, (overlap, unseen, width) in enumerate(self.tiers()):
+                first_tier = unseen is not None and unseen == self.max_unseen
+                face = self.max_face_unseen if first_tier else None
+                depth = self.min_contact_depth if first_tier else None
+                admitted = (scored & (f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth) & fits
+                            & (f.grasps.width <= (np.inf if width is None else width)))
+                if self.floor_overlap is not None and overlap == self.floor_overlap:
+                    admitted &= f.on_floor(self.floor_reach)
+                for away in passes:
+                    keep = admitted & (far if away else ~far)
+                    selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection,
+                                              f.table_plane, list(obs.obstacles))
+                    if len(selection.grasps):
+                        return tier, away, keep, selection, (overlap, unseen, face, depth, width), score_floor
+        return tier, away, keep, selection, (overlap, unseen, face, depth, width), score_floor
 
     def tiers(self) -> list[tuple[float, float | None, float | None]]:
         """The ``(min_overlap, max_unseen, max_width)`` limits selection tries in turn until one
@@ -707,4 +729,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "SIM_MODEL", "sim_model_path", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "SIM_MODEL", "sim_model_path", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
