@@ -278,7 +278,7 @@ def _print_detection(det, scorer_name, out=sys.stdout):
     if det.message:
         print(f"no grasps: {det.message}", file=out)
         return
-    g, sel = det.grasps, det.selection
+    g = det.grasps
     print(f"{'rank':>4}  {'score':>6}  {'position (m)':^26}  {'approach':^20}  width", file=out)
     for m in range(len(g)):
         p, a = g.position[m], g.approach[m]

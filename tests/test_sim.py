@@ -491,7 +491,7 @@ def test_gpd_planner_score_preference_runs_every_tier_on_the_high_scores_first()
     """With ``prefer_score`` 0.9 a 0.95 hand held only by the last tier (its fingers' way in
     unseen) beats a 0.8 hand of the first tier (it is taken by the any-hand tier at 20 mm); with no hand at 0.9 or more, or with the
     preference off, the selection is the plain one. The planner records the score it asked for;
-    a preference at or under the config's min_score (0.5), or at 1, is refused."""
+    a preference at or under the config's min_score (0.5) is off, and one outside (0, 1) is refused."""
     T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
     g = Grasps(T, [0.03] * 3, [0.95, 0.8, 0.6], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
     overlap, unseen = np.full(3, 0.03), np.array([0.4, 0.0, 0.0])
@@ -505,7 +505,9 @@ def test_gpd_planner_score_preference_runs_every_tier_on_the_high_scores_first()
     low = _fixed_planner(g, overlap, unseen, keep=(1, 2), prefer_score=0.9, max_searches=1)
     np.testing.assert_allclose(low(obs).T_cloud_hand[0], T[1])
     assert low.last["score_floor"] is None and low.last["tier"] == 0
-    for bad in (0.5, 0.3, 1.0):
+    for reached in (0.5, 0.3):  # every hand selection sees scores that much already
+        assert _fixed_planner(g, overlap, unseen, prefer_score=reached).prefer_score is None
+    for bad in (0.0, 1.0):
         with pytest.raises(ValueError, match="prefer_score"):
             _fixed_planner(g, overlap, unseen, prefer_score=bad)
 
@@ -1017,7 +1019,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--max-advance-mm", "200"), ("--min-contact-depth-mm", "-1"),
                         ("--fallback-unseen", "2"), ("--max-searches", "0"), ("--avoid-failures-mm", "-3"),
                         ("--min-score", "1.0"), ("--max-extra-span-mm", "-1"),
-                        ("--shadow-length-mm", "0"), ("--floor-overlap-mm", "10"), ("--prefer-score", "0.4"),
+                        ("--shadow-length-mm", "0"), ("--floor-overlap-mm", "10"), ("--prefer-score", "-0.1"),
                         ("--prefer-score", "1.0")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1

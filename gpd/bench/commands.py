@@ -136,10 +136,10 @@ def cmd_bench_clutter(args) -> int:
         raise GpdInputError(f"--threads: must be >= 1, got {args.threads}")
     if not 0.0 <= args.min_score < 1.0:
         raise GpdInputError(f"--min-score: must be within [0, 1), got {args.min_score}")
-    prefer_score = None if args.prefer_score == 0 else float(args.prefer_score)
-    if prefer_score is not None and not args.min_score < prefer_score < 1:
-        raise GpdInputError(f"--prefer-score: must lie above --min-score ({args.min_score:g}) and below 1, "
-                            f"or be 0 (off), got {args.prefer_score}")
+    if not 0 <= args.prefer_score < 1:
+        raise GpdInputError(f"--prefer-score: must be within [0, 1) (0 turns it off), got {args.prefer_score}")
+    # a preference the floor already reaches adds nothing (GpdPlanner turns it off)
+    prefer_score = None if args.prefer_score <= args.min_score else float(args.prefer_score)
     if args.max_searches < 1:
         raise GpdInputError(f"--max-searches: must be >= 1, got {args.max_searches}")
     if not 0 <= args.max_advance_mm <= 100:
@@ -272,8 +272,8 @@ def _add_bench_clutter_parser(bsub) -> None:
                    help=f"drop grasps the scorer rates under this before selection (default {MIN_SCORE})")
     c.add_argument("--prefer-score", type=float, default=0.0 if PREFER_SCORE is None else PREFER_SCORE,
                    help="run selection on the grasps scoring at least this first, and on all over --min-score "
-                        "only when those leave none (default "
-                        + ("0: off" if PREFER_SCORE is None else f"{PREFER_SCORE}; 0 turns it off") + ")")
+                        "only when those leave none; 0, or a value --min-score reaches, turns it off (default "
+                        + ("0" if PREFER_SCORE is None else f"{PREFER_SCORE}") + ")")
     c.add_argument("--max-advance-mm", type=float, default=40.0,
                    help="push each grasp forward until the Panda's palm or fingertips near the cloud, at most this "
                         "many millimetres (default 40; 0 keeps the detector's poses)")

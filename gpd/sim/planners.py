@@ -395,7 +395,8 @@ class GpdPlanner:
             ``max_unseen``.
         prefer_score: a score or None; selection first runs all of its tiers on the hands
             scoring at least this, then, when none left a grasp, on all of them
-            (:data:`PREFER_SCORE`). Must lie above the config's ``min_score`` and below 1.
+            (:data:`PREFER_SCORE`). Within (0, 1); at or under the config's ``min_score`` it
+            adds nothing and is off.
         prefer_width: metres or None (default); within each overlap tier, selection prefers
             grasps at most this wide (measured on the cloud), meant to leave the Panda's fingers
             room for the part of the object the cameras did not see. It helped on the train
@@ -473,11 +474,11 @@ class GpdPlanner:
             raise ValueError(f"GpdPlanner: floor_reach must be positive metres, got {floor_reach}")
         self.floor_overlap = None if floor_overlap is None else float(floor_overlap)
         self.floor_reach = float(floor_reach)
-        floor = config.selection.min_score
-        if prefer_score is not None and not floor < prefer_score < 1:
-            raise ValueError(f"GpdPlanner: prefer_score must lie above the config's min_score ({floor:g}) "
-                             f"and below 1, got {prefer_score}")
-        self.prefer_score = None if prefer_score is None else float(prefer_score)
+        if prefer_score is not None and not 0 < prefer_score < 1:
+            raise ValueError(f"GpdPlanner: prefer_score must lie within (0, 1), got {prefer_score}")
+        # at or under the config's floor every hand selection sees meets it: no preference
+        vacuous = prefer_score is None or prefer_score <= config.selection.min_score
+        self.prefer_score = None if vacuous else float(prefer_score)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
