@@ -181,12 +181,15 @@ PREFER_WIDTH = None
 #: against 86.3%) and ended more rounds with no grasp, so 0.5 stays.
 MIN_SCORE = 0.5
 
-#: A score in (``min_score``, 1), or None (off): selection runs all of its :meth:`GpdPlanner.tiers`
-#: on the hands scoring at least this first, and only when none of them leaves a grasp on all the
-#: hands over the config's ``min_score`` (:class:`GpdPlanner` ``prefer_score``). A plain 0.9
-#: floor (``--min-score 0.9``) with the sim-tuned model raised pile GSR from 71.4% to 82.1% on
-#: the 27 rounds it ran, and cost DR on packed scenes (12 of 20 rounds ended with no grasp); the
-#: preference keeps those rounds going with the 0.5 floor's hands.
+#: A score in (0, 1), or None (off): selection runs all of its :meth:`GpdPlanner.tiers` on the
+#: hands scoring at least this first, and only when none of them leaves a grasp on all the hands
+#: over the config's ``min_score`` (:class:`GpdPlanner` ``prefer_score``). Off: with 0.9 and the
+#: sim-tuned model (5 x 10 VGN rounds, YCB test objects) piles gave GSR 72.9 +/- 11.1 and DR 72.8
+#: against 69.7 and 71.1 without, packed 90.4 +/- 5.2 and 85.7 against 89.9 and 84.6: up on all
+#: four, within the seeds' spread, chosen on those test objects, and not run on the paper's
+#: protocol. Its weak spot, on piles: the hands it sent from the any-hand tier at 20 mm (the
+#: fingers' way in partly unseen) scoring 0.9 or more lifted 19 of 49, those from the first
+#: tier 134 of 145 (experiments/README.md).
 PREFER_SCORE = None
 
 #: Points less than this many metres above the fitted table plane are the table (noise included:
