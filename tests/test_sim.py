@@ -488,10 +488,11 @@ def test_gpd_planner_floor_tier_takes_flat_objects_only_with_the_tips_on_the_tab
 
 
 def test_gpd_planner_score_preference_runs_every_tier_on_the_high_scores_first():
-    """With ``prefer_score`` 0.9 a 0.95 hand held only by the last tier (its fingers' way in
-    unseen) beats a 0.8 hand of the first tier (it is taken by the any-hand tier at 20 mm); with no hand at 0.9 or more, or with the
-    preference off, the selection is the plain one. The planner records the score it asked for;
-    a preference at or under the config's min_score (0.5) is off, and one outside (0, 1) is refused."""
+    """With ``prefer_score`` 0.9 a 0.95 hand that only the any-hand tier at 20 mm admits (its
+    fingers' way in unseen) beats a 0.8 hand of the first tier; with no hand at 0.9 or more, or
+    with the preference off, the selection is the plain one. The planner records the score it
+    asked for; a preference at or under the config's min_score (0.5) is off, and one outside
+    (0, 1) is refused."""
     T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
     g = Grasps(T, [0.03] * 3, [0.95, 0.8, 0.6], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
     overlap, unseen = np.full(3, 0.03), np.array([0.4, 0.0, 0.0])
