@@ -124,7 +124,7 @@ def cmd_bench_clutter(args) -> int:
     from ..dataset.meshes import mesh_list
     from .clutter import CONTINGENCIES, object_pool
     from ..sim.clutter import format_table, paper_protocol, run_benchmark, vgn_protocol
-    from ..sim.planners import planner_from_name, sim_model_path
+    from ..sim.planners import effective_prefer_score, planner_from_name, sim_model_path
     from ..types import HandGeometry
 
     check_output("--json", args.json)
@@ -138,8 +138,7 @@ def cmd_bench_clutter(args) -> int:
         raise GpdInputError(f"--min-score: must be within [0, 1), got {args.min_score}")
     if not 0 <= args.prefer_score < 1:
         raise GpdInputError(f"--prefer-score: must be within [0, 1) (0 turns it off), got {args.prefer_score}")
-    # a preference the floor already reaches adds nothing (GpdPlanner turns it off)
-    prefer_score = None if args.prefer_score <= args.min_score else float(args.prefer_score)
+    prefer_score = effective_prefer_score(args.prefer_score or None, args.min_score)  # 0: off
     if args.max_searches < 1:
         raise GpdInputError(f"--max-searches: must be >= 1, got {args.max_searches}")
     if not 0 <= args.max_advance_mm <= 100:

@@ -345,6 +345,12 @@ def workspace_unobserved(cloud: Cloud, workspace, margin: float = 0.05, voxel: f
     return unobserved_volume(cloud, ws[0::2] - margin, ws[1::2] + margin, length, voxel)
 
 
+def effective_prefer_score(prefer_score: float | None, min_score: float) -> float | None:
+    """The score preference selection acts on (:class:`GpdPlanner` ``prefer_score``): None when
+    it is None or at or under ``min_score`` (every hand selection sees meets it already)."""
+    return None if prefer_score is None or prefer_score <= min_score else float(prefer_score)
+
+
 class GpdPlanner:
     """``gpd detect`` as a planner.
 
@@ -479,9 +485,7 @@ class GpdPlanner:
         self.floor_reach = float(floor_reach)
         if prefer_score is not None and not 0 < prefer_score < 1:
             raise ValueError(f"GpdPlanner: prefer_score must lie within (0, 1), got {prefer_score}")
-        # at or under the config's floor every hand selection sees meets it: no preference
-        vacuous = prefer_score is None or prefer_score <= config.selection.min_score
-        self.prefer_score = None if vacuous else float(prefer_score)
+        self.prefer_score = effective_prefer_score(prefer_score, config.selection.min_score)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
@@ -733,4 +737,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "SIM_MODEL", "sim_model_path", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "SIM_MODEL", "sim_model_path", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
