@@ -37,7 +37,7 @@ STAGES = ("load", "preprocess", "roi", "search", "images", "score", "select")
 
 def model_path(tmp: str) -> str:
     sys.path.insert(0, str(ROOT))
-    from gpd.cli import shipped_model_path
+    from gpd.shipped import shipped_model_path
 
     shipped = shipped_model_path()
     if os.path.isfile(shipped):

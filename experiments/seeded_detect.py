@@ -74,7 +74,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT))
-    from gpd.cli import shipped_model_path
+    from gpd.shipped import shipped_model_path
     from gpd.config import Config
     from gpd.graspcnn.checkpoint import load_circle_model, shipped_circle_model_path
     from gpd.scoring.scorers import LeNetScorer

@@ -17,6 +17,7 @@ import numpy as np
 
 from .errors import GpdInputError
 from .io.atomic import check_output as _check_output_path
+from .shipped import shipped_model_path
 
 
 def _add_cloud_options(p: argparse.ArgumentParser) -> None:
@@ -223,16 +224,6 @@ def cmd_demo(args) -> int:
     _write_detection(args, det, cfg, {"scene": "synthetic demo", "seed": args.seed, "scorer": scorer_name,
                                       "title": "gpd demo"})
     return 0
-
-
-def models_dir() -> str:
-    """The ``models/`` folder beside the package, where the shipped checkpoints live."""
-    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
-
-
-def shipped_model_path() -> str:
-    """Where the default model lives: ``models/gpd_lenet_15.pt`` beside the package."""
-    return os.path.join(models_dir(), "gpd_lenet_15.pt")
 
 
 def scorer_from_args(args, cfg):

@@ -1052,7 +1052,7 @@ def test_execution_params_side_angle_in_radians():
 
 
 def test_gpd_planner_with_its_default_model_respects_the_panda_limits():
-    from gpd.cli import shipped_model_path
+    from gpd.shipped import shipped_model_path
     from gpd.sim.cameras import capture_world
     from gpd.sim.clutter import camera_poses
     from gpd.sim.hand import panda_collision_free

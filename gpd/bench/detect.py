@@ -378,7 +378,7 @@ def cmd_bench_detect(args) -> int:
 
 
 def _shipped() -> str:
-    from ..cli import shipped_model_path
+    from ..shipped import shipped_model_path
 
     return shipped_model_path()
 

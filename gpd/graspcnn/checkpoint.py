@@ -47,6 +47,6 @@ def load_circle_model(path) -> CircleDetector:
 
 def shipped_circle_model_path() -> str:
     """``models/graspcnn_cornell.pt`` of this checkout."""
-    from ..cli import models_dir
+    from ..shipped import models_dir
 
     return os.path.join(models_dir(), "graspcnn_cornell.pt")

@@ -701,8 +701,8 @@ SIM_MODEL = "gpd_lenet_15_sim.pt"
 
 def sim_model_path() -> str:
     """Where the planner's default model lives: ``models/`` :data:`SIM_MODEL` beside the package
-    (``gpd detect``'s default is :func:`gpd.cli.shipped_model_path`)."""
-    from ..cli import models_dir
+    (``gpd detect``'s default is :func:`gpd.shipped.shipped_model_path`)."""
+    from ..shipped import models_dir
 
     return os.path.join(models_dir(), SIM_MODEL)
 
