@@ -513,6 +513,37 @@ def test_gpd_planner_score_preference_runs_every_tier_on_the_high_scores_first()
             _fixed_planner(g, overlap, unseen, prefer_score=bad)
 
 
+def test_gpd_planner_seen_score_preference_keeps_the_first_tiers_before_any_other():
+    """With ``prefer_scope="seen"`` the passes are the first tiers (seen, at 20 mm, 10 mm and the
+    floor) on the hands scoring 0.9 or more, the same on all, then the other tiers likewise: a
+    0.92 first-tier hand at 15 mm beats a 0.95 hand whose fingers' way in is unseen (which the
+    scope "all" sends), a 0.8 first-tier hand beats it too, and the unseen one goes only when no
+    first-tier hand is left. Without a preference, the scope changes nothing."""
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
+    g = Grasps(T, [0.03] * 3, [0.95, 0.8, 0.92], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
+    overlap, unseen = np.array([0.03, 0.03, 0.015]), np.array([0.4, 0.0, 0.0])
+    obs = _fixed_observation()
+    broad = _fixed_planner(g, overlap, unseen, prefer_score=0.9, max_searches=1)
+    np.testing.assert_allclose(broad(obs).T_cloud_hand[0], T[0])
+    seen = _fixed_planner(g, overlap, unseen, prefer_score=0.9, prefer_scope="seen", max_searches=1)
+    tiers = seen.tiers()
+    assert [u for _, u, _ in tiers] == [seen.max_unseen, None] * 3  # 20 mm, 10 mm, the floor
+    assert seen.passes() == [(0.9, 0), (0.9, 2), (0.9, 4), (None, 0), (None, 2), (None, 4),
+                             (0.9, 1), (0.9, 3), (0.9, 5), (None, 1), (None, 3), (None, 5)]
+    np.testing.assert_allclose(seen(obs).T_cloud_hand[0], T[2])
+    assert seen.last["score_floor"] == 0.9 and tiers[seen.last["tier"]] == (0.01, seen.max_unseen, None)
+    lower = _fixed_planner(g, overlap, unseen, keep=(0, 1), prefer_score=0.9, prefer_scope="seen", max_searches=1)
+    np.testing.assert_allclose(lower(obs).T_cloud_hand[0], T[1])
+    assert lower.last["score_floor"] is None and lower.last["tier"] == 0
+    alone = _fixed_planner(g, overlap, unseen, keep=(0,), prefer_score=0.9, prefer_scope="seen", max_searches=1)
+    np.testing.assert_allclose(alone(obs).T_cloud_hand[0], T[0])
+    assert alone.last["score_floor"] == 0.9 and alone.last["tier"] == 1
+    off = _fixed_planner(g, overlap, unseen, prefer_scope="seen")
+    assert off.passes() == [(None, t) for t in range(6)]
+    with pytest.raises(ValueError, match="prefer_scope"):
+        _fixed_planner(g, overlap, unseen, prefer_score=0.9, prefer_scope="first")
+
+
 def test_gpd_planner_pushes_and_centres_the_panda_on_an_analytic_block():
     from gpd.config import Config
     from gpd.scoring.scorers import AntipodalScorer

@@ -202,7 +202,8 @@ def cmd_bench_clutter(args) -> int:
                                  fallback_unseen=fallback_unseen, max_searches=args.max_searches,
                                  avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
                                  max_extra_span=max_extra_span, shadow_length=shadow_length,
-                                 floor_overlap=floor_overlap, prefer_score=prefer_score)
+                                 floor_overlap=floor_overlap, prefer_score=prefer_score,
+                                 prefer_scope=args.prefer_scope)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -222,7 +223,7 @@ def cmd_bench_clutter(args) -> int:
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
     model = None if planner_name == "antipodal" else os.path.abspath(args.model or sim_model_path())
     res.update(planner=planner_name, model=model, samples=args.samples, min_score=args.min_score,
-               prefer_score=prefer_score,
+               prefer_score=prefer_score, prefer_scope=args.prefer_scope,
                max_advance=max_advance, max_unseen=max_unseen,
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
@@ -240,7 +241,8 @@ def cmd_bench_clutter(args) -> int:
 
 def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
-                                MIN_CONTACT_DEPTH, MIN_SCORE, PREFER_SCORE, PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH)
+                                MIN_CONTACT_DEPTH, MIN_SCORE, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE, PREFER_WIDTH,
+                                SEEN_FIRST, SHADOW_LENGTH)
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -273,6 +275,10 @@ def _add_bench_clutter_parser(bsub) -> None:
                    help="run selection on the grasps scoring at least this first, and on all over --min-score "
                         "only when those leave none; 0, or a value --min-score reaches, turns it off (default "
                         + ("0" if PREFER_SCORE is None else f"{PREFER_SCORE}") + ")")
+    c.add_argument("--prefer-scope", choices=PREFER_SCOPES, default=PREFER_SCOPE,
+                   help="where --prefer-score acts: all (every tier on the preferred grasps before any tier on the "
+                        "rest) or seen (the first tier's grasps, preferred then the rest, before any other tier; "
+                        f"default {PREFER_SCOPE})")
     c.add_argument("--max-advance-mm", type=float, default=40.0,
                    help="push each grasp forward until the Panda's palm or fingertips near the cloud, at most this "
                         "many millimetres (default 40; 0 keeps the detector's poses)")

@@ -17,9 +17,10 @@ direction onto the middle of what lies between its fingers, and kept only when i
 overlap that by enough (``min_overlap``), with a collision-free way in.
 
 Selection then runs over tiers (:meth:`GpdPlanner.tiers`): first the hands whose fingers go
-where the cameras saw and whose pads meet the object inside the tips, then the rest. Three
-options act around the tiers: a call may search again while the first tier is empty
-(``max_searches``); a planner told each grasp's outcome by the benchmark (``begin_round``,
+where the cameras saw and whose pads meet the object inside the tips, then the rest; with
+``prefer_score``, the passes over the tiers (:meth:`GpdPlanner.passes`) take the hands scoring
+at least that first. Three options act around the passes: a call may search again while the
+first pass is empty (``max_searches``); a planner told each grasp's outcome by the benchmark (``begin_round``,
 ``outcome``) may try hands away from a failed grasp first (``avoid_radius``); and with
 ``seen_only`` it sends nothing outside the first tier.
 """
@@ -191,6 +192,14 @@ MIN_SCORE = 0.5
 #: fingers' way in partly unseen) scoring 0.9 or more lifted 19 of 49, those from the first
 #: tier 134 of 145 (experiments/README.md).
 PREFER_SCORE = None
+
+#: Where the score preference (:data:`PREFER_SCORE`) acts: ``"all"``, every tier on the preferred
+#: hands before any tier on the rest; or ``"seen"``, the first tier's (seen, inner faces seen,
+#: pads inside the tips) at every overlap on the preferred hands, then the first tier's on the
+#: rest, and only then the other tiers, the preferred hands first again (:class:`GpdPlanner`
+#: ``prefer_scope``).
+PREFER_SCOPES = ("all", "seen")
+PREFER_SCOPE = "all"
 
 #: Points less than this many metres above the fitted table plane are the table (noise included:
 #: the sensor model's depth noise has a sigma of 1.3 mm at 0.6 m, so this is about 4 sigma), not
@@ -406,6 +415,10 @@ class GpdPlanner:
             scoring at least this, then, when none left a grasp, on all of them
             (:data:`PREFER_SCORE`). Within (0, 1); at or under the config's ``min_score`` it
             adds nothing and is off.
+        prefer_scope: ``"all"`` or ``"seen"`` (:data:`PREFER_SCOPES`, :data:`PREFER_SCOPE`): with
+            ``"seen"`` the first tier's hands at every overlap, the preferred ones and then the
+            rest, come before any hand of another tier; the order of the passes is
+            :meth:`passes`.
         prefer_width: metres or None (default); within each overlap tier, selection prefers
             grasps at most this wide (measured on the cloud), meant to leave the Panda's fingers
             room for the part of the object the cameras did not see. It helped on the train
@@ -413,7 +426,7 @@ class GpdPlanner:
             of the preferences is :meth:`tiers`.
         max_searches: how many candidate searches (fresh draws of sample points on the same
             observation, their hands pooled) may run: a further one runs while selection finds no
-            grasp in the first of the :meth:`tiers` (:data:`MAX_SEARCHES`).
+            grasp in the first of the :meth:`passes` (:data:`MAX_SEARCHES`).
         avoid_radius: metres or None; after a failed grasp (:meth:`outcome`, told by the
             benchmark), the hands whose closing region's centre lies within this distance of a
             failed one's come after the rest in each tier, until a grasp succeeds or a round
@@ -448,7 +461,8 @@ class GpdPlanner:
                  avoid_radius: float | None = AVOID_RADIUS, seen_only: bool = False,
                  seen_first: bool = SEEN_FIRST, max_extra_span: float | None = MAX_EXTRA_SPAN,
                  shadow_length: float = SHADOW_LENGTH, floor_overlap: float | None = FLOOR_OVERLAP,
-                 floor_reach: float = FLOOR_REACH, prefer_score: float | None = PREFER_SCORE):
+                 floor_reach: float = FLOOR_REACH, prefer_score: float | None = PREFER_SCORE,
+                 prefer_scope: str = PREFER_SCOPE):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -486,6 +500,9 @@ class GpdPlanner:
         if prefer_score is not None and not 0 < prefer_score < 1:
             raise ValueError(f"GpdPlanner: prefer_score must lie within (0, 1), got {prefer_score}")
         self.prefer_score = effective_prefer_score(prefer_score, config.selection.min_score)
+        if prefer_scope not in PREFER_SCOPES:
+            raise ValueError(f"GpdPlanner: prefer_scope must be one of {PREFER_SCOPES}, got {prefer_scope!r}")
+        self.prefer_scope = prefer_scope
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
@@ -519,9 +536,9 @@ class GpdPlanner:
         searches = 1
         while True:
             tier, away, keep, selection, limits, score_floor = self._select(f, obs)
-            if (tier == 0 and away and score_floor == self.prefer_score) or searches >= self.max_searches:
+            if ((score_floor, tier) == self.passes()[0] and away) or searches >= self.max_searches:
                 break
-            f = f.merged(self.feasible(obs, prune=True))  # nothing in the first tier: a fresh draw of samples
+            f = f.merged(self.feasible(obs, prune=True))  # nothing from the first pass: a fresh draw of samples
             searches += 1
         overlap, unseen, face, depth, width = limits
         self.last = {"candidates": f.candidates, "searches": searches, "tier": tier, "score_floor": score_floor,
@@ -543,15 +560,14 @@ class GpdPlanner:
         return grasps
 
     def _select(self, f: FeasibleHands, obs: Observation):
-        """Selection (step 6) over the :meth:`tiers` in turn until one leaves a grasp, each tier's
-        hands away from remembered failures first (:meth:`outcome`; one pass per tier while none
-        is remembered); with ``prefer_score``, all of that on the hands scoring at least it
-        first, then on all. Returns, for the pass that left a grasp (the last pass when none
-        did): the index of its tier in :meth:`tiers`, whether it held the hands away from
-        failures, the hands it admitted (M,) bool, the :class:`~gpd.selection.Selection`, the
-        tier's limits (min overlap, max unseen, max face unseen, min contact depth, max width;
-        None: no limit), and the score the pass asked for beyond the config's (``prefer_score``
-        or None)."""
+        """Selection (step 6) over the :meth:`passes` in turn until one leaves a grasp, each pass's
+        hands away from remembered failures first (:meth:`outcome`; one go per pass while none
+        is remembered). Returns, for the pass that left a grasp (the last pass when none did):
+        the index of its tier in :meth:`tiers`, whether it held the hands away from failures,
+        the hands it admitted (M,) bool, the :class:`~gpd.selection.Selection`, the tier's limits
+        (min overlap, max unseen, max face unseen, min contact depth, max width; None: no
+        limit), and the score the pass asked for beyond the config's (``prefer_score`` or
+        None)."""
         from ..selection import select_grasps
 
         far = np.ones(len(f.grasps), dtype=bool)
@@ -559,25 +575,45 @@ class GpdPlanner:
         if self._failed and len(f.grasps):
             gap = np.linalg.norm(self._grip_centres(f.grasps.T_cloud_hand)[:, None] - np.array(self._failed)[None], axis=2)
             far = gap.min(axis=1) > self.avoid_radius
-        passes = (True, False) if self._failed else (True,)
-        floors = (None,) if self.prefer_score is None else (self.prefer_score, None)
-        for score_floor in floors:
+        aways = (True, False) if self._failed else (True,)
+        tiers = self.tiers()
+        for score_floor, tier in self.passes():
+            overlap, unseen, width = tiers[tier]
+            first_tier = self._is_first(unseen)
+            face = self.max_face_unseen if first_tier else None
+            depth = self.min_contact_depth if first_tier else None
             scored = np.ones(len(f.grasps), dtype=bool) if score_floor is None else f.grasps.score >= score_floor
-            for tier, (overlap, unseen, width) in enumerate(self.tiers()):
-                first_tier = unseen is not None and unseen == self.max_unseen
-                face = self.max_face_unseen if first_tier else None
-                depth = self.min_contact_depth if first_tier else None
-                admitted = (scored & (f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth) & fits
-                            & (f.grasps.width <= (np.inf if width is None else width)))
-                if self.floor_overlap is not None and overlap == self.floor_overlap:
-                    admitted &= f.on_floor(self.floor_reach)
-                for away in passes:
-                    keep = admitted & (far if away else ~far)
-                    selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection,
-                                              f.table_plane, list(obs.obstacles))
-                    if len(selection.grasps):
-                        return tier, away, keep, selection, (overlap, unseen, face, depth, width), score_floor
+            admitted = (scored & (f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth) & fits
+                        & (f.grasps.width <= (np.inf if width is None else width)))
+            if self.floor_overlap is not None and overlap == self.floor_overlap:
+                admitted &= f.on_floor(self.floor_reach)
+            for away in aways:
+                keep = admitted & (far if away else ~far)
+                selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection,
+                                          f.table_plane, list(obs.obstacles))
+                if len(selection.grasps):
+                    return tier, away, keep, selection, (overlap, unseen, face, depth, width), score_floor
         return tier, away, keep, selection, (overlap, unseen, face, depth, width), score_floor
+
+    def _is_first(self, unseen: float | None) -> bool:
+        """Whether a tier with this unseen limit is a first tier (``max_unseen``, with the
+        inner-face and contact-depth conditions)."""
+        return unseen is not None and unseen == self.max_unseen
+
+    def passes(self) -> list[tuple[float | None, int]]:
+        """The ``(score_floor, tier)`` passes selection runs in turn: the score each asks for beyond
+        the config's (``prefer_score``, or None) and the index of its limits in :meth:`tiers`.
+        Without ``prefer_score``, each tier once. With it and ``prefer_scope`` ``"all"``, every
+        tier on the preferred hands, then every tier on all. With ``"seen"``, the same over the
+        first tiers, then the same over the other tiers."""
+        n = len(self.tiers())
+        floors = (None,) if self.prefer_score is None else (self.prefer_score, None)
+        if self.prefer_score is None or self.prefer_scope == "all":
+            groups = [list(range(n))]
+        else:
+            first = [t for t, (_, unseen, _) in enumerate(self.tiers()) if self._is_first(unseen)]
+            groups = [first, [t for t in range(n) if t not in first]]
+        return [(s, t) for group in groups for s in floors for t in group]
 
     def tiers(self) -> list[tuple[float, float | None, float | None]]:
         """The ``(min_overlap, max_unseen, max_width)`` limits selection tries in turn until one
