@@ -20,9 +20,9 @@ Selection then runs over tiers (:meth:`GpdPlanner.tiers`): first the hands whose
 where the cameras saw and whose pads meet the object inside the tips, then the rest; with
 ``prefer_score``, the passes over the tiers (:meth:`GpdPlanner.passes`) take the hands scoring
 at least that first. Three options act around the passes: a call may search again while the
-first pass is empty (``max_searches``); a planner told each grasp's outcome by the benchmark (``begin_round``,
-``outcome``) may try hands away from a failed grasp first (``avoid_radius``); and with
-``seen_only`` it sends nothing outside the first tier.
+first pass is empty (``max_searches``); a planner told each grasp's outcome by the benchmark
+(``begin_round``, ``outcome``) may try hands away from a failed grasp first (``avoid_radius``);
+and with ``seen_only`` it sends nothing outside the first tier.
 """
 from __future__ import annotations
 
