@@ -243,7 +243,8 @@ def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_dept
                    **options):
     """A GpdPlanner (the antipodal scorer, sim_config without clustering) whose ``feasible()``
     returns the given hands (those indexed by ``keep``, default all), so that selection's tiers
-    can be tested on them."""
+    can be tested on them. The score preference is off unless ``options`` set it, so that each
+    test sees the tiers alone."""
     import dataclasses
 
     from gpd.config import Config
@@ -262,7 +263,7 @@ def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_dept
                                  None if contact_depth is None else contact_depth[k], None if span is None else span[k],
                                  None if tip_height is None else tip_height[k])
 
-    return Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), **options)
+    return Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), **{"prefer_score": None, **options})
 
 
 def _fixed_observation() -> Observation:
@@ -497,13 +498,13 @@ def test_gpd_planner_score_preference_runs_every_tier_on_the_high_scores_first()
     g = Grasps(T, [0.03] * 3, [0.95, 0.8, 0.6], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
     overlap, unseen = np.full(3, 0.03), np.array([0.4, 0.0, 0.0])
     obs = _fixed_observation()
-    high = _fixed_planner(g, overlap, unseen, prefer_score=0.9, max_searches=1)
+    high = _fixed_planner(g, overlap, unseen, prefer_score=0.9, prefer_scope="all", max_searches=1)
     np.testing.assert_allclose(high(obs).T_cloud_hand[0], T[0])
     assert high.last["score_floor"] == 0.9 and high.tiers()[high.last["tier"]] == (0.02, None, None)
     plain = _fixed_planner(g, overlap, unseen, max_searches=1)
     np.testing.assert_allclose(plain(obs).T_cloud_hand[0], T[1])
     assert plain.last["score_floor"] is None and plain.last["tier"] == 0
-    low = _fixed_planner(g, overlap, unseen, keep=(1, 2), prefer_score=0.9, max_searches=1)
+    low = _fixed_planner(g, overlap, unseen, keep=(1, 2), prefer_score=0.9, prefer_scope="all", max_searches=1)
     np.testing.assert_allclose(low(obs).T_cloud_hand[0], T[1])
     assert low.last["score_floor"] is None and low.last["tier"] == 0
     for reached in (0.5, 0.3):  # every hand selection sees scores that much already
@@ -523,7 +524,7 @@ def test_gpd_planner_seen_score_preference_keeps_the_first_tiers_before_any_othe
     g = Grasps(T, [0.03] * 3, [0.95, 0.8, 0.92], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
     overlap, unseen = np.array([0.03, 0.03, 0.015]), np.array([0.4, 0.0, 0.0])
     obs = _fixed_observation()
-    broad = _fixed_planner(g, overlap, unseen, prefer_score=0.9, max_searches=1)
+    broad = _fixed_planner(g, overlap, unseen, prefer_score=0.9, prefer_scope="all", max_searches=1)
     np.testing.assert_allclose(broad(obs).T_cloud_hand[0], T[0])
     seen = _fixed_planner(g, overlap, unseen, prefer_score=0.9, prefer_scope="seen", max_searches=1)
     tiers = seen.tiers()
@@ -1105,6 +1106,8 @@ def test_gpd_planner_with_its_default_model_respects_the_panda_limits():
         full = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1).feasible(obs)
         pruned = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1).feasible(obs, prune=True)
     assert planner.last["candidates"] >= planner.last["panda_feasible"]
+    assert (planner.prefer_score, planner.prefer_scope) == (0.9, "seen")  # the default: first-tier hands at 0.9 first
+    assert planner.last["score_floor"] in (0.9, None)
     assert len(grasps) >= 1 and grasps.frame == cloud.frame
     assert np.all(grasps.width <= PANDA_MAX_WIDTH)
     down = np.degrees(np.arccos(np.clip(grasps.approach @ [0.0, 0.0, -1.0], -1, 1)))

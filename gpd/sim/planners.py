@@ -182,24 +182,27 @@ PREFER_WIDTH = None
 #: against 86.3%) and ended more rounds with no grasp, so 0.5 stays.
 MIN_SCORE = 0.5
 
-#: A score in (0, 1), or None (off): selection runs all of its :meth:`GpdPlanner.tiers` on the
-#: hands scoring at least this first, and only when none of them leaves a grasp on all the hands
-#: over the config's ``min_score`` (:class:`GpdPlanner` ``prefer_score``). Off: with 0.9 and the
-#: sim-tuned model (5 x 10 VGN rounds, YCB test objects) piles gave GSR 72.9 +/- 11.1 and DR 72.8
-#: against 69.7 and 71.1 without, packed 90.4 +/- 5.2 and 85.7 against 89.9 and 84.6: up on all
-#: four, within the seeds' spread, chosen on those test objects, and not run on the paper's
-#: protocol. Its weak spot, on piles: the hands it sent from the any-hand tier at 20 mm (the
-#: fingers' way in partly unseen) scoring 0.9 or more lifted 19 of 49, those from the first
-#: tier 134 of 145 (experiments/README.md).
-PREFER_SCORE = None
+#: A score in (0, 1), or None (off): selection runs its :meth:`GpdPlanner.tiers` on the hands
+#: scoring at least this first, and on all the hands over the config's ``min_score`` only when
+#: none of those leaves a grasp; where, is :data:`PREFER_SCOPE` (:class:`GpdPlanner`
+#: ``prefer_score``). With the sim-tuned model, 0.9 and the scope "seen" (5 x 10 VGN rounds,
+#: single side view, YCB test objects) gave piles GSR 76.3 +/- 9.7 and DR 76.5 +/- 12.7 against
+#: 69.7 and 71.1 without (GSR up on 4 of the 5 seeds), and packed GSR 88.6 and DR 85.6 over 3
+#: seeds against 88.6 for no preference on those seeds. It was chosen on those test objects; on 2
+#: x 10 pile rounds of the train objects, which did not choose it, GSR 87.1 and DR 85.0 against
+#: 80.9 and 79.0. Not run on the paper's protocol (experiments/README.md).
+PREFER_SCORE = 0.9
 
 #: Where the score preference (:data:`PREFER_SCORE`) acts: ``"all"``, every tier on the preferred
 #: hands before any tier on the rest; or ``"seen"``, the first tier's (seen, inner faces seen,
 #: pads inside the tips) at every overlap on the preferred hands, then the first tier's on the
 #: rest, and only then the other tiers, the preferred hands first again (:class:`GpdPlanner`
-#: ``prefer_scope``).
+#: ``prefer_scope``). "all" with 0.9 gave piles GSR 72.9 +/- 11.1 and DR 72.8 on the runs above:
+#: the hands it sent from the any-hand tier at 20 mm (the fingers' way in partly unseen) scoring
+#: 0.9 or more lifted 19 of 49; "seen" sent first-tier hands under 0.9 there instead, which lifted
+#: 27 of 49.
 PREFER_SCOPES = ("all", "seen")
-PREFER_SCOPE = "all"
+PREFER_SCOPE = "seen"
 
 #: Points less than this many metres above the fitted table plane are the table (noise included:
 #: the sensor model's depth noise has a sigma of 1.3 mm at 0.6 m, so this is about 4 sigma), not
