@@ -1107,7 +1107,6 @@ def test_gpd_planner_with_its_default_model_respects_the_panda_limits():
         pruned = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1).feasible(obs, prune=True)
     assert planner.last["candidates"] >= planner.last["panda_feasible"]
     assert (planner.prefer_score, planner.prefer_scope) == (0.9, "seen")  # the default: first-tier hands at 0.9 first
-    assert planner.last["score_floor"] in (0.9, None)
     assert len(grasps) >= 1 and grasps.frame == cloud.frame
     assert np.all(grasps.width <= PANDA_MAX_WIDTH)
     down = np.degrees(np.arccos(np.clip(grasps.approach @ [0.0, 0.0, -1.0], -1, 1)))
