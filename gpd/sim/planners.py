@@ -191,7 +191,8 @@ MIN_SCORE = 0.5
 #: seeds against 88.6 for no preference on those seeds. It was chosen on those test objects; on 2
 #: x 10 pile rounds of the train objects, which did not choose it, GSR 87.1 and DR 85.0 against
 #: 80.9 and 79.0. The paper's protocol (active cloud, 5 rounds): success 68.3% against 67.4%,
-#: cleared 65.9% against 76.2% (experiments/README.md).
+#: cleared 65.9% against 76.2%. Its first pass asks for more, so the planner searches again more
+#: often (``max_searches``): planner calls on 6 pile scenes took 1.24x as long (experiments/README.md).
 PREFER_SCORE = 0.9
 
 #: Where the score preference (:data:`PREFER_SCORE`) acts: ``"all"``, every tier on the preferred
