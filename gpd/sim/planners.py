@@ -187,8 +187,8 @@ MIN_SCORE = 0.5
 #: none of those leaves a grasp; where, is :data:`PREFER_SCOPE` (:class:`GpdPlanner`
 #: ``prefer_score``). With the sim-tuned model, 0.9 and the scope "seen" (5 x 10 VGN rounds,
 #: single side view, YCB test objects) gave piles GSR 76.3 +/- 9.7 and DR 76.5 +/- 12.7 against
-#: 69.7 and 71.1 without (GSR up on 4 of the 5 seeds), and packed GSR 88.6 and DR 85.6 over 3
-#: seeds against 88.6 for no preference on those seeds. It was chosen on those test objects; on 2
+#: 69.7 and 71.1 without (GSR up on 4 of the 5 seeds), and packed GSR 88.4 +/- 3.4 and DR 86.1
+#: against 89.9 and 84.6 (within the seeds' spread). It was chosen on those test objects; on 2
 #: x 10 pile rounds of the train objects, which did not choose it, GSR 87.1 and DR 85.0 against
 #: 80.9 and 79.0. The paper's protocol (active cloud, 5 rounds): success 68.3% against 67.4%,
 #: cleared 65.9% against 76.2%. Its first pass asks for more, so the planner searches again more
