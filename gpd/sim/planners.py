@@ -539,9 +539,10 @@ class GpdPlanner:
     def __call__(self, obs: Observation) -> Grasps:
         f = self.feasible(obs, prune=True)
         searches = 1
+        first_pass = self.passes()[0]
         while True:
             tier, away, keep, selection, limits, score_floor = self._select(f, obs)
-            if ((score_floor, tier) == self.passes()[0] and away) or searches >= self.max_searches:
+            if ((score_floor, tier) == first_pass and away) or searches >= self.max_searches:
                 break
             f = f.merged(self.feasible(obs, prune=True))  # nothing from the first pass: a fresh draw of samples
             searches += 1
@@ -611,13 +612,13 @@ class GpdPlanner:
         Without ``prefer_score``, each tier once. With it and ``prefer_scope`` ``"all"``, every
         tier on the preferred hands, then every tier on all. With ``"seen"``, the same over the
         first tiers, then the same over the other tiers."""
-        n = len(self.tiers())
+        tiers = self.tiers()
         floors = (None,) if self.prefer_score is None else (self.prefer_score, None)
         if self.prefer_score is None or self.prefer_scope == "all":
-            groups = [list(range(n))]
+            groups = [list(range(len(tiers)))]
         else:
-            first = [t for t, (_, unseen, _) in enumerate(self.tiers()) if self._is_first(unseen)]
-            groups = [first, [t for t in range(n) if t not in first]]
+            first = [t for t, (_, unseen, _) in enumerate(tiers) if self._is_first(unseen)]
+            groups = [first, [t for t in range(len(tiers)) if t not in first]]
         return [(s, t) for group in groups for s in floors for t in group]
 
     def tiers(self) -> list[tuple[float, float | None, float | None]]:
@@ -778,4 +779,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "SIM_MODEL", "sim_model_path", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "SIM_MODEL", "sim_model_path", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
