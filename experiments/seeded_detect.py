@@ -76,7 +76,8 @@ def main(argv=None) -> int:
     sys.path.insert(0, str(ROOT))
     from gpd.shipped import shipped_model_path
     from gpd.config import Config
-    from gpd.graspcnn.checkpoint import load_circle_model, shipped_circle_model_path
+    from gpd.graspcnn.checkpoint import load_circle_model
+    from gpd.shipped import shipped_circle_model_path
     from gpd.scoring.scorers import LeNetScorer
 
     scorer = LeNetScorer.from_path(args.model or shipped_model_path())

@@ -3,7 +3,9 @@
 
 For each model: the ROC AUC of its score against success, the accuracy at 0.5, and, per state
 (one view of one scene), the success of the executed hand it scores highest ("top-1"): what
-ranking by score alone would have sent. The rows are split by scene kind (pile, packed).
+ranking by score alone would have sent; and how many hands it scores 0.9 or more (the clutter
+planner's preferred score, :data:`gpd.sim.planners.PREFER_SCORE`) and how many of those
+succeeded. The rows are split by scene kind (pile, packed; "all" only when both are there).
 
     .venv/bin/python experiments/sim_labels_eval.py SIMDATA models/gpd_lenet_15.pt models/gpd_lenet_15_sim.pt
 """
@@ -64,25 +66,30 @@ def main() -> None:
     print(f"{args.dataset} ({args.part}): {len(labels)} executed hands, {labels.sum()} succeeded, "
           f"{len(set(keys))} states")
     out = {}
-    print("| model | scenes | hands | succeeded | AUC | accuracy at 0.5 | top-1 per state | any success per state |")
-    print("|---|---|---|---|---|---|---|---|")
+    present = [k for k in ("pile", "packed") if (kinds == k).any()]
+    print("| model | scenes | hands | succeeded | AUC | accuracy at 0.5 | top-1 per state | scored >= 0.9: succeeded | "
+          "any success per state |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for path in args.models:
         s = LeNetScorer.from_path(path, threads=1).score_images(images)
-        for kind in ("pile", "packed", "all"):
+        for kind in present + (["all"] if len(present) > 1 else []):
             m = np.ones(len(labels), bool) if kind == "all" else kinds == kind
             states = sorted(set(keys[m]))
             top = [labels[m][keys[m] == k][np.argmax(s[m][keys[m] == k])] for k in states]
             anyok = [labels[m][keys[m] == k].max() for k in states]
             row = {"hands": int(m.sum()), "succeeded": int(labels[m].sum()), "auc": auc(s[m], labels[m]),
                    "accuracy": float(np.mean((s[m] >= 0.5) == labels[m].astype(bool))),
-                   "top1": float(np.mean(top)), "any": float(np.mean(anyok)), "states": len(states)}
+                   "top1": float(np.mean(top)), "any": float(np.mean(anyok)), "states": len(states),
+                   "high": int((s[m] >= 0.9).sum()), "high_succeeded": int(labels[m][s[m] >= 0.9].sum())}
             out.setdefault(path, {})[kind] = row
             print(f"| {os.path.basename(path)} | {kind} | {row['hands']} | {row['succeeded']} | {row['auc']:.3f} | "
                   f"{100 * row['accuracy']:.1f}% | {100 * row['top1']:.1f}% ({sum(top)}/{len(states)}) | "
-                  f"{100 * row['any']:.1f}% |")
+                  f"{row['high_succeeded']}/{row['high']} | {100 * row['any']:.1f}% |")
     if args.json:
-        with open(args.json, "w") as fh:
+        tmp = args.json + ".tmp"
+        with open(tmp, "w") as fh:
             json.dump(out, fh, indent=1)
+        os.replace(tmp, args.json)
 
 
 if __name__ == "__main__":

@@ -337,7 +337,8 @@ def _seeder_from_args(args):
         raise GpdInputError(f"--seed-radius: must be positive metres, got {args.seed_radius}")
     if not 0 <= args.seed_threshold <= 1:
         raise GpdInputError(f"--seed-threshold: must be in [0, 1], got {args.seed_threshold}")
-    from .graspcnn.checkpoint import load_circle_model, shipped_circle_model_path
+    from .graspcnn.checkpoint import load_circle_model
+    from .shipped import shipped_circle_model_path
 
     path = args.circle_model or shipped_circle_model_path()
     if not os.path.exists(path):

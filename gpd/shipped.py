@@ -8,6 +8,11 @@ import os
 
 #: The default ``gpd detect`` model: the LeNet trained on the mesh dataset (``models/``).
 SHIPPED_MODEL = "gpd_lenet_15.pt"
+#: The clutter planner's default LeNet (:mod:`gpd.sim.planners`): the shipped model fine-tuned on
+#: grasps the simulator's Panda executed (``gpd dataset sim``; ``models/README.md``).
+SIM_MODEL = "gpd_lenet_15_sim.pt"
+#: The GraspCNN circle detector trained on Cornell (``gpd train-circles``).
+CIRCLE_MODEL = "graspcnn_cornell.pt"
 
 
 def models_dir() -> str:
@@ -18,3 +23,17 @@ def models_dir() -> str:
 def shipped_model_path() -> str:
     """Where the default model lives: ``models/gpd_lenet_15.pt`` beside the package."""
     return os.path.join(models_dir(), SHIPPED_MODEL)
+
+
+def sim_model_path() -> str:
+    """Where the clutter planner's default model lives: ``models/`` :data:`SIM_MODEL`."""
+    return os.path.join(models_dir(), SIM_MODEL)
+
+
+def shipped_circle_model_path() -> str:
+    """Where the default circle detector lives: ``models/`` :data:`CIRCLE_MODEL`."""
+    return os.path.join(models_dir(), CIRCLE_MODEL)
+
+
+__all__ = ["CIRCLE_MODEL", "SHIPPED_MODEL", "SIM_MODEL", "models_dir", "shipped_circle_model_path", "shipped_model_path",
+           "sim_model_path"]

@@ -1036,6 +1036,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     res = json.loads(out.read_text())
     o = res["overall"]
     assert o["rounds"] == 1 and o["objects"] == 1 and o["attempts"] >= 0
+    assert (res["prefer_score"], res["prefer_scope"]) == (0.9, "seen")  # the CLI's default preference
     assert "| vgn packed" in r.stdout
     pngs = os.listdir(vid)
     assert len(pngs) == len(res["per_seed"][0]["rounds"][0]["attempts"]) and all(p.endswith(".png") for p in pngs)
@@ -1084,11 +1085,11 @@ def test_execution_params_side_angle_in_radians():
 
 
 def test_gpd_planner_with_its_default_model_respects_the_panda_limits():
-    from gpd.shipped import shipped_model_path
+    from gpd.shipped import shipped_model_path, sim_model_path
     from gpd.sim.cameras import capture_world
     from gpd.sim.clutter import camera_poses
     from gpd.sim.hand import panda_collision_free
-    from gpd.sim.planners import PANDA_MAX_WIDTH, planner_from_name, sim_model_path
+    from gpd.sim.planners import PANDA_MAX_WIDTH, planner_from_name
     from gpd.sim.scenes import packed_scene
     from gpd.selection import kept_wherever
 

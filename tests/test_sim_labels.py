@@ -102,10 +102,9 @@ def test_cli_dataset_sim_labels_resumes_and_fine_tunes(tmp_path):
     """One scene of two KIT objects, two states: the shards hold one exemplar per executed hand,
     the kept image reproduces the recorded score, a rerun relabels nothing, and ``gpd train
     --init`` fine-tunes on it."""
-    from gpd.shipped import shipped_model_path
     from gpd.dataset.shards import read_shard
     from gpd.scoring.scorers import LeNetScorer
-    from gpd.sim.planners import sim_model_path
+    from gpd.shipped import shipped_model_path, sim_model_path
     from gpd.training_data import DatasetIndex
 
     if not os.path.isdir(KIT):
@@ -165,9 +164,9 @@ def test_the_planner_defaults_to_the_sim_fine_tuned_model():
     """The clutter planner's default checkpoint is models/gpd_lenet_15_sim.pt: the shipped
     model's network, hand and images, fine-tuned on a sim-labelled dataset held out by scene;
     ``gpd detect`` keeps the shipped model."""
-    from gpd.shipped import shipped_model_path
     from gpd.scoring.checkpoint import load_checkpoint
-    from gpd.sim.planners import planner_from_name, sim_config, sim_model_path
+    from gpd.shipped import shipped_model_path, sim_model_path
+    from gpd.sim.planners import planner_from_name, sim_config
 
     path = sim_model_path()
     if not os.path.isfile(path):

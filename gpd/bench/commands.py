@@ -26,7 +26,8 @@ def write_results(path: str | None, res: dict) -> None:
 def cmd_bench_circles(args) -> int:
     import torch
 
-    from ..graspcnn.checkpoint import load_circle_model, shipped_circle_model_path
+    from ..graspcnn.checkpoint import load_circle_model
+    from ..shipped import shipped_circle_model_path
     from .circles import DEFAULT_CORNELL, bench_circles
 
     check_output("--json", args.json)
@@ -124,7 +125,8 @@ def cmd_bench_clutter(args) -> int:
     from ..dataset.meshes import mesh_list
     from .clutter import CONTINGENCIES, object_pool
     from ..sim.clutter import format_table, paper_protocol, run_benchmark, vgn_protocol
-    from ..sim.planners import effective_prefer_score, planner_from_name, sim_model_path
+    from ..shipped import sim_model_path
+    from ..sim.planners import effective_prefer_score, planner_from_name
     from ..types import HandGeometry
 
     check_output("--json", args.json)
@@ -223,7 +225,8 @@ def cmd_bench_clutter(args) -> int:
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
     model = None if planner_name == "antipodal" else os.path.abspath(args.model or sim_model_path())
     res.update(planner=planner_name, model=model, samples=args.samples, min_score=args.min_score,
-               prefer_score=prefer_score, prefer_scope=args.prefer_scope,
+               prefer_score=prefer_score,
+               prefer_scope=args.prefer_scope if prefer_score is not None else None,  # no scope without a preference
                max_advance=max_advance, max_unseen=max_unseen,
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,

@@ -45,8 +45,3 @@ def load_circle_model(path) -> CircleDetector:
     return CircleDetector(model, scaling, training)
 
 
-def shipped_circle_model_path() -> str:
-    """``models/graspcnn_cornell.pt`` of this checkout."""
-    from ..shipped import models_dir
-
-    return os.path.join(models_dir(), "graspcnn_cornell.pt")

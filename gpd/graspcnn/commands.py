@@ -12,7 +12,8 @@ from ..io.atomic import check_output
 
 
 def _detector(path):
-    from .checkpoint import load_circle_model, shipped_circle_model_path
+    from ..shipped import shipped_circle_model_path
+    from .checkpoint import load_circle_model
 
     path = path or shipped_circle_model_path()
     if not os.path.exists(path):

@@ -165,7 +165,7 @@ def label_scene(index: int, pool, config: SimLabelConfig, seed: int, model: str 
     """Label the hands of scene ``index`` (see the module doc) with objects drawn from ``pool``
     ((name, trimesh) pairs, e.g. :func:`gpd.bench.clutter.object_pool`); everything random comes
     from ``numpy.random.default_rng([seed, index])``. ``model``: the LeNet checkpoint that scores
-    the hands (default the planner's, :func:`gpd.sim.planners.sim_model_path`)."""
+    the hands (default the planner's, :func:`gpd.shipped.sim_model_path`)."""
     from .cameras import capture_world
     from .clutter import camera_poses, draw_objects, scene_view, vgn_protocol
     from .execute import execute_grasp
@@ -307,7 +307,8 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
     from ..dataset.shards import shard_checksum, shard_path
     from ..encoding.layout import channel_names
     from ..io.atomic import write_atomic
-    from .planners import planner_from_name, sim_model_path
+    from ..shipped import sim_model_path
+    from .planners import planner_from_name
 
     if isinstance(scenes, bool) or not isinstance(scenes, int) or scenes < 1:
         raise GpdInputError(f"scenes: must be a positive integer, got {scenes!r}")

@@ -27,13 +27,13 @@ and with ``seen_only`` it sends nothing outside the first tier.
 from __future__ import annotations
 
 import dataclasses
-import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..config import Config
 from ..roi import RegionOfInterest
+from ..shipped import sim_model_path
 from ..types import Cloud, Grasps
 
 
@@ -736,24 +736,11 @@ class GpdPlanner:
         return grasps, overlap, span
 
 
-#: The planner's default LeNet, in ``models/``: the shipped model fine-tuned on grasps this
-#: simulator's Panda executed (``gpd dataset sim``; ``models/README.md``).
-SIM_MODEL = "gpd_lenet_15_sim.pt"
-
-
-def sim_model_path() -> str:
-    """Where the planner's default model lives: ``models/`` :data:`SIM_MODEL` beside the package
-    (``gpd detect``'s default is :func:`gpd.shipped.shipped_model_path`)."""
-    from ..shipped import models_dir
-
-    return os.path.join(models_dir(), SIM_MODEL)
-
-
 def planner_from_name(name: str, rng: np.random.Generator, model: str | None = None, threads: int = 1,
                       samples: int | None = None, base: Config = Config(), min_score: float = MIN_SCORE,
                       **options):
     """A :class:`GpdPlanner` by contingency name: "gpd" (the LeNet ``model``, default
-    :func:`sim_model_path`, with selection), "random" (the same, no selection strategy),
+    :func:`gpd.shipped.sim_model_path`, with selection), "random" (the same, no selection strategy),
     "antipodal" (no classification: the antipodal scorer with selection). ``options`` go to
     :class:`GpdPlanner` (e.g. ``max_advance``); ``min_score`` goes to :func:`sim_config`."""
     from ..config import ImageConfig
@@ -779,4 +766,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "SIM_MODEL", "sim_model_path", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
