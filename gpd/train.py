@@ -641,6 +641,7 @@ def _run(plan: _Plan, rng: np.random.Generator | None, log, progress, init=None)
             init[0].check_compatible(image, train.hand)
             model.load_state_dict(init[0].model.state_dict())
             summary_extra["init"] = os.path.abspath(init[1])
+            summary_extra["init_training"] = dict(init[0].training)  # the starting point's own summary: the lineage
         opt = _new_optimizer(model, config)
         first = 1
     else:
@@ -661,6 +662,7 @@ def _run(plan: _Plan, rng: np.random.Generator | None, log, progress, init=None)
         if best.state is None and best.epoch is not None and val is not None and len(val):
             best.state = _flushed(model.state_dict())
         summary_extra["resumed_at"] = list(t.get("resumed_at") or []) + [first - 1]
+        summary_extra.update({k: t[k] for k in ("init", "init_training") if k in t})  # a resumed fine-tune
     summary_extra["seeds"] = {"init": seeds[0], "shuffle": seeds[1]}
 
     def batches(epoch):

@@ -162,7 +162,7 @@ def test_cli_dataset_sim_errors(tmp_path):
 
 def test_the_planner_defaults_to_the_sim_fine_tuned_model():
     """The clutter planner's default checkpoint is models/gpd_lenet_15_sim.pt: the shipped
-    model's network, hand and images, fine-tuned on a sim-labelled dataset held out by scene;
+    model's network, hand and images, fine-tuned on two sim-labelled datasets held out by scene;
     ``gpd detect`` keeps the shipped model."""
     from gpd.scoring.checkpoint import load_checkpoint
     from gpd.shipped import shipped_model_path, sim_model_path
@@ -176,8 +176,13 @@ def test_the_planner_defaults_to_the_sim_fine_tuned_model():
     assert sim.image_config == shipped.image_config and sim.hand == shipped.hand
     sim.check_compatible(sim_config().image, sim_config().hand)
     t = sim.training
-    assert os.path.basename(t["init"]) == "gpd_lenet_15.pt" and t["split"] == "object"
-    assert t["dataset"]["counts"]["exemplars"] == sum(t["counts"].values())
+    # two stages, each held out by scene: stage 1 from the shipped model, stage 2 from stage 1
+    assert os.path.basename(t["init"]) == "gpd_lenet_15_sim.pt" and t["split"] == "object"
+    stage1 = t["init_training"]
+    assert os.path.basename(stage1["init"]) == "gpd_lenet_15.pt" and stage1["split"] == "object"
+    for stage in (t, stage1):
+        assert stage["dataset"]["counts"]["exemplars"] == sum(stage["counts"].values())
+    assert t["dataset"] != stage1["dataset"]
     planner = planner_from_name("gpd", np.random.default_rng(0))
     for a, b in zip(planner.scorer.checkpoint.model.state_dict().values(), sim.model.state_dict().values()):
         assert np.array_equal(a.numpy(), b.numpy())
