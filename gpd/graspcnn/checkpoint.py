@@ -43,5 +43,3 @@ def load_circle_model(path) -> CircleDetector:
     model.eval()
     training = data["training"] if isinstance(data["training"], dict) else {}
     return CircleDetector(model, scaling, training)
-
-
