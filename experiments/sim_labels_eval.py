@@ -3,8 +3,8 @@
 
 For each model: the ROC AUC of its score against success, the accuracy at 0.5, and, per state
 (one view of one scene), the success of the executed hand it scores highest ("top-1"): what
-ranking by score alone would have sent; and how many hands it scores 0.9 or more (the clutter
-planner's preferred score, :data:`gpd.sim.planners.PREFER_SCORE`) and how many of those
+ranking by score alone would have sent; and how many hands it scores at least the clutter
+planner's preferred score (:data:`gpd.sim.planners.PREFER_SCORE`, 0.9) and how many of those
 succeeded. The rows are split by scene kind (pile, packed; "all" only when both are there).
 
     .venv/bin/python experiments/sim_labels_eval.py SIMDATA models/gpd_lenet_15.pt models/gpd_lenet_15_sim.pt
@@ -55,6 +55,7 @@ def held_out(dataset: str, part: str):
 
 def main() -> None:
     from gpd.scoring.scorers import LeNetScorer
+    from gpd.sim.planners import PREFER_SCORE
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("dataset")
@@ -67,11 +68,12 @@ def main() -> None:
           f"{len(set(keys))} states")
     out = {}
     present = [k for k in ("pile", "packed") if (kinds == k).any()]
-    print("| model | scenes | hands | succeeded | AUC | accuracy at 0.5 | top-1 per state | scored >= 0.9: succeeded | "
-          "any success per state |")
+    print(f"| model | scenes | hands | succeeded | AUC | accuracy at 0.5 | top-1 per state | scored >= {PREFER_SCORE}: "
+          "succeeded | any success per state |")
     print("|---|---|---|---|---|---|---|---|---|")
     for path in args.models:
         s = LeNetScorer.from_path(path, threads=1).score_images(images)
+        high = s >= PREFER_SCORE
         for kind in present + (["all"] if len(present) > 1 else []):
             m = np.ones(len(labels), bool) if kind == "all" else kinds == kind
             states = sorted(set(keys[m]))
@@ -80,7 +82,7 @@ def main() -> None:
             row = {"hands": int(m.sum()), "succeeded": int(labels[m].sum()), "auc": auc(s[m], labels[m]),
                    "accuracy": float(np.mean((s[m] >= 0.5) == labels[m].astype(bool))),
                    "top1": float(np.mean(top)), "any": float(np.mean(anyok)), "states": len(states),
-                   "high": int((s[m] >= 0.9).sum()), "high_succeeded": int(labels[m][s[m] >= 0.9].sum())}
+                   "high": int(high[m].sum()), "high_succeeded": int(labels[m][high[m]].sum())}
             out.setdefault(path, {})[kind] = row
             print(f"| {os.path.basename(path)} | {kind} | {row['hands']} | {row['succeeded']} | {row['auc']:.3f} | "
                   f"{100 * row['accuracy']:.1f}% | {100 * row['top1']:.1f}% ({sum(top)}/{len(states)}) | "

@@ -8,8 +8,8 @@ import os
 
 #: The default ``gpd detect`` model: the LeNet trained on the mesh dataset (``models/``).
 SHIPPED_MODEL = "gpd_lenet_15.pt"
-#: The clutter planner's default LeNet (:mod:`gpd.sim.planners`): the shipped model fine-tuned on
-#: grasps the simulator's Panda executed (``gpd dataset sim``; ``models/README.md``).
+#: The clutter planner's default LeNet (:mod:`gpd.sim.planners`): the shipped model fine-tuned, in
+#: two stages, on grasps the simulator's Panda executed (``gpd dataset sim``; ``models/README.md``).
 SIM_MODEL = "gpd_lenet_15_sim.pt"
 #: The GraspCNN circle detector trained on Cornell (``gpd train-circles``).
 CIRCLE_MODEL = "graspcnn_cornell.pt"

@@ -43,16 +43,15 @@ def test_init_starts_from_the_checkpoint(base, tmp_path):
     w0, wt, wf = _weights(start), _weights(tuned), _weights(fresh)
     # a near-zero learning rate keeps the starting weights: the checkpoint's with --init, random without
     assert float((wt - w0).abs().max()) < 1e-3 < float((wf - w0).abs().max())
-    assert load_checkpoint(tuned).training["init"].endswith("base.pt")
+    tuned_t, start_t = load_checkpoint(tuned).training, load_checkpoint(start).training
+    assert tuned_t["init"].endswith("base.pt")
     # the starting checkpoint's own summary travels with the fine-tuned one
-    assert load_checkpoint(tuned).training["init_training"] == load_checkpoint(start).training
-    assert "init_training" not in load_checkpoint(start).training
+    assert tuned_t["init_training"] == start_t and "init_training" not in start_t
     resumed = str(tmp_path / "resumed.pt")  # resuming the fine-tune keeps where it started
     more = [root, "--epochs", "2", "--lr", "1e-7", "--weight-decay", "0", "--threads", "1", "--progress", "never"]
     assert cmd_train(_cli(["train", *more, "--resume", tuned, "-o", resumed])) == 0
     t = load_checkpoint(resumed).training
-    assert t["resumed_at"] == [1] and t["init"] == load_checkpoint(tuned).training["init"]
-    assert t["init_training"] == load_checkpoint(start).training
+    assert t["resumed_at"] == [1] and t["init"] == tuned_t["init"] and t["init_training"] == start_t
     assert "init" not in load_checkpoint(fresh).training
 
 

@@ -185,14 +185,15 @@ MIN_SCORE = 0.5
 #: A score in (0, 1), or None (off): selection runs its :meth:`GpdPlanner.tiers` on the hands
 #: scoring at least this first, and on all the hands over the config's ``min_score`` only when
 #: none of those leaves a grasp; where, is :data:`PREFER_SCOPE` (:class:`GpdPlanner`
-#: ``prefer_score``). With the sim-tuned model, 0.9 and the scope "seen" (5 x 10 VGN rounds,
+#: ``prefer_score``). With the sim-tuned model's stage 1, 0.9 and the scope "seen" (5 x 10 VGN rounds,
 #: single side view, YCB test objects) gave piles GSR 76.3 +/- 9.7 and DR 76.5 +/- 12.7 against
 #: 69.7 and 71.1 without (GSR up on 4 of the 5 seeds), and packed GSR 88.4 +/- 3.4 and DR 86.1
 #: against 89.9 and 84.6 (within the seeds' spread). It was chosen on those test objects; on 2
 #: x 10 pile rounds of the train objects, which did not choose it, GSR 87.1 and DR 85.0 against
 #: 80.9 and 79.0. The paper's protocol (active cloud, 5 rounds): success 68.3% against 67.4%,
 #: cleared 65.9% against 76.2%. Its first pass asks for more, so the planner searches again more
-#: often (``max_searches``): planner calls on 6 pile scenes took 1.24x as long (experiments/README.md).
+#: often (``max_searches``): planner calls on 6 pile scenes took 1.24x as long. With stage 2 (the
+#: default model since): piles 75.7 +/- 9.6 and 74.0, packed 92.7 +/- 5.0 and 84.8 (experiments/README.md).
 PREFER_SCORE = 0.9
 
 #: Where the score preference (:data:`PREFER_SCORE`) acts: ``"all"``, every tier on the preferred
