@@ -1037,6 +1037,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     o = res["overall"]
     assert o["rounds"] == 1 and o["objects"] == 1 and o["attempts"] >= 0
     assert (res["prefer_score"], res["prefer_scope"]) == (0.9, "seen")  # the CLI's default preference
+    assert res["max_width"] == 0.065  # the CLI's default width limit (PANDA_MAX_WIDTH), in metres
     assert "| vgn packed" in r.stdout
     pngs = os.listdir(vid)
     assert len(pngs) == len(res["per_seed"][0]["rounds"][0]["attempts"]) and all(p.endswith(".png") for p in pngs)
@@ -1054,7 +1055,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--fallback-unseen", "2"), ("--max-searches", "0"), ("--avoid-failures-mm", "-3"),
                         ("--min-score", "1.0"), ("--max-extra-span-mm", "-1"),
                         ("--shadow-length-mm", "0"), ("--floor-overlap-mm", "10"), ("--prefer-score", "-0.1"),
-                        ("--prefer-score", "1.0")):
+                        ("--prefer-score", "1.0"), ("--max-width-mm", "0"), ("--max-width-mm", "81")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],
@@ -1077,6 +1078,23 @@ def test_planner_from_name_passes_the_score_floor_to_selection():
     T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
     g = Grasps(T, [0.03] * 3, [0.69, 0.7, 0.95], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
     np.testing.assert_array_equal(kept_wherever(g, strict.config.hand, strict.config.selection), [False, True, True])
+
+
+def test_planner_from_name_passes_the_width_limit_to_search_and_selection():
+    """``max_width`` (metres) bounds the search's aperture and selection's width, and a hand
+    wider than it is dropped before the Panda's fit (kept_wherever); the default is
+    :data:`PANDA_MAX_WIDTH`."""
+    from gpd.selection import kept_wherever
+    from gpd.sim.planners import PANDA_MAX_WIDTH, planner_from_name
+
+    plain = planner_from_name("antipodal", np.random.default_rng(0))
+    assert plain.config.selection.max_width == PANDA_MAX_WIDTH == plain.config.search.max_aperture
+    wide = planner_from_name("antipodal", np.random.default_rng(0), max_width=0.075)
+    assert wide.config.selection.max_width == 0.075 == wide.config.search.max_aperture
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
+    g = Grasps(T, [0.06, 0.07, 0.08], [0.95] * 3, T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
+    np.testing.assert_array_equal(kept_wherever(g, plain.config.hand, plain.config.selection), [True, False, False])
+    np.testing.assert_array_equal(kept_wherever(g, wide.config.hand, wide.config.selection), [True, True, False])
 
 
 def test_execution_params_side_angle_in_radians():

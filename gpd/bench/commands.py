@@ -126,6 +126,7 @@ def cmd_bench_clutter(args) -> int:
     from .clutter import CONTINGENCIES, object_pool
     from ..sim.clutter import format_table, paper_protocol, run_benchmark, vgn_protocol
     from ..shipped import sim_model_path
+    from ..sim.hand import PandaParams
     from ..sim.planners import effective_prefer_score, planner_from_name
     from ..types import HandGeometry
 
@@ -157,6 +158,11 @@ def cmd_bench_clutter(args) -> int:
     max_extra_span = _mm_or_off("--max-extra-span-mm", args.max_extra_span_mm, 80, "the check")
     avoid_radius = _mm_or_off("--avoid-failures-mm", args.avoid_failures_mm, 300, "the memory of failed grasps")
     floor_overlap = _mm_or_off("--floor-overlap-mm", args.floor_overlap_mm, 9, "the floor tier")
+    opening_mm = PandaParams().max_opening * 1000
+    if not 0 < args.max_width_mm <= opening_mm:
+        raise GpdInputError(f"--max-width-mm: must be within (0, {opening_mm:g}] mm (the Panda's opening), "
+                            f"got {args.max_width_mm:g}")
+    max_width = args.max_width_mm / 1000.0
     if args.seen_only and max_unseen is None:
         raise GpdInputError("--seen-only: needs the first tier (--max-unseen below 1)")
     if args.protocol == "paper":
@@ -198,7 +204,7 @@ def cmd_bench_clutter(args) -> int:
 
     def factory(rng):
         return planner_from_name(planner_name, rng, model=args.model, threads=args.threads or 1, samples=args.samples,
-                                 min_score=args.min_score,
+                                 min_score=args.min_score, max_width=max_width,
                                  max_advance=max_advance, max_unseen=max_unseen, prefer_width=prefer_width,
                                  max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth,
                                  fallback_unseen=fallback_unseen, max_searches=args.max_searches,
@@ -231,7 +237,7 @@ def cmd_bench_clutter(args) -> int:
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
                max_extra_span=max_extra_span, shadow_length=shadow_length, prefer_width=prefer_width,
-               floor_overlap=floor_overlap,
+               floor_overlap=floor_overlap, max_width=max_width,
                objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
@@ -244,8 +250,8 @@ def cmd_bench_clutter(args) -> int:
 
 def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
-                                MIN_CONTACT_DEPTH, MIN_SCORE, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE, PREFER_WIDTH,
-                                SEEN_FIRST, SHADOW_LENGTH)
+                                MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
+                                PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH)
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -321,6 +327,10 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--max-extra-span-mm", type=float, default=_off_mm(MAX_EXTRA_SPAN),
                    help="drop grasps whose fingers, once pushed in and centred, would close on more than this many "
                         f"millimetres beyond the width they were scored on (default {_off_mm(MAX_EXTRA_SPAN):g}: 0 is off)")
+    c.add_argument("--max-width-mm", type=float, default=PANDA_MAX_WIDTH * 1000,
+                   help="widest object, as measured on the cloud between the fingers, that the planner searches and "
+                        f"selects grasps for, in millimetres (default {PANDA_MAX_WIDTH * 1000:g}; at most the Panda's "
+                        "80 mm opening)")
     c.add_argument("--prefer-width-mm", type=float, default=_off_mm(PREFER_WIDTH),
                    help="prefer grasps at most this many millimetres wide, as measured on the cloud "
                         "(default 0: no preference; 50 helped on the train objects and hurt on the test ones)")

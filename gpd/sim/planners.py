@@ -739,15 +739,16 @@ class GpdPlanner:
 
 def planner_from_name(name: str, rng: np.random.Generator, model: str | None = None, threads: int = 1,
                       samples: int | None = None, base: Config = Config(), min_score: float = MIN_SCORE,
-                      **options):
+                      max_width: float = PANDA_MAX_WIDTH, **options):
     """A :class:`GpdPlanner` by contingency name: "gpd" (the LeNet ``model``, default
     :func:`gpd.shipped.sim_model_path`, with selection), "random" (the same, no selection strategy),
     "antipodal" (no classification: the antipodal scorer with selection). ``options`` go to
-    :class:`GpdPlanner` (e.g. ``max_advance``); ``min_score`` goes to :func:`sim_config`."""
+    :class:`GpdPlanner` (e.g. ``max_advance``); ``min_score`` and ``max_width`` (metres) go to
+    :func:`sim_config`."""
     from ..config import ImageConfig
     from ..scoring.scorers import AntipodalScorer, LeNetScorer
 
-    cfg = sim_config(base, min_score=min_score)
+    cfg = sim_config(base, min_score=min_score, max_width=max_width)
     if samples is not None:
         cfg = cfg.replace(search=dataclasses.replace(cfg.search, num_samples=int(samples)))
     if name == "antipodal":
