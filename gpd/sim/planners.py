@@ -193,7 +193,8 @@ MIN_SCORE = 0.5
 #: 80.9 and 79.0. The paper's protocol (active cloud, 5 rounds): success 68.3% against 67.4%,
 #: cleared 65.9% against 76.2%. Its first pass asks for more, so the planner searches again more
 #: often (``max_searches``): planner calls on 6 pile scenes took 1.24x as long. With stage 2 (the
-#: default model since): piles 75.7 +/- 9.6 and 74.0, packed 92.7 +/- 5.0 and 84.8 (experiments/README.md).
+#: default model since): piles 75.7 +/- 9.6 and 74.0, packed 92.7 +/- 5.0 and 84.8, the paper's
+#: protocol 77.8% success and 84.1% cleared (experiments/README.md).
 PREFER_SCORE = 0.9
 
 #: Where the score preference (:data:`PREFER_SCORE`) acts: ``"all"``, every tier on the preferred
