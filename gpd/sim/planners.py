@@ -58,6 +58,10 @@ class Observation:
 #: fingers is often less than the true one. In the first diagnostic runs (10 VGN pile rounds with
 #: 0.075 and approaches up to 80 degrees from vertical), 5 of 26 attempts wider than 0.06 m
 #: succeeded, and 9 of 38 approaching 30-60 degrees from vertical, against 47 of 86 top grasps.
+#: With the later planner (the Panda fit, the first tier, the score preference, the stage-2
+#: model), 0.075 on the YCB test piles (VGN, seeds 3 and 4, ``gpd bench clutter --max-width-mm
+#: 75``): the attempts wider than 0.065 lifted 6 of 21 (11 slipped), the others 63 of 74; GSR
+#: per seed 61.9 and 81.1 against 61.0 and 89.1 (experiments/README.md). So 0.065 stays.
 PANDA_MAX_WIDTH = 0.065
 
 #: Largest share of a Panda finger's way in that may be unobserved in the first selection tier.
@@ -113,6 +117,9 @@ FALLBACK_UNSEEN = None
 #: against 1: piles GSR 76.6 +/- 5.9 against 75.1 +/- 4.3 and DR 67.8 +/- 9.0 against 64.7 +/-
 #: 5.6; packed GSR 83.4 +/- 12.7 against 85.0 +/- 15.7 and DR 67.3 +/- 17.4 against 65.0 +/-
 #: 17.8. More objects removed in both (157 against 150, 123 against 119); GSR within the noise.
+#: With the score preference and the stage-2 model, 6 against 3 on piles (seeds 0, 1 and 3): GSR
+#: 68.7 against 69.4, DR 74.7 against 67.7 (up on each seed), at about 1.4x the time per attempt;
+#: 3 stays for the issue's minute per round (experiments/README.md).
 MAX_SEARCHES = 3
 
 #: Metres; after a failed grasp, the planner's hands closing within this distance of it come
