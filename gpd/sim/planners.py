@@ -119,7 +119,7 @@ FALLBACK_UNSEEN = None
 #: 17.8. More objects removed in both (157 against 150, 123 against 119); GSR within the noise.
 #: With the score preference and the stage-2 model, 6 against 3 on piles (seeds 0, 1 and 3): GSR
 #: 68.7 against 69.4, DR 74.7 against 67.7 (up on each seed), at about 1.4x the time per attempt;
-#: 3 stays for the issue's minute per round (experiments/README.md).
+#: packed (seed 0) GSR 79.5 and DR 75.6 against 86.8 and 80.5. 3 stays (experiments/README.md).
 MAX_SEARCHES = 3
 
 #: Metres; after a failed grasp, the planner's hands closing within this distance of it come
