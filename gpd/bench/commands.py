@@ -252,6 +252,7 @@ def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH)
+    from ..sim.hand import PandaParams
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -330,7 +331,7 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--max-width-mm", type=float, default=PANDA_MAX_WIDTH * 1000,
                    help="widest object, as measured on the cloud between the fingers, that the planner searches and "
                         f"selects grasps for, in millimetres (default {PANDA_MAX_WIDTH * 1000:g}; at most the Panda's "
-                        "80 mm opening)")
+                        f"{PandaParams().max_opening * 1000:g} mm opening)")
     c.add_argument("--prefer-width-mm", type=float, default=_off_mm(PREFER_WIDTH),
                    help="prefer grasps at most this many millimetres wide, as measured on the cloud "
                         "(default 0: no preference; 50 helped on the train objects and hurt on the test ones)")
