@@ -32,9 +32,47 @@ def test_sim_label_config_alternates_scenes_and_holds_out_both_kinds():
     assert [i for i in range(30) if SimLabelConfig(scene="pile").is_val(i)] == [9, 19, 29]
     assert not any(SimLabelConfig(val_every=0).is_val(i) for i in range(30))
     for bad in ({"scene": "tray"}, {"objects": 0}, {"states": 0}, {"random": -1}, {"random": 0, "top": 0},
-                {"min_overlap": -0.001}, {"object_scale": (0.9, 0.8)}, {"val_every": 1.5}):
+                {"min_overlap": -0.001}, {"object_scale": (0.9, 0.8)}, {"val_every": 1.5}, {"planner": -1},
+                {"advance": "random"}, {"hard_only": 1, "advance": "planner"}, {"hard_only": True},
+                {"random": 0, "top": 0, "planner": 0}):
         with pytest.raises(GpdInputError):
             SimLabelConfig(**bad)
+    assert SimLabelConfig(random=0, top=0, planner=2, advance="planner", hard_only=True).hard_only
+
+
+def _twin(planner, **options):
+    """A planner with ``planner``'s scorer and config and other options."""
+    from gpd.sim.planners import GpdPlanner
+
+    return GpdPlanner(planner.scorer, planner.config, np.random.default_rng(0), **options)
+
+
+def test_planner_select_says_whether_the_first_pass_chose_and_matches_a_call(packed_view):
+    """``select`` on one search's hands returns what ``__call__`` sends, and its flag is True
+    exactly when ``__call__`` would not search again."""
+    from gpd.sim.labels import rows_of
+
+    _, obs, f = packed_view
+    top = float(f.grasps.score.max())
+    for prefer, first in ((0.5, True), (min(top + 1e-3, 0.999), False)):
+        planner = _twin(packed_view[0], prefer_score=prefer, max_searches=3)
+        planner.feasible = lambda o, prune=False, keep_images=False: f  # every search finds these hands
+        grasps, flag = planner.select(f, obs)
+        assert flag is first and len(grasps) > 0
+        rows = rows_of(f, grasps)
+        np.testing.assert_array_equal(f.grasps.T_cloud_hand[rows], grasps.T_cloud_hand)
+        if flag:
+            assert np.all(grasps.score >= prefer) and np.all(f.unseen[rows] <= planner.max_unseen)
+        sent = planner(obs)
+        assert planner.last["searches"] == (1 if flag else 3)
+        if flag:
+            np.testing.assert_array_equal(sent.T_cloud_hand, grasps.T_cloud_hand)
+    # a failure remembered within a metre of every hand: the first pass has none away from it
+    planner = _twin(packed_view[0], prefer_score=0.5, avoid_radius=1.0)
+    grasps, _ = planner.select(f, obs)
+    planner.outcome(grasps.T_cloud_hand[0], False)
+    again, flag = planner.select(f, obs)
+    assert not flag and len(again) > 0
 
 
 @pytest.fixture(scope="module")
@@ -96,6 +134,11 @@ def test_picked_hands_are_selectable_and_distinct(packed_view):
     np.testing.assert_array_equal(idx, again)
     none, _ = pick_hands(f, np.zeros_like(ok), 3, 2, 0.5, np.random.default_rng(0))
     assert len(none) == 0
+    planned = np.array([idx[0], idx[1], 7, 7 if idx[0] != 7 else 8, 9])
+    more, why = pick_hands(f, ok, 3, 2, 0.5, np.random.default_rng(0), planned, 2)
+    np.testing.assert_array_equal(more[:len(idx)], idx)  # the planner's hands come after, none twice
+    extra = [i for i in dict.fromkeys(planned.tolist()) if i not in idx.tolist()][:2]
+    assert more[len(idx):].tolist() == extra and why[len(idx):] == ["planner"] * len(extra)
 
 
 def test_cli_dataset_sim_labels_resumes_and_fine_tunes(tmp_path):
@@ -143,6 +186,70 @@ def test_cli_dataset_sim_labels_resumes_and_fine_tunes(tmp_path):
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     assert model.is_file()
+
+
+def test_cli_dataset_sim_hard_states_and_merge(tmp_path):
+    """``--advance planner --hard-only``: only states where the planner's first pass chose
+    nothing are labelled, with the planner's own hands among those executed; the result merges
+    with a default-settings dataset into one that ``gpd train`` reads, held-out scenes renamed."""
+    from gpd.dataset.shards import read_shard
+    from gpd.training_data import DatasetIndex
+
+    if not os.path.isdir(KIT):
+        pytest.skip("../shared/data is not beside the checkout")
+    listing = tmp_path / "objects.txt"
+    listing.write_text("\n".join(os.path.join(KIT, n) for n in ("Amicelli.obj", "BakingSoda.obj", "CoffeeBox.obj"))
+                       + "\n")
+    base = [GPD, "dataset", "sim", str(listing), "--objects-per-scene", "3", "--random", "1", "--top", "0",
+            "--scene", "pile", "--seed", "3"]
+    hard = tmp_path / "hard"
+    r = subprocess.run(base[:4] + [str(hard)] + base[4:] + ["--scenes", "1", "--states", "3", "--planner-hands", "2",
+                                                           "--advance", "planner", "--hard-only"],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    manifest = json.loads((hard / "manifest.json").read_text())
+    assert manifest["sim_labels"]["hard_only"] and manifest["sim_labels"]["advance"] == "planner"
+    assert manifest["counts"]["exemplars"] > 0
+    for e in manifest["objects"]:
+        shard = read_shard(str(hard / e["shard"]))
+        trials = json.loads(shard.attrs["trials"])
+        assert all(t["hard"] for t in trials) and {t["picked_by"] for t in trials} <= {"random", "planner"}
+        assert [t["state"] for t in trials] == shard.view.tolist()
+        assert sorted(set(shard.view.tolist())) == list(range(len(shard.views_points)))  # labelled states only
+        assert all(0 <= t["step"] < 3 for t in trials)
+    easy = tmp_path / "easy"
+    r = subprocess.run(base[:4] + [str(easy)] + base[4:] + ["--scenes", "1", "--states", "1"],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+
+    both = tmp_path / "both"
+    r = subprocess.run([GPD, "dataset", "merge", str(both), str(hard), str(easy)], capture_output=True, text=True,
+                       cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    merged = json.loads((both / "manifest.json").read_text())
+    assert [e["object"] for e in merged["objects"]] == (
+        [f"hard.{e['object']}" for e in manifest["objects"]] + ["easy.scene_00000"])
+    m_easy = json.loads((easy / "manifest.json").read_text())
+    assert merged["counts"]["exemplars"] == manifest["counts"]["exemplars"] + m_easy["counts"]["exemplars"]
+    v = subprocess.run([GPD, "dataset", "verify", str(both)], capture_output=True, text=True, cwd=ROOT)
+    assert v.returncode == 0 and "OK" in v.stdout, v.stdout + v.stderr
+    assert len(DatasetIndex(str(both), "all", "object")) == merged["counts"]["exemplars"]
+    # a held-out scene stays held out under its new name
+    fake = json.loads((easy / "manifest.json").read_text())
+    fake["split"]["val_objects"] = ["scene_00000"]
+    (easy / "manifest.json").write_text(json.dumps(fake))
+    r = subprocess.run([GPD, "dataset", "merge", str(tmp_path / "both2"), str(hard), str(easy)],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert len(DatasetIndex(str(tmp_path / "both2"), "val", "object")) == m_easy["counts"]["exemplars"]
+    # errors: one line, nothing written
+    for args, words in (([str(both), str(hard), str(easy)], "already exists"),
+                        ([str(tmp_path / "x"), str(hard)], "at least two"),
+                        ([str(tmp_path / "x"), str(hard), str(hard)], "same base name"),
+                        ([str(tmp_path / "x"), str(hard), str(listing)], "not a gpd dataset")):
+        r = subprocess.run([GPD, "dataset", "merge"] + args, capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode != 0 and words in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not (tmp_path / "x").exists() and not [p for p in os.listdir(tmp_path) if p.startswith(".tmp")]
 
 
 def test_cli_dataset_sim_errors(tmp_path):

@@ -31,6 +31,7 @@ from ..config import Config, ImageConfig, PreprocessConfig, SearchConfig
 from ..errors import GpdInputError
 from ..io.atomic import write_atomic
 from .manifest import FORMAT, VERSION, manifest_path, read_manifest
+from .merge import add_merge_parser
 from .shards import Shard, finished_shard, read_shard, shard_checksum, shard_path, write_shard
 
 log = logging.getLogger(__name__)
@@ -473,6 +474,7 @@ def add_dataset_parser(sub) -> None:
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
     b.set_defaults(func=cmd_dataset_build)
     add_sim_parser(dsub)
+    add_merge_parser(dsub)
     v = dsub.add_parser("verify", help="check a dataset's shards against its manifest")
     v.add_argument("out", metavar="OUT")
     v.set_defaults(func=cmd_dataset_verify)
@@ -505,7 +507,7 @@ def cmd_dataset_build(args) -> int:
 def add_sim_parser(dsub) -> None:
     """``gpd dataset sim``: labels by execution in the simulator (:mod:`gpd.sim.labels`; it
     imports neither pybullet nor torch until it labels)."""
-    from ..sim.labels import SimLabelConfig
+    from ..sim.labels import ADVANCES, SimLabelConfig
 
     d = {f.name: f.default for f in dataclasses.fields(SimLabelConfig)}
     s = dsub.add_parser("sim", help="label the clutter planner's hands by executing them in pybullet (Panda hand); "
@@ -521,6 +523,15 @@ def add_sim_parser(dsub) -> None:
                                                                    f"two (default {d['states']})")
     s.add_argument("--random", type=int, default=d["random"], help=f"hands drawn uniformly per state (default {d['random']})")
     s.add_argument("--top", type=int, default=d["top"], help=f"further hands per state by utility (default {d['top']})")
+    s.add_argument("--planner-hands", type=int, default=d["planner"],
+                   help=f"further hands per state, the planner's own grasps in its order (default {d['planner']})")
+    s.add_argument("--advance", choices=ADVANCES, default=d["advance"],
+                   help="how the next state is reached: success, a succeeded hand is executed again (or a random "
+                        "object taken away); planner, the planner's first grasp is executed as the benchmark does, "
+                        f"so states after failures are labelled too (default {d['advance']})")
+    s.add_argument("--hard-only", action="store_true",
+                   help="label only the states where the planner's first pass (a first-tier hand scoring "
+                        "PREFER_SCORE or more) is empty on one search; needs --advance planner")
     s.add_argument("--object-scale", type=float, nargs=2, metavar=("LOW", "HIGH"),
                    help="scale range of the objects (default the VGN protocol's)")
     s.add_argument("--model", help="LeNet checkpoint that scores the hands (default the clutter planner's, "
@@ -536,7 +547,8 @@ def cmd_dataset_sim(args) -> int:
 
     scale = None if args.object_scale is None else tuple(args.object_scale)
     config = SimLabelConfig(scene=args.scene, objects=args.objects_per_scene, states=args.states,
-                            random=args.random, top=args.top, object_scale=scale)
+                            random=args.random, top=args.top, object_scale=scale, planner=args.planner_hands,
+                            advance=args.advance, hard_only=args.hard_only)
     if args.model is not None and not os.path.isfile(args.model):
         raise GpdInputError(f"{args.model}: no such model file")
     t = time.perf_counter()

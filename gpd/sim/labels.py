@@ -39,6 +39,13 @@ from ..errors import GpdInputError
 #: Scene kinds: "mixed" alternates pile (even scene index) and packed (odd).
 SCENE_KINDS = ("pile", "packed", "mixed")
 
+#: How one state leads to the next: "success", one of the state's succeeded hands is executed
+#: again for real (or, when none succeeded, a random object is taken away); "planner", the
+#: planner's own first grasp is executed as the benchmark executes it, so a failure leaves the
+#: scene as the failure left it and the next state is the one the benchmark would see after it
+#: (after 2 failures in a row, the VGN round's end, a random object is taken away instead).
+ADVANCES = ("success", "planner")
+
 
 @dataclass(frozen=True)
 class SimLabelConfig:
@@ -47,11 +54,17 @@ class SimLabelConfig:
     scene: "pile", "packed" or "mixed" (:data:`SCENE_KINDS`); objects: meshes per scene;
     states: states per scene (one object leaves between two); random: hands drawn uniformly per
     state; top: further hands per state, best utility first among those with score at least
-    the planner's floor; min_overlap: metres the Panda's fingers must overlap the object along
-    the approach for a hand to be executed (the planner's lowest tier,
-    :data:`gpd.sim.planners.FLOOR_OVERLAP`); object_scale: (low, high) or None for the
-    protocol's (:data:`gpd.sim.clutter.VGN_OBJECT_SCALE`); val_every: every this-many-th scene
-    (pair of scenes with "mixed") is held out for validation (0: none; :meth:`is_val`).
+    the planner's floor; planner: further hands per state, the planner's own grasps in the
+    order it would send them (:meth:`gpd.sim.planners.GpdPlanner.select`); min_overlap: metres
+    the Panda's fingers must overlap the object along the approach for a hand to be executed
+    (the planner's lowest tier, :data:`gpd.sim.planners.FLOOR_OVERLAP`); object_scale: (low,
+    high) or None for the protocol's (:data:`gpd.sim.clutter.VGN_OBJECT_SCALE`); val_every:
+    every this-many-th scene (pair of scenes with "mixed") is held out for validation (0: none;
+    :meth:`is_val`); advance: how the next state is reached (:data:`ADVANCES`); hard_only:
+    label only the hard states, those where the planner's first pass (a first-tier hand
+    scoring :data:`gpd.sim.planners.PREFER_SCORE` or more) leaves no grasp on one search, the
+    states the benchmark's lower tiers serve; the other states are passed through unlabelled
+    (needs ``advance="planner"``).
     """
 
     scene: str = "mixed"
@@ -62,6 +75,9 @@ class SimLabelConfig:
     min_overlap: float = 0.005
     object_scale: tuple[float, float] | None = None
     val_every: int = 10
+    planner: int = 0
+    advance: str = "success"
+    hard_only: bool = False
 
     def __post_init__(self):
         if self.scene not in SCENE_KINDS:
@@ -70,12 +86,19 @@ class SimLabelConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise GpdInputError(f"sim labels: {name} must be a positive integer, got {v!r}")
-        for name in ("random", "top", "val_every"):
+        for name in ("random", "top", "val_every", "planner"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise GpdInputError(f"sim labels: {name} must be a non-negative integer, got {v!r}")
-        if self.random + self.top < 1:
-            raise GpdInputError("sim labels: random + top must be at least 1")
+        if self.random + self.top + self.planner < 1:
+            raise GpdInputError("sim labels: random + top + planner must be at least 1")
+        if self.advance not in ADVANCES:
+            raise GpdInputError(f"sim labels: advance must be one of {', '.join(ADVANCES)}, got {self.advance!r}")
+        if not isinstance(self.hard_only, bool):
+            raise GpdInputError(f"sim labels: hard_only must be True or False, got {self.hard_only!r}")
+        if self.hard_only and self.advance != "planner":
+            raise GpdInputError("sim labels: hard_only needs advance 'planner' (the easy states are not labelled, "
+                                "so no labelled success can lead out of them)")
         if not self.min_overlap >= 0:
             raise GpdInputError(f"sim labels: min_overlap must be >= 0 metres, got {self.min_overlap}")
         if self.object_scale is not None:
@@ -138,10 +161,12 @@ def selectable(f, min_overlap: float) -> np.ndarray:
     return ok
 
 
-def pick_hands(f, ok: np.ndarray, random: int, top: int, min_score: float, rng: np.random.Generator):
+def pick_hands(f, ok: np.ndarray, random: int, top: int, min_score: float, rng: np.random.Generator,
+               planned: np.ndarray | None = None, planner: int = 0):
     """Indices into ``f.grasps`` to execute and why each was picked: ``random`` drawn uniformly
     from ``ok`` (M,) bool, then up to ``top`` more of highest utility among ``ok`` hands scoring
-    at least ``min_score``. Returns ``(indices (K,) int, reasons list[str])``."""
+    at least ``min_score``, then up to ``planner`` more from ``planned`` (K,) int, indices of
+    the planner's grasps in its order. Returns ``(indices (K,) int, reasons list[str])``."""
     from ..selection import up_direction, utility
 
     idx = np.flatnonzero(ok)
@@ -154,7 +179,20 @@ def pick_hands(f, ok: np.ndarray, random: int, top: int, min_score: float, rng: 
         for i in [i for i in ranked if i not in chosen][:top]:
             chosen.append(i)
             why.append("top")
+    if planner and planned is not None:
+        for i in [i for i in dict.fromkeys(int(i) for i in planned) if i not in chosen][:planner]:
+            chosen.append(i)
+            why.append("planner")
     return np.array(chosen, dtype=np.int64), why
+
+
+def rows_of(f, grasps) -> np.ndarray:
+    """(K,) int: the index in ``f.grasps`` of each hand of ``grasps`` (a subset of them, as
+    selection returns it), matched by pose."""
+    if not len(grasps):
+        return np.zeros(0, dtype=np.int64)
+    gap = np.abs(f.grasps.T_cloud_hand[None] - grasps.T_cloud_hand[:, None]).sum(axis=(2, 3))
+    return np.argmin(gap, axis=1).astype(np.int64)
 
 
 def _round(v, digits=5):
@@ -190,43 +228,56 @@ def label_scene(index: int, pool, config: SimLabelConfig, seed: int, model: str 
         objects = [o.name for o in world.objects]
         scales = [round(float(o.scale), 4) for o in world.objects]
         cams = camera_poses("side", [0.0, 0.0, 0.05])
+        failures = 0  # the planner's failures in a row ("planner" advance)
         for state in range(config.states):
             if obs is None or not world.objects:
                 break
-            cams_T.append(cams[0])
-            points.append(len(obs.cloud.points))
             f = planner.feasible(obs, keep_images=True)
-            picks, why = pick_hands(f, selectable(f, config.min_overlap), config.random, config.top, min_score, rng)
+            planned, first_pass = planner.select(f, obs)
+            hard = not first_pass
             saved = world.save()
             succeeded = []
-            for i, reason in zip(picks, why):
+            if hard or not config.hard_only:
+                cams_T.append(cams[0])
+                points.append(len(obs.cloud.points))
+                picks, why = pick_hands(f, selectable(f, config.min_overlap), config.random, config.top, min_score,
+                                        rng, rows_of(f, planned), config.planner)
+                label = len(cams_T) - 1  # the labelled state's index (the view in the shard)
+                for i, reason in zip(picks, why):
+                    world.restore(saved)
+                    hand.park()
+                    res = execute_grasp(world, hand, f.grasps.T_cloud_hand[i], remove=False)
+                    if res.success:
+                        succeeded.append(int(i))
+                    parts["images"].append(f.images[i][None])
+                    parts["labels"].append(np.array([int(res.success)], np.int8))
+                    parts["T"].append(f.grasps.T_cloud_hand[i][None])
+                    parts["width"].append(np.array([f.grasps.width[i]]))
+                    parts["state"].append(np.array([label], np.int16))
+                    trials.append({"state": label, "step": state, "hard": hard, "picked_by": reason,
+                                   "score": _round(f.grasps.score[i], 4),
+                                   "success": bool(res.success), "failure": res.failure, "target": res.target,
+                                   "overlap": _round(f.overlap[i]), "unseen": _round(f.unseen[i], 4),
+                                   "face_unseen": None if f.face_unseen is None else _round(f.face_unseen[i], 4),
+                                   "contact_depth": None if f.contact_depth is None else _round(f.contact_depth[i]),
+                                   "tip_height": None if f.tip_height is None else _round(f.tip_height[i])})
                 world.restore(saved)
                 hand.park()
-                res = execute_grasp(world, hand, f.grasps.T_cloud_hand[i], remove=False)
-                if res.success:
-                    succeeded.append(int(i))
-                parts["images"].append(f.images[i][None])
-                parts["labels"].append(np.array([int(res.success)], np.int8))
-                parts["T"].append(f.grasps.T_cloud_hand[i][None])
-                parts["width"].append(np.array([f.grasps.width[i]]))
-                parts["state"].append(np.array([state], np.int16))
-                trials.append({"state": state, "picked_by": reason, "score": _round(f.grasps.score[i], 4),
-                               "success": bool(res.success), "failure": res.failure, "target": res.target,
-                               "overlap": _round(f.overlap[i]), "unseen": _round(f.unseen[i], 4),
-                               "face_unseen": None if f.face_unseen is None else _round(f.face_unseen[i], 4),
-                               "contact_depth": None if f.contact_depth is None else _round(f.contact_depth[i]),
-                               "tip_height": None if f.tip_height is None else _round(f.tip_height[i])})
-            world.restore(saved)
-            hand.park()
             if state == config.states - 1:
                 break
-            # the next state: one object leaves, by a grasp that worked or taken away
-            if succeeded:
+            # the next state (ADVANCES)
+            if config.advance == "planner" and len(planned) and failures < 2:
+                res = execute_grasp(world, hand, planned.T_cloud_hand[0])
+                planner.outcome(planned.T_cloud_hand[0], res.success)
+                failures = 0 if res.success else failures + 1
+            elif config.advance == "success" and succeeded:
                 execute_grasp(world, hand, f.grasps.T_cloud_hand[succeeded[int(rng.integers(len(succeeded)))]])
             else:
                 gone = world.objects[int(rng.integers(len(world.objects)))]
                 world.remove_bodies([gone.body])
                 world.settle()
+                failures = 0
+                planner.begin_round()
             world.remove_outside(protocol.workspace_half)
             if not world.objects:
                 break
@@ -379,4 +430,5 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
     return manifest
 
 
-__all__ = ["SCENE_KINDS", "SceneLabels", "SimLabelConfig", "build_sim_dataset", "label_scene", "pick_hands", "selectable"]
+__all__ = ["ADVANCES", "SCENE_KINDS", "SceneLabels", "SimLabelConfig", "build_sim_dataset", "label_scene", "pick_hands",
+           "rows_of", "selectable"]

@@ -574,6 +574,15 @@ class GpdPlanner:
                                   "tip_height": None if f.tip_height is None else round(float(f.tip_height[i]), 5)}
         return grasps
 
+    def select(self, f: FeasibleHands, obs: Observation) -> tuple[Grasps, bool]:
+        """Selection on the feasible hands of one search (:meth:`feasible`), as :meth:`__call__`
+        runs it before searching again: the grasps selection admits, in its order (the
+        ``"random"`` strategy then draws one of them), and whether the first of the :meth:`passes` left them away from remembered failures
+        (when it did not, :meth:`__call__` would search again)."""
+        tier, away, _, selection, _, score_floor = self._select(f, obs)
+        grasps = selection.grasps
+        return grasps, bool(len(grasps)) and away and (score_floor, tier) == self.passes()[0]
+
     def _select(self, f: FeasibleHands, obs: Observation):
         """Selection (step 6) over the :meth:`passes` in turn until one leaves a grasp, each pass's
         hands away from remembered failures first (:meth:`outcome`; one go per pass while none
