@@ -49,7 +49,7 @@ def held_out(dataset: str, part: str):
         images.append(shard.images)
         labels.append(shard.labels.astype(int))
         kinds += [shard.attrs["scene_kind"]] * len(shard)
-        keys += [f"{shard.object}/{v}" for v in shard.view]
+        keys += [f"{e['object']}/{v}" for v in shard.view]  # the manifest's name: unique in a merged dataset
     return np.concatenate(images), np.concatenate(labels), np.array(kinds), np.array(keys)
 
 

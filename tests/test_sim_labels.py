@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -243,7 +244,12 @@ def test_cli_dataset_sim_hard_states_and_merge(tmp_path):
     assert r.returncode == 0, r.stderr
     assert len(DatasetIndex(str(tmp_path / "both2"), "val", "object")) == m_easy["counts"]["exemplars"]
     # errors: one line, nothing written
+    other = tmp_path / "other"
+    shutil.copytree(easy, other)
+    fake["config"]["image"]["size"] = 30  # other images: not the same exemplars
+    (other / "manifest.json").write_text(json.dumps(fake))
     for args, words in (([str(both), str(hard), str(easy)], "already exists"),
+                        ([str(tmp_path / "x"), str(hard), str(other)], "image differ"),
                         ([str(tmp_path / "x"), str(hard)], "at least two"),
                         ([str(tmp_path / "x"), str(hard), str(hard)], "same base name"),
                         ([str(tmp_path / "x"), str(hard), str(listing)], "not a gpd dataset")):

@@ -17,6 +17,14 @@ utility among those the score floor admits, and each is executed from the same s
 Then one succeeded grasp is executed for real (the object leaves the scene), or, when none
 succeeded, a random object is taken away, and the next state is captured.
 
+Those states are mostly easy ones: in nearly all of them some hand lifts something. The
+benchmark's hard states are elsewhere: after a failure, and where the planner's first pass (a
+first-tier hand scoring :data:`gpd.sim.planners.PREFER_SCORE` or more) is empty, so that its
+lower tiers choose. With ``advance="planner"`` the next state is reached as the benchmark
+reaches it (the planner's first grasp executed, failures remembered), with ``planner`` hands
+per state from the planner's own order, and with ``hard_only`` only the states whose first
+pass is empty are labelled (:class:`SimLabelConfig`).
+
 :func:`build_sim_dataset` writes the scenes as a dataset directory in :mod:`gpd.dataset`'s format
 (one shard per scene, the state index as the view, scenes held out whole for validation), so
 that ``gpd train --init MODEL --split object`` fine-tunes the LeNet on it. In these shards
@@ -43,7 +51,8 @@ SCENE_KINDS = ("pile", "packed", "mixed")
 #: again for real (or, when none succeeded, a random object is taken away); "planner", the
 #: planner's own first grasp is executed as the benchmark executes it, so a failure leaves the
 #: scene as the failure left it and the next state is the one the benchmark would see after it
-#: (after 2 failures in a row, the VGN round's end, a random object is taken away instead).
+#: (after 2 failures in a row, the VGN round's end, or when the planner has no grasp, a random
+#: object is taken away instead).
 ADVANCES = ("success", "planner")
 
 
