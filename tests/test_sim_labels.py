@@ -51,8 +51,6 @@ def _twin(planner, **options):
 def test_planner_select_says_whether_the_first_pass_chose_and_matches_a_call(packed_view):
     """``select`` on one search's hands returns what ``__call__`` sends, and its flag is True
     exactly when ``__call__`` would not search again."""
-    from gpd.sim.labels import rows_of
-
     _, obs, f = packed_view
     top = float(f.grasps.score.max())
     for prefer, first in ((0.5, True), (min(top + 1e-3, 0.999), False)):
@@ -60,7 +58,7 @@ def test_planner_select_says_whether_the_first_pass_chose_and_matches_a_call(pac
         planner.feasible = lambda o, prune=False, keep_images=False: f  # every search finds these hands
         grasps, flag = planner.select(f, obs)
         assert flag is first and len(grasps) > 0
-        rows = rows_of(f, grasps)
+        rows = f.rows(grasps)
         np.testing.assert_array_equal(f.grasps.T_cloud_hand[rows], grasps.T_cloud_hand)
         if flag:
             assert np.all(grasps.score >= prefer) and np.all(f.unseen[rows] <= planner.max_unseen)

@@ -195,15 +195,6 @@ def pick_hands(f, ok: np.ndarray, random: int, top: int, min_score: float, rng: 
     return np.array(chosen, dtype=np.int64), why
 
 
-def rows_of(f, grasps) -> np.ndarray:
-    """(K,) int: the index in ``f.grasps`` of each hand of ``grasps`` (a subset of them, as
-    selection returns it), matched by pose."""
-    if not len(grasps):
-        return np.zeros(0, dtype=np.int64)
-    gap = np.abs(f.grasps.T_cloud_hand[None] - grasps.T_cloud_hand[:, None]).sum(axis=(2, 3))
-    return np.argmin(gap, axis=1).astype(np.int64)
-
-
 def _round(v, digits=5):
     return None if v is None else round(float(v), digits)
 
@@ -244,13 +235,13 @@ def label_scene(index: int, pool, config: SimLabelConfig, seed: int, model: str 
             f = planner.feasible(obs, keep_images=True)
             planned, first_pass = planner.select(f, obs)
             hard = not first_pass
-            saved = world.save()
             succeeded = []
             if hard or not config.hard_only:
+                saved = world.save()
                 cams_T.append(cams[0])
                 points.append(len(obs.cloud.points))
                 picks, why = pick_hands(f, selectable(f, config.min_overlap), config.random, config.top, min_score,
-                                        rng, rows_of(f, planned), config.planner)
+                                        rng, f.rows(planned), config.planner)
                 label = len(cams_T) - 1  # the labelled state's index (the view in the shard)
                 for i, reason in zip(picks, why):
                     world.restore(saved)
@@ -440,4 +431,4 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
 
 
 __all__ = ["ADVANCES", "SCENE_KINDS", "SceneLabels", "SimLabelConfig", "build_sim_dataset", "label_scene", "pick_hands",
-           "rows_of", "selectable"]
+           "selectable"]

@@ -278,6 +278,14 @@ class FeasibleHands:
             ok &= self.face_unseen <= max_face_unseen
         return ok
 
+    def rows(self, grasps: Grasps) -> np.ndarray:
+        """(K,) int: the index in ``self.grasps`` of each hand of ``grasps`` (a subset of them,
+        as selection returns it), matched by pose."""
+        if not len(grasps):
+            return np.zeros(0, dtype=np.int64)
+        gap = np.abs(self.grasps.T_cloud_hand[None] - grasps.T_cloud_hand[:, None]).sum(axis=(2, 3))
+        return np.argmin(gap, axis=1).astype(np.int64)
+
     def merged(self, other: "FeasibleHands") -> "FeasibleHands":
         """These hands and ``other``'s (a later search on the same observation) in one batch,
         with this search's cloud, table plane and config; the candidates counted over both. A
@@ -548,10 +556,9 @@ class GpdPlanner:
     def __call__(self, obs: Observation) -> Grasps:
         f = self.feasible(obs, prune=True)
         searches = 1
-        first_pass = self.passes()[0]
         while True:
             tier, away, keep, selection, limits, score_floor = self._select(f, obs)
-            if ((score_floor, tier) == first_pass and away) or searches >= self.max_searches:
+            if self._first_pass_chose(tier, away, score_floor) or searches >= self.max_searches:
                 break
             f = f.merged(self.feasible(obs, prune=True))  # nothing from the first pass: a fresh draw of samples
             searches += 1
@@ -566,7 +573,7 @@ class GpdPlanner:
         if self.strategy == "random" and len(grasps):
             grasps = grasps[[int(self.rng.integers(len(grasps)))]]
         if len(grasps):  # what the planner knew of the hand it sends first
-            i = int(np.argmin(np.abs(f.grasps.T_cloud_hand - grasps.T_cloud_hand[0]).sum(axis=(1, 2))))
+            i = int(f.rows(grasps[:1])[0])
             self.last["first"] = {"overlap": round(float(f.overlap[i]), 5), "unseen": round(float(f.unseen[i]), 4),
                                   "face_unseen": None if f.face_unseen is None else round(float(f.face_unseen[i]), 4),
                                   "contact_depth": None if f.contact_depth is None else round(float(f.contact_depth[i]), 5),
@@ -577,11 +584,17 @@ class GpdPlanner:
     def select(self, f: FeasibleHands, obs: Observation) -> tuple[Grasps, bool]:
         """Selection on the feasible hands of one search (:meth:`feasible`), as :meth:`__call__`
         runs it before searching again: the grasps selection admits, in its order (the
-        ``"random"`` strategy then draws one of them), and whether the first of the :meth:`passes` left them away from remembered failures
-        (when it did not, :meth:`__call__` would search again)."""
+        ``"random"`` strategy then draws one of them), and whether the first of the
+        :meth:`passes` left them away from remembered failures (when it did not,
+        :meth:`__call__` would search again)."""
         tier, away, _, selection, _, score_floor = self._select(f, obs)
         grasps = selection.grasps
-        return grasps, bool(len(grasps)) and away and (score_floor, tier) == self.passes()[0]
+        return grasps, bool(len(grasps)) and self._first_pass_chose(tier, away, score_floor)
+
+    def _first_pass_chose(self, tier: int, away: bool, score_floor: float | None) -> bool:
+        """Whether :meth:`_select`'s answer (its tier, away flag and score floor) is the first
+        of the :meth:`passes`, with the hands away from remembered failures."""
+        return away and (score_floor, tier) == self.passes()[0]
 
     def _select(self, f: FeasibleHands, obs: Observation):
         """Selection (step 6) over the :meth:`passes` in turn until one leaves a grasp, each pass's
