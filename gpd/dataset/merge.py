@@ -19,6 +19,7 @@ import shutil
 import tempfile
 
 from ..errors import GpdInputError
+from ..io.atomic import check_destination
 from .manifest import FORMAT, VERSION, done_objects, manifest_path, read_manifest
 
 
@@ -40,6 +41,7 @@ def merge_datasets(sources: list[str], out: str) -> dict:
         raise GpdInputError("dataset merge: give at least two datasets")
     if os.path.lexists(out):
         raise GpdInputError(f"{out}: already exists (the merge writes a new directory)")
+    out = check_destination(out)  # its directory exists
     manifests = [read_manifest(s) for s in sources]
     prefixes = [os.path.basename(os.path.normpath(os.path.abspath(s))) for s in sources]
     for i, p in enumerate(prefixes):
@@ -57,10 +59,7 @@ def merge_datasets(sources: list[str], out: str) -> dict:
         if v != views[0]:
             raise GpdInputError(f"{s}: its validation views {v} differ from {sources[0]}'s {views[0]}")
 
-    parent = os.path.dirname(os.path.abspath(out))
-    if not os.path.isdir(parent):
-        raise GpdInputError(f"{out}: no such parent directory {parent}")
-    tmp = tempfile.mkdtemp(prefix=".tmp-merge-", dir=parent)
+    tmp = tempfile.mkdtemp(prefix=".tmp-merge-", dir=os.path.dirname(os.path.abspath(out)))
     try:
         os.makedirs(os.path.join(tmp, "shards"))
         entries, val = [], []
