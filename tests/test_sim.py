@@ -287,7 +287,7 @@ def test_gpd_planner_prefers_hands_whose_inner_faces_were_seen():
     np.testing.assert_allclose(planner(obs).T_cloud_hand[0], T[1])
     assert planner.last["max_face_unseen"] == MAX_FACE_UNSEEN
     assert planner.last["first"] == {"overlap": 0.03, "unseen": 0.0, "face_unseen": 0.0, "contact_depth": None,
-                                     "span": None, "tip_height": None}
+                                     "span": None, "tip_height": None, "tilt": 0.0}
     off = _fixed_planner(g, overlap, unseen, face, max_face_unseen=None)
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
     assert off.last["first"]["face_unseen"] == 0.5
@@ -317,6 +317,72 @@ def test_gpd_planner_prefers_hands_whose_pads_meet_the_object_inside_the_tips():
     assert shallow.last["max_unseen"] is None and shallow.last["min_contact_depth"] is None
     off = _fixed_planner(g, overlap, unseen, face, contact_depth=depth, min_contact_depth=None)
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
+
+
+def _leaning_grasp(x: float, lean: float, spin: float) -> np.ndarray:
+    """GPD hand pose at (x, 0, 0.1) approaching ``lean`` radians from straight down (tilted
+    towards +x), turned ``spin`` radians about its approach from a level closing direction (+y):
+    its closing direction then leans asin(sin(spin) sin(lean)) out of the horizontal."""
+    a = np.array([np.sin(lean), 0.0, -np.cos(lean)])
+    b0 = np.array([0.0, 1.0, 0.0])
+    b = np.cos(spin) * b0 + np.sin(spin) * np.cross(a, b0)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = a, b, np.cross(a, b), [x, 0.0, 0.1]
+    return T
+
+
+def test_closing_tilt_on_analytic_hands_and_under_rigid_motions():
+    """The closing direction's angle out of the table plane: exact on constructed hands, the same
+    for the hand's mirror turn, and unchanged when hands and plane move together."""
+    from gpd.sim.planners import closing_tilt
+
+    lean = np.radians(30.0)
+    T = np.stack([_leaning_grasp(0.0, lean, s) for s in (0.0, np.pi / 2, -np.pi / 2, np.pi / 6)]
+                 + [top_grasp(0.0, 0.0, 0.1, closing=(np.sqrt(0.5), np.sqrt(0.5), 0.0))])
+    want = [0.0, lean, lean, np.arcsin(0.25), 0.0]
+    np.testing.assert_allclose(closing_tilt(T, None), want, atol=1e-12)
+    np.testing.assert_allclose(closing_tilt(T, np.array([0.0, 0.0, 2.0, -0.3])), want, atol=1e-12)  # any normal length
+    side = np.eye(4)  # approach along +x, closing straight up: one finger above the other
+    side[:3, :3] = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    assert closing_tilt(side, None)[0] == pytest.approx(np.pi / 2)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        R *= np.sign(np.linalg.det(R))
+        M = np.eye(4)
+        M[:3, :3], M[:3, 3] = R, rng.normal(size=3)
+        n = R @ np.array([0.0, 0.0, 1.0])
+        plane = np.concatenate([n, [-(n @ M[:3, 3])]])
+        np.testing.assert_allclose(closing_tilt(M @ T, plane), want, atol=1e-9)
+
+
+def test_gpd_planner_level_preference_orders_hands_within_a_pass():
+    """With ``prefer_level`` the hand closing level comes before a better-scored one that closes
+    on a slant in the same tier, but not before a slanted hand of an earlier tier; the planner
+    records the first hand's tilt, searches no more for a slanted first tier, and without the
+    preference the best score wins."""
+    lean = np.radians(30.0)
+    T = np.stack([_leaning_grasp(-0.05, lean, np.pi / 2), _leaning_grasp(0.0, lean, 0.0), _leaning_grasp(0.05, lean, 0.0)])
+    g = Grasps(T, [0.03] * 3, [0.99, 0.9, 0.8], T[:, :3, 3] + 0.03 * T[:, :3, 0], [0] * 3)
+    overlap, face = np.full(3, 0.03), np.zeros(3)
+    slanted, level, level_hidden = range(3)
+    unseen = np.array([0.0, 0.0, 0.3])
+    obs = _fixed_observation()
+
+    def first(keep=range(3), **options):
+        planner = _fixed_planner(g, overlap, unseen, face, keep=keep, max_searches=3, **options)
+        out = planner(obs)
+        return int(np.flatnonzero(np.all(np.isclose(T, out.T_cloud_hand[0]), axis=(1, 2)))[0]), planner.last
+
+    got, last = first(prefer_level=np.radians(15.0))
+    assert got == level and last["first"]["tilt"] == 0.0 and last["searches"] == 1
+    got, last = first(prefer_level=None)
+    assert got == slanted and last["first"]["tilt"] == pytest.approx(lean, abs=1e-4)
+    got, last = first(keep=(slanted, level_hidden), prefer_level=np.radians(15.0))  # the first tier before the level
+    assert got == slanted and last["max_unseen"] is not None and last["searches"] == 1
+    assert first(prefer_level=np.radians(31.0))[0] == slanted  # both within the limit: the score decides
+    with pytest.raises(ValueError, match="prefer_level"):
+        _fixed_planner(g, overlap, unseen, prefer_level=np.pi / 2)
 
 
 def test_gpd_planner_middle_tier_prefers_the_less_hidden_hands():

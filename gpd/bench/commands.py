@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 
@@ -152,6 +153,10 @@ def cmd_bench_clutter(args) -> int:
     fallback_unseen = _share_or_off("--fallback-unseen", args.fallback_unseen)
     min_contact_depth = _mm_or_off("--min-contact-depth-mm", args.min_contact_depth_mm, 40)
     prefer_width = _mm_or_off("--prefer-width-mm", args.prefer_width_mm, 80, "the preference")
+    if not 0 <= args.prefer_level_deg < 90:
+        raise GpdInputError(f"--prefer-level-deg: must be at least 0 and under 90 degrees (0 turns the preference off), "
+                            f"got {args.prefer_level_deg:g}")
+    prefer_level = None if args.prefer_level_deg == 0 else math.radians(args.prefer_level_deg)
     if not 0 < args.shadow_length_mm <= 1000:
         raise GpdInputError(f"--shadow-length-mm: must be within (0, 1000] mm, got {args.shadow_length_mm}")
     shadow_length = args.shadow_length_mm / 1000.0
@@ -211,7 +216,7 @@ def cmd_bench_clutter(args) -> int:
                                  avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
                                  max_extra_span=max_extra_span, shadow_length=shadow_length,
                                  floor_overlap=floor_overlap, prefer_score=prefer_score,
-                                 prefer_scope=args.prefer_scope)
+                                 prefer_scope=args.prefer_scope, prefer_level=prefer_level)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -237,7 +242,7 @@ def cmd_bench_clutter(args) -> int:
                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
                max_extra_span=max_extra_span, shadow_length=shadow_length, prefer_width=prefer_width,
-               floor_overlap=floor_overlap, max_width=max_width,
+               floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
                objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
@@ -250,7 +255,7 @@ def cmd_bench_clutter(args) -> int:
 
 def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
-                                MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
+                                MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH)
     from ..sim.hand import PandaParams
     from .clutter import CONTINGENCIES
@@ -335,6 +340,10 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--prefer-width-mm", type=float, default=_off_mm(PREFER_WIDTH),
                    help="prefer grasps at most this many millimetres wide, as measured on the cloud "
                         "(default 0: no preference; 50 helped on the train objects and hurt on the test ones)")
+    c.add_argument("--prefer-level-deg", type=float, default=0.0 if PREFER_LEVEL is None else math.degrees(PREFER_LEVEL),
+                   help="within each selection pass, try first the grasps whose fingers close within this many degrees "
+                        "of the table plane (default " + ("0: no preference" if PREFER_LEVEL is None
+                                                          else f"{math.degrees(PREFER_LEVEL):g}") + ")")
     c.add_argument("--json", metavar="FILE", help="write every attempt and the summaries here")
     c.add_argument("--video", metavar="DIR", help="write a PNG per attempt: the fused cloud and the chosen grasp")
     c.add_argument("--no-progress", action="store_true", help="no progress lines")

@@ -27,6 +27,7 @@ and with ``seen_only`` it sends nothing outside the first tier.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -215,6 +216,18 @@ PREFER_SCORE = 0.9
 PREFER_SCOPES = ("all", "seen")
 PREFER_SCOPE = "seen"
 
+#: Radians, or None (off): within each selection pass, the hands whose closing direction lies
+#: within this angle of the table plane come before the others (:class:`GpdPlanner`
+#: ``prefer_level``; :func:`closing_tilt`). Why: a pad that meets an object on a slant pushes it
+#: along the slope while the other is still on its way. In the single-view VGN piles on the YCB
+#: test objects (the R and S runs of experiments/README.md, 5 x 10 rounds each, two models), the
+#: first tier's hands under the 0.9 preference lifted 59 of 80 times with the closing direction
+#: tilted less than sin^-1 0.3 from the table, and 15 of 42 from there; the replays of missed
+#: grasps showed a round fruit or bottle rolled out of the closing fingers. In the hard states
+#: labelled on the train objects (``gpd dataset sim --hard-only``, 60 piles), the first tier's
+#: hands scoring 0.5-0.9 lifted 291 of 343 under sin^-1 0.1 and 68 of 97 from there.
+PREFER_LEVEL = None
+
 #: Points less than this many metres above the fitted table plane are the table (noise included:
 #: the sensor model's depth noise has a sigma of 1.3 mm at 0.6 m, so this is about 4 sigma), not
 #: an object to hold; the Panda's grip test leaves them out.
@@ -228,6 +241,17 @@ def above_table(points: np.ndarray, table_plane: np.ndarray | None, clearance: f
     if table_plane is None:
         return np.ones(len(points), dtype=bool)
     return points @ table_plane[:3] + table_plane[3] > clearance
+
+
+def closing_tilt(T_cloud_hand: np.ndarray, table_plane: np.ndarray | None) -> np.ndarray:
+    """(M,) radians in [0, pi/2]: how far the closing direction (the hand's +y, :mod:`gpd.types`)
+    of each hand ``T_cloud_hand`` (M, 4, 4) leans out of the table plane (4,: unit normal up,
+    offset; the frame of the hands), or out of the frame's xy plane without one. 0: the fingers
+    close level; pi/2: one finger above the other."""
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    up = np.array([0.0, 0.0, 1.0]) if table_plane is None else np.asarray(table_plane, dtype=np.float64)[:3]
+    up = up / np.linalg.norm(up)
+    return np.arcsin(np.clip(np.abs(T[:, :3, 1] @ up), 0.0, 1.0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -312,6 +336,13 @@ class FeasibleHands:
         if self.contact_depth is None or min_contact_depth is None:
             return np.ones(len(self.overlap), dtype=bool)
         return self.contact_depth >= min_contact_depth
+
+    def level(self, max_tilt: float | None) -> np.ndarray:
+        """(M,) bool: the hands whose closing direction leans at most ``max_tilt`` radians out of
+        the table plane (:func:`closing_tilt`; None: all)."""
+        if max_tilt is None:
+            return np.ones(len(self.overlap), dtype=bool)
+        return closing_tilt(self.grasps.T_cloud_hand, self.table_plane) <= max_tilt
 
     def fits_as_scored(self, max_extra_span: float | None) -> np.ndarray:
         """(M,) bool: the hands whose fingers, at the fitted pose, close on at most
@@ -468,6 +499,10 @@ class GpdPlanner:
             along the camera's ray (:func:`workspace_unobserved`, :data:`SHADOW_LENGTH`). From
             GIGA's side view, 30 degrees above the table, a tall object's shadow is longer than
             0.10 m.
+        prefer_level: radians or None; within each of the :meth:`passes`, the hands whose closing
+            direction leans at most this far out of the table plane (:func:`closing_tilt`) come
+            before the others (:data:`PREFER_LEVEL`). It orders hands within a pass and does not
+            make the planner search again.
         roi_inset: samples are drawn only inside the workspace shrunk by this many metres (the
             region of interest), so that none lies on a tray's walls; and a grasp whose closing
             region holds part of a known obstacle (a wall between the fingers) is dropped.
@@ -484,7 +519,7 @@ class GpdPlanner:
                  seen_first: bool = SEEN_FIRST, max_extra_span: float | None = MAX_EXTRA_SPAN,
                  shadow_length: float = SHADOW_LENGTH, floor_overlap: float | None = FLOOR_OVERLAP,
                  floor_reach: float = FLOOR_REACH, prefer_score: float | None = PREFER_SCORE,
-                 prefer_scope: str = PREFER_SCOPE):
+                 prefer_scope: str = PREFER_SCOPE, prefer_level: float | None = PREFER_LEVEL):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -525,6 +560,9 @@ class GpdPlanner:
         if prefer_scope not in PREFER_SCOPES:
             raise ValueError(f"GpdPlanner: prefer_scope must be one of {PREFER_SCOPES}, got {prefer_scope!r}")
         self.prefer_scope = prefer_scope
+        if prefer_level is not None and not 0 <= prefer_level < math.pi / 2:
+            raise ValueError(f"GpdPlanner: prefer_level must lie within [0, pi/2) radians, got {prefer_level}")
+        self.prefer_level = None if prefer_level is None else float(prefer_level)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
@@ -578,7 +616,8 @@ class GpdPlanner:
                                   "face_unseen": None if f.face_unseen is None else round(float(f.face_unseen[i]), 4),
                                   "contact_depth": None if f.contact_depth is None else round(float(f.contact_depth[i]), 5),
                                   "span": None if f.span is None else round(float(f.span[i]), 5),
-                                  "tip_height": None if f.tip_height is None else round(float(f.tip_height[i]), 5)}
+                                  "tip_height": None if f.tip_height is None else round(float(f.tip_height[i]), 5),
+                                  "tilt": round(float(closing_tilt(f.grasps.T_cloud_hand[i:i + 1], f.table_plane)[0]), 4)}
         return grasps
 
     def select(self, f: FeasibleHands, obs: Observation) -> tuple[Grasps, bool]:
@@ -599,8 +638,9 @@ class GpdPlanner:
     def _select(self, f: FeasibleHands, obs: Observation):
         """Selection (step 6) over the :meth:`passes` in turn until one leaves a grasp, each pass's
         hands away from remembered failures first (:meth:`outcome`; one go per pass while none
-        is remembered). Returns, for the pass that left a grasp (the last pass when none did):
-        the index of its tier in :meth:`tiers`, whether it held the hands away from failures,
+        is remembered) and, within those, with ``prefer_level``, the level ones first. Returns,
+        for the pass that left a grasp (the last pass when none did): the index of its tier in
+        :meth:`tiers`, whether it held the hands away from failures,
         the hands it admitted (M,) bool, the :class:`~gpd.selection.Selection`, the tier's limits
         (min overlap, max unseen, max face unseen, min contact depth, max width; None: no
         limit), and the score the pass asked for beyond the config's (``prefer_score`` or
@@ -613,6 +653,8 @@ class GpdPlanner:
             gap = np.linalg.norm(self._grip_centres(f.grasps.T_cloud_hand)[:, None] - np.array(self._failed)[None], axis=2)
             far = gap.min(axis=1) > self.avoid_radius
         aways = (True, False) if self._failed else (True,)
+        level = f.level(self.prefer_level)
+        levels = (level, ~level) if self.prefer_level is not None else (level,)
         tiers = self.tiers()
         for score_floor, tier in self.passes():
             overlap, unseen, width = tiers[tier]
@@ -625,11 +667,12 @@ class GpdPlanner:
             if self.floor_overlap is not None and overlap == self.floor_overlap:
                 admitted &= f.on_floor(self.floor_reach)
             for away in aways:
-                keep = admitted & (far if away else ~far)
-                selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection,
-                                          f.table_plane, list(obs.obstacles))
-                if len(selection.grasps):
-                    return tier, away, keep, selection, (overlap, unseen, face, depth, width), score_floor
+                for lean in levels:
+                    keep = admitted & (far if away else ~far) & lean
+                    selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection,
+                                              f.table_plane, list(obs.obstacles))
+                    if len(selection.grasps):
+                        return tier, away, keep, selection, (overlap, unseen, face, depth, width), score_floor
         return tier, away, keep, selection, (overlap, unseen, face, depth, width), score_floor
 
     def _is_first(self, unseen: float | None) -> bool:
@@ -798,4 +841,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
