@@ -1121,7 +1121,8 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--fallback-unseen", "2"), ("--max-searches", "0"), ("--avoid-failures-mm", "-3"),
                         ("--min-score", "1.0"), ("--max-extra-span-mm", "-1"),
                         ("--shadow-length-mm", "0"), ("--floor-overlap-mm", "10"), ("--prefer-score", "-0.1"),
-                        ("--prefer-score", "1.0"), ("--max-width-mm", "0"), ("--max-width-mm", "81")):
+                        ("--prefer-score", "1.0"), ("--max-width-mm", "0"), ("--max-width-mm", "81"),
+                        ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],

@@ -117,6 +117,14 @@ def _mm_or_off(flag: str, value: float, upper: float, what: str = "it") -> float
     return None if value == 0 else value / 1000.0
 
 
+def _positive_mm(flag: str, value: float, upper: float, what: str = "") -> float:
+    """A millimetre option in (0, ``upper``] (``what`` names the upper bound), in metres; a
+    one-line error otherwise."""
+    if not 0 < value <= upper:
+        raise GpdInputError(f"{flag}: must be within (0, {upper:g}] mm{what}, got {value:g}")
+    return value / 1000.0
+
+
 def _off_mm(metres: float | None) -> float:
     """A metre constant as the millimetre default of an option where 0 means off (None)."""
     return 0.0 if metres is None else metres * 1000
@@ -157,17 +165,11 @@ def cmd_bench_clutter(args) -> int:
         raise GpdInputError(f"--prefer-level-deg: must be at least 0 and under 90 degrees (0 turns the preference off), "
                             f"got {args.prefer_level_deg:g}")
     prefer_level = None if args.prefer_level_deg == 0 else math.radians(args.prefer_level_deg)
-    if not 0 < args.shadow_length_mm <= 1000:
-        raise GpdInputError(f"--shadow-length-mm: must be within (0, 1000] mm, got {args.shadow_length_mm}")
-    shadow_length = args.shadow_length_mm / 1000.0
+    shadow_length = _positive_mm("--shadow-length-mm", args.shadow_length_mm, 1000)
     max_extra_span = _mm_or_off("--max-extra-span-mm", args.max_extra_span_mm, 80, "the check")
     avoid_radius = _mm_or_off("--avoid-failures-mm", args.avoid_failures_mm, 300, "the memory of failed grasps")
     floor_overlap = _mm_or_off("--floor-overlap-mm", args.floor_overlap_mm, 9, "the floor tier")
-    opening_mm = PandaParams().max_opening * 1000
-    if not 0 < args.max_width_mm <= opening_mm:
-        raise GpdInputError(f"--max-width-mm: must be within (0, {opening_mm:g}] mm (the Panda's opening), "
-                            f"got {args.max_width_mm:g}")
-    max_width = args.max_width_mm / 1000.0
+    max_width = _positive_mm("--max-width-mm", args.max_width_mm, PandaParams().max_opening * 1000, " (the Panda's opening)")
     if args.seen_only and max_unseen is None:
         raise GpdInputError("--seen-only: needs the first tier (--max-unseen below 1)")
     if args.protocol == "paper":
