@@ -225,7 +225,10 @@ PREFER_SCOPE = "seen"
 #: tilted less than sin^-1 0.3 from the table, and 15 of 42 from there; the replays of missed
 #: grasps showed a round fruit or bottle rolled out of the closing fingers. In the hard states
 #: labelled on the train objects (``gpd dataset sim --hard-only``, 60 piles), the first tier's
-#: hands scoring 0.5-0.9 lifted 291 of 343 under sin^-1 0.1 and 68 of 97 from there.
+#: hands scoring 0.5-0.9 lifted 291 of 343 under sin^-1 0.1 and 68 of 97 from there; in stage 2's
+#: pile labels (the easier states), 149 of 179 and 275 of 328: no gap. Off: with 15 degrees the
+#: same 5 x 10 pile rounds gave GSR 76.3 +/- 9.3 and DR 76.1 against 75.7 and 74.0 without it
+#: (22 of the 50 rounds repeated attempt for attempt), within the noise (experiments/README.md).
 PREFER_LEVEL = None
 
 #: Points less than this many metres above the fitted table plane are the table (noise included:
