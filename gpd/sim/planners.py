@@ -19,10 +19,11 @@ overlap that by enough (``min_overlap``), with a collision-free way in.
 Selection then runs over tiers (:meth:`GpdPlanner.tiers`): first the hands whose fingers go
 where the cameras saw and whose pads meet the object inside the tips, then the rest; with
 ``prefer_score``, the passes over the tiers (:meth:`GpdPlanner.passes`) take the hands scoring
-at least that first. Three options act around the passes: a call may search again while the
+at least that first. Four options act around the passes: a call may search again while the
 first pass is empty (``max_searches``); a planner told each grasp's outcome by the benchmark
 (``begin_round``, ``outcome``) may try hands away from a failed grasp first (``avoid_radius``);
-and with ``seen_only`` it sends nothing outside the first tier.
+within a pass it may try the hands that close level first (``prefer_level``); and with
+``seen_only`` it sends nothing outside the first tier.
 """
 from __future__ import annotations
 
@@ -223,7 +224,7 @@ PREFER_SCOPE = "seen"
 #: test objects (the R and S runs of experiments/README.md, 5 x 10 rounds each, two models), the
 #: first tier's hands under the 0.9 preference lifted 59 of 80 times with the closing direction
 #: tilted less than sin^-1 0.3 from the table, and 15 of 42 from there; the replays of missed
-#: grasps showed a round fruit or bottle rolled out of the closing fingers. In the hard states
+#: grasps showed round fruit rolling out of the closing fingers. In the hard states
 #: labelled on the train objects (``gpd dataset sim --hard-only``, 60 piles), the first tier's
 #: hands scoring 0.5-0.9 lifted 291 of 343 under sin^-1 0.1 and 68 of 97 from there; in stage 2's
 #: pile labels (the easier states), 149 of 179 and 275 of 328: no gap. Off: with 15 degrees the
@@ -248,8 +249,8 @@ def above_table(points: np.ndarray, table_plane: np.ndarray | None, clearance: f
 
 def closing_tilt(T_cloud_hand: np.ndarray, table_plane: np.ndarray | None) -> np.ndarray:
     """(M,) radians in [0, pi/2]: how far the closing direction (the hand's +y, :mod:`gpd.types`)
-    of each hand ``T_cloud_hand`` (M, 4, 4) leans out of the table plane (4,: unit normal up,
-    offset; the frame of the hands), or out of the frame's xy plane without one. 0: the fingers
+    of each hand ``T_cloud_hand`` (M, 4, 4) leans out of the table plane (4,: normal up, any
+    length, and offset; the frame of the hands), or out of the frame's xy plane without one. 0: the fingers
     close level; pi/2: one finger above the other."""
     T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
     up = np.array([0.0, 0.0, 1.0]) if table_plane is None else np.asarray(table_plane, dtype=np.float64)[:3]
