@@ -6,10 +6,10 @@ system allows) under the name ``<source>.<object>``, where ``<source>`` is the s
 directory's base name; its manifest lists them with their counts, checksums and split. The
 sources must agree on what an exemplar is: the same channel layout and channel names, the same
 image settings and the same hand (the merged manifest's ``config`` is the first source's, and
-each source's build record, seed and counts are kept under ``build.sources``). The object split is the union of the sources' held-out
-objects (renamed); a view split needs the same ``val_views`` in every source. The merged
-directory is built beside ``out`` under a temporary name and renamed at the end, so a failed
-merge leaves nothing at ``out``.
+each source's build record, seed and counts are kept under ``build.sources``). The object split
+is the union of the sources' held-out objects (renamed); a view split needs the same
+``val_views`` in every source. The merged directory is built beside ``out`` under a temporary
+name and renamed at the end, so a failed merge leaves nothing at ``out``.
 """
 from __future__ import annotations
 

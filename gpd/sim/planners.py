@@ -250,8 +250,8 @@ def above_table(points: np.ndarray, table_plane: np.ndarray | None, clearance: f
 def closing_tilt(T_cloud_hand: np.ndarray, table_plane: np.ndarray | None) -> np.ndarray:
     """(M,) radians in [0, pi/2]: how far the closing direction (the hand's +y, :mod:`gpd.types`)
     of each hand ``T_cloud_hand`` (M, 4, 4) leans out of the table plane (4,: normal up, any
-    length, and offset; the frame of the hands), or out of the frame's xy plane without one. 0: the fingers
-    close level; pi/2: one finger above the other."""
+    length, and offset; the frame of the hands), or out of the frame's xy plane without one.
+    0: the fingers close level; pi/2: one finger above the other."""
     T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
     up = np.array([0.0, 0.0, 1.0]) if table_plane is None else np.asarray(table_plane, dtype=np.float64)[:3]
     up = up / np.linalg.norm(up)
