@@ -385,6 +385,39 @@ def test_gpd_planner_level_preference_orders_hands_within_a_pass():
         _fixed_planner(g, overlap, unseen, prefer_level=np.pi / 2)
 
 
+def test_gpd_planner_face_preference_orders_hands_within_a_pass_before_the_level_one():
+    """With ``prefer_face_unseen`` the hand whose inner faces were seen comes before a
+    better-scored one whose faces were partly unseen, in the same tier only, and ahead of the
+    level order (which then sorts within the seen faces); it needs the faces' shares."""
+    lean = np.radians(30.0)
+    T = np.stack([_leaning_grasp(-0.05, lean, 0.0), _leaning_grasp(0.0, lean, np.pi / 2),
+                  _leaning_grasp(0.05, lean, 0.0), _leaning_grasp(0.1, lean, 0.0)])
+    g = Grasps(T, [0.03] * 4, [0.99, 0.9, 0.8, 0.7], T[:, :3, 3] + 0.03 * T[:, :3, 0], [0] * 4)
+    overlap = np.full(4, 0.03)
+    level_face, slanted_seen, level_seen, hidden_seen = range(4)
+    face = np.array([0.015, 0.0, 0.0, 0.0])
+    unseen = np.array([0.0, 0.0, 0.0, 0.3])  # the last: out of the first tier
+    obs = _fixed_observation()
+
+    def first(keep=range(4), **options):
+        planner = _fixed_planner(g, overlap, unseen, face, keep=keep, max_searches=3, **options)
+        out = planner(obs)
+        return int(np.flatnonzero(np.all(np.isclose(T, out.T_cloud_hand[0]), axis=(1, 2)))[0]), planner.last
+
+    got, last = first(prefer_face_unseen=0.0)
+    assert got == slanted_seen and last["first"]["face_unseen"] == 0.0 and last["searches"] == 1
+    assert first(prefer_face_unseen=None)[0] == level_face  # off: the score decides
+    assert first(prefer_face_unseen=0.02)[0] == level_face  # both within the share: the score decides
+    got, _ = first(prefer_face_unseen=0.0, prefer_level=np.radians(15.0))  # faces first, then level among them
+    assert got == level_seen
+    got, last = first(keep=(level_face, hidden_seen), prefer_face_unseen=0.0)  # the first tier before the seen faces
+    assert got == level_face and last["max_unseen"] is not None and last["searches"] == 1
+    with pytest.raises(ValueError, match="prefer_face_unseen"):
+        _fixed_planner(g, overlap, unseen, face, prefer_face_unseen=1.5)
+    with pytest.raises(ValueError, match="needs max_face_unseen"):
+        _fixed_planner(g, overlap, unseen, face, max_face_unseen=None, prefer_face_unseen=0.0)
+
+
 def test_gpd_planner_middle_tier_prefers_the_less_hidden_hands():
     """With a middle tier (``fallback_unseen``, off by default) and no hand in the first tier,
     the hands with at most that share of a finger's way in unseen come before the rest, whatever
@@ -1122,7 +1155,8 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--min-score", "1.0"), ("--max-extra-span-mm", "-1"),
                         ("--shadow-length-mm", "0"), ("--floor-overlap-mm", "10"), ("--prefer-score", "-0.1"),
                         ("--prefer-score", "1.0"), ("--max-width-mm", "0"), ("--max-width-mm", "81"),
-                        ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90")):
+                        ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
+                        ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],
@@ -1130,6 +1164,9 @@ def test_cli_bench_clutter_errors(tmp_path):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", *extra], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and "--object-scale" in r.stderr and "Traceback" not in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1
+    r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", "--prefer-face-unseen", "0", "--max-face-unseen", "1"],
+                       capture_output=True, text=True, cwd=ROOT)  # the preference without the faces' shares
+    assert r.returncode != 0 and "--prefer-face-unseen" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
 def test_planner_from_name_passes_the_score_floor_to_selection():

@@ -165,6 +165,9 @@ def cmd_bench_clutter(args) -> int:
         raise GpdInputError(f"--prefer-level-deg: must be at least 0 and under 90 degrees (0 turns the preference off), "
                             f"got {args.prefer_level_deg:g}")
     prefer_level = None if args.prefer_level_deg == 0 else math.radians(args.prefer_level_deg)
+    prefer_face_unseen = _share_or_off("--prefer-face-unseen", args.prefer_face_unseen, "the preference")
+    if prefer_face_unseen is not None and max_face_unseen is None:
+        raise GpdInputError("--prefer-face-unseen: needs --max-face-unseen below 1 (the faces' shares are measured with it)")
     shadow_length = _positive_mm("--shadow-length-mm", args.shadow_length_mm, 1000)
     max_extra_span = _mm_or_off("--max-extra-span-mm", args.max_extra_span_mm, 80, "the check")
     avoid_radius = _mm_or_off("--avoid-failures-mm", args.avoid_failures_mm, 300, "the memory of failed grasps")
@@ -218,7 +221,8 @@ def cmd_bench_clutter(args) -> int:
                                  avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
                                  max_extra_span=max_extra_span, shadow_length=shadow_length,
                                  floor_overlap=floor_overlap, prefer_score=prefer_score,
-                                 prefer_scope=args.prefer_scope, prefer_level=prefer_level)
+                                 prefer_scope=args.prefer_scope, prefer_level=prefer_level,
+                                 prefer_face_unseen=prefer_face_unseen)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -245,6 +249,7 @@ def cmd_bench_clutter(args) -> int:
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
                max_extra_span=max_extra_span, shadow_length=shadow_length, prefer_width=prefer_width,
                floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
+               prefer_face_unseen=prefer_face_unseen,
                objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     o = res["overall"]
@@ -257,7 +262,7 @@ def cmd_bench_clutter(args) -> int:
 
 def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
-                                MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
+                                MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH)
     from ..sim.hand import PandaParams
     from .clutter import CONTINGENCIES
@@ -346,6 +351,10 @@ def _add_bench_clutter_parser(bsub) -> None:
                    help="within each selection pass, try first the grasps whose fingers close within this many degrees "
                         "of the table plane (default " + ("0: no preference" if PREFER_LEVEL is None
                                                           else f"{math.degrees(PREFER_LEVEL):g}") + ")")
+    c.add_argument("--prefer-face-unseen", type=float, default=1.0 if PREFER_FACE_UNSEEN is None else PREFER_FACE_UNSEEN,
+                   help="within each selection pass, try first the grasps with at most this share of their fingers' "
+                        "inner faces' way in unseen (default " + ("1: no preference" if PREFER_FACE_UNSEEN is None
+                                                                   else f"{PREFER_FACE_UNSEEN:g}") + "; 0: seen faces first)")
     c.add_argument("--json", metavar="FILE", help="write every attempt and the summaries here")
     c.add_argument("--video", metavar="DIR", help="write a PNG per attempt: the fused cloud and the chosen grasp")
     c.add_argument("--no-progress", action="store_true", help="no progress lines")

@@ -232,6 +232,16 @@ PREFER_SCOPE = "seen"
 #: (22 of the 50 rounds repeated attempt for attempt), within the noise (experiments/README.md).
 PREFER_LEVEL = None
 
+#: A share in [0, 1], or None (off): within each selection pass, the hands with at most this share
+#: of their fingers' inner faces' way in unobserved (:func:`gpd.sim.hand.panda_face_unseen`) come
+#: before the others, ahead of the level preference (:class:`GpdPlanner` ``prefer_face_unseen``).
+#: Why: in the single-view VGN piles on the YCB test objects (the R and S runs of
+#: experiments/README.md, 5 x 10 rounds each), the first tier's hands with a face share of 0
+#: lifted 184 of 205 times at a score of 0.9 or more against 73 of 89 above 0, and 50 of 68 under
+#: 0.9 against 23 of 52; 30 of those 122 under 0.9 had a fingertip's inner edge stop on the target
+#: on the way in, their shares mostly 0.015-0.019, just under :data:`MAX_FACE_UNSEEN`.
+PREFER_FACE_UNSEEN = None
+
 #: Points less than this many metres above the fitted table plane are the table (noise included:
 #: the sensor model's depth noise has a sigma of 1.3 mm at 0.6 m, so this is about 4 sigma), not
 #: an object to hold; the Panda's grip test leaves them out.
@@ -507,6 +517,10 @@ class GpdPlanner:
             direction leans at most this far out of the table plane (:func:`closing_tilt`) come
             before the others (:data:`PREFER_LEVEL`). It orders hands within a pass and does not
             make the planner search again.
+        prefer_face_unseen: a share in [0, 1] or None; within each of the :meth:`passes`, the
+            hands whose fingers' inner faces are at most this share unobserved on their way in
+            come first, before the ``prefer_level`` order (:data:`PREFER_FACE_UNSEEN`). Needs
+            ``max_face_unseen``. Like the level preference, it orders hands within a pass.
         roi_inset: samples are drawn only inside the workspace shrunk by this many metres (the
             region of interest), so that none lies on a tray's walls; and a grasp whose closing
             region holds part of a known obstacle (a wall between the fingers) is dropped.
@@ -523,7 +537,8 @@ class GpdPlanner:
                  seen_first: bool = SEEN_FIRST, max_extra_span: float | None = MAX_EXTRA_SPAN,
                  shadow_length: float = SHADOW_LENGTH, floor_overlap: float | None = FLOOR_OVERLAP,
                  floor_reach: float = FLOOR_REACH, prefer_score: float | None = PREFER_SCORE,
-                 prefer_scope: str = PREFER_SCOPE, prefer_level: float | None = PREFER_LEVEL):
+                 prefer_scope: str = PREFER_SCOPE, prefer_level: float | None = PREFER_LEVEL,
+                 prefer_face_unseen: float | None = PREFER_FACE_UNSEEN):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -567,6 +582,11 @@ class GpdPlanner:
         if prefer_level is not None and not 0 <= prefer_level < math.pi / 2:
             raise ValueError(f"GpdPlanner: prefer_level must lie within [0, pi/2) radians, got {prefer_level}")
         self.prefer_level = None if prefer_level is None else float(prefer_level)
+        if prefer_face_unseen is not None and not 0 <= prefer_face_unseen <= 1:
+            raise ValueError(f"GpdPlanner: prefer_face_unseen must be a share in [0, 1], got {prefer_face_unseen}")
+        if prefer_face_unseen is not None and self.max_face_unseen is None:
+            raise ValueError("GpdPlanner: prefer_face_unseen needs max_face_unseen (the faces' shares are measured with it)")
+        self.prefer_face_unseen = None if prefer_face_unseen is None else float(prefer_face_unseen)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
@@ -642,7 +662,8 @@ class GpdPlanner:
     def _select(self, f: FeasibleHands, obs: Observation):
         """Selection (step 6) over the :meth:`passes` in turn until one leaves a grasp, each pass's
         hands away from remembered failures first (:meth:`outcome`; one go per pass while none
-        is remembered) and, within those, with ``prefer_level``, the level ones first. Returns,
+        is remembered) and, within those, in the groups of :meth:`_orders` (the preferences for
+        seen inner faces and level closing). Returns,
         for the pass that left a grasp (the last pass when none did): the index of its tier in
         :meth:`tiers`, whether it held the hands away from failures,
         the hands it admitted (M,) bool, the :class:`~gpd.selection.Selection`, the tier's limits
@@ -657,8 +678,7 @@ class GpdPlanner:
             gap = np.linalg.norm(self._grip_centres(f.grasps.T_cloud_hand)[:, None] - np.array(self._failed)[None], axis=2)
             far = gap.min(axis=1) > self.avoid_radius
         aways = (True, False) if self._failed else (True,)
-        level = f.level(self.prefer_level)
-        levels = (level, ~level) if self.prefer_level is not None else (level,)
+        orders = self._orders(f)
         tiers = self.tiers()
         for score_floor, tier in self.passes():
             overlap, unseen, width = tiers[tier]
@@ -671,13 +691,26 @@ class GpdPlanner:
             if self.floor_overlap is not None and overlap == self.floor_overlap:
                 admitted &= f.on_floor(self.floor_reach)
             for away in aways:
-                for lean in levels:
-                    keep = admitted & (far if away else ~far) & lean
+                for group in orders:
+                    keep = admitted & (far if away else ~far) & group
                     selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection,
                                               f.table_plane, list(obs.obstacles))
                     if len(selection.grasps):
                         return tier, away, keep, selection, (overlap, unseen, face, depth, width), score_floor
         return tier, away, keep, selection, (overlap, unseen, face, depth, width), score_floor
+
+    def _orders(self, f: FeasibleHands) -> list[np.ndarray]:
+        """The groups (each (M,) bool) that each selection pass tries in turn: with
+        ``prefer_face_unseen``, the hands whose inner faces are at most that share unseen, then
+        the rest; within each, with ``prefer_level``, the level hands, then the rest. One group
+        of all the hands without either preference."""
+        groups = [np.ones(len(f.grasps), dtype=bool)]
+        prefs = [f.seen(None, self.prefer_face_unseen) if self.prefer_face_unseen is not None else None,
+                 f.level(self.prefer_level) if self.prefer_level is not None else None]
+        for mask in prefs:
+            if mask is not None:
+                groups = [g & m for g in groups for m in (mask, ~mask)]
+        return groups
 
     def _is_first(self, unseen: float | None) -> bool:
         """Whether a tier with this unseen limit is a first tier (``max_unseen``, with the
@@ -845,4 +878,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
