@@ -441,8 +441,9 @@ def test_gpd_planner_middle_tier_prefers_the_less_hidden_hands():
 def test_gpd_planner_searches_again_while_the_first_tier_is_empty():
     """With ``max_searches`` > 1, a call whose first search leaves no hand in the first tier
     searches again and pools the hands: a seen hand of the second search beats the first
-    search's better-scored unseen one. A first search with a first-tier hand is the only one, and
-    ``max_searches=1`` keeps the first search's best."""
+    search's better-scored unseen one. A first search with a first-tier hand is the only one,
+    ``max_searches=1`` keeps the first search's best, and a planner with a single pass searches
+    again after an empty first search."""
     import dataclasses
 
     from gpd.sim.planners import FeasibleHands
@@ -488,6 +489,24 @@ def test_gpd_planner_searches_again_while_the_first_tier_is_empty():
     assert len(seen_first.calls) == 1
     with pytest.raises(ValueError, match="max_searches"):
         _fixed_planner(g, overlap, unseen, face, max_searches=0)
+
+    # a planner with a single pass (no unseen tiers, one overlap) whose first search is empty
+    # searches again, as one with several passes does
+    single = _fixed_planner(g, overlap, unseen, max_unseen=None, fallback_overlap=None, floor_overlap=None, max_searches=3)
+    assert len(single.passes()) == 1
+    none = np.zeros(0, dtype=int)
+    empty = FeasibleHands(template.grasps[none], overlap[none], unseen[none], template.cloud, None, template.config, 0)
+    calls = []
+
+    def empty_then_hands(o, prune=False):
+        calls.append(o)
+        return empty if len(calls) == 1 else batch(0)
+
+    single.feasible = empty_then_hands
+    np.testing.assert_allclose(single(obs).T_cloud_hand[0], T[0])
+    assert len(calls) == 2 and single.last["searches"] == 2
+    grasps, chose = single.select(empty, obs)
+    assert len(grasps) == 0 and chose is False
 
 
 def test_gpd_planner_tries_away_from_a_failed_grasp_first():

@@ -620,7 +620,7 @@ class GpdPlanner:
         searches = 1
         while True:
             tier, away, keep, selection, limits, score_floor = self._select(f, obs)
-            if self._first_pass_chose(tier, away, score_floor) or searches >= self.max_searches:
+            if self._first_pass_chose(selection, tier, away, score_floor) or searches >= self.max_searches:
                 break
             f = f.merged(self.feasible(obs, prune=True))  # nothing from the first pass: a fresh draw of samples
             searches += 1
@@ -652,12 +652,13 @@ class GpdPlanner:
         :meth:`__call__` would search again)."""
         tier, away, _, selection, _, score_floor = self._select(f, obs)
         grasps = selection.grasps
-        return grasps, bool(len(grasps)) and self._first_pass_chose(tier, away, score_floor)
+        return grasps, self._first_pass_chose(selection, tier, away, score_floor)
 
-    def _first_pass_chose(self, tier: int, away: bool, score_floor: float | None) -> bool:
-        """Whether :meth:`_select`'s answer (its tier, away flag and score floor) is the first
-        of the :meth:`passes`, with the hands away from remembered failures."""
-        return away and (score_floor, tier) == self.passes()[0]
+    def _first_pass_chose(self, selection, tier: int, away: bool, score_floor: float | None) -> bool:
+        """Whether :meth:`_select`'s answer (its selection, tier, away flag and score floor) has
+        grasps from the first of the :meth:`passes`, with the hands away from remembered
+        failures. (An empty answer has not chosen, even when the first pass is the only one.)"""
+        return bool(len(selection.grasps)) and away and (score_floor, tier) == self.passes()[0]
 
     def _select(self, f: FeasibleHands, obs: Observation):
         """Selection (step 6) over the :meth:`passes` in turn until one leaves a grasp, each pass's
