@@ -8,12 +8,14 @@ single side view or VGN's six views; GSR and DR over rounds and seeds) and ``--p
 """
 from __future__ import annotations
 
+from ..sim.hand import PANDA_MAX_OPENING
+
 #: the paper's contingencies: (planner, cameras)
 CONTINGENCIES = {"active": ("gpd", "active"), "passive": ("gpd", "passive"),
                  "no-selection": ("random", "active"), "no-classification": ("antipodal", "active")}
 
 
-def object_pool(paths, max_width: float = 0.08, report=None) -> list:
+def object_pool(paths, max_width: float = PANDA_MAX_OPENING, report=None) -> list:
     """(name, mesh) of each loadable mesh that a hand opening ``max_width`` metres can span (the
     smallest extent of its oriented bounding box); the others are reported through
     ``report(path, why)``."""

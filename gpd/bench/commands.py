@@ -135,7 +135,7 @@ def cmd_bench_clutter(args) -> int:
     from .clutter import CONTINGENCIES, object_pool
     from ..sim.clutter import format_table, paper_protocol, run_benchmark, vgn_protocol
     from ..shipped import sim_model_path
-    from ..sim.hand import PandaParams
+    from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.planners import effective_prefer_score, planner_from_name
     from ..types import HandGeometry
 
@@ -172,7 +172,7 @@ def cmd_bench_clutter(args) -> int:
     max_extra_span = _mm_or_off("--max-extra-span-mm", args.max_extra_span_mm, 80, "the check")
     avoid_radius = _mm_or_off("--avoid-failures-mm", args.avoid_failures_mm, 300, "the memory of failed grasps")
     floor_overlap = _mm_or_off("--floor-overlap-mm", args.floor_overlap_mm, 9, "the floor tier")
-    max_width = _positive_mm("--max-width-mm", args.max_width_mm, PandaParams().max_opening * 1000, " (the Panda's opening)")
+    max_width = _positive_mm("--max-width-mm", args.max_width_mm, PANDA_MAX_OPENING * 1000, " (the Panda's opening)")
     if args.seen_only and max_unseen is None:
         raise GpdInputError("--seen-only: needs the first tier (--max-unseen below 1)")
     if args.protocol == "paper":
@@ -264,7 +264,7 @@ def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH)
-    from ..sim.hand import PandaParams
+    from ..sim.hand import PANDA_MAX_OPENING
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -343,7 +343,7 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--max-width-mm", type=float, default=PANDA_MAX_WIDTH * 1000,
                    help="widest object, as measured on the cloud between the fingers, that the planner searches and "
                         f"selects grasps for, in millimetres (default {PANDA_MAX_WIDTH * 1000:g}; at most the Panda's "
-                        f"{PandaParams().max_opening * 1000:g} mm opening)")
+                        f"{PANDA_MAX_OPENING * 1000:g} mm opening)")
     c.add_argument("--prefer-width-mm", type=float, default=_off_mm(PREFER_WIDTH),
                    help="prefer grasps at most this many millimetres wide, as measured on the cloud "
                         "(default 0: no preference; 50 helped on the train objects and hurt on the test ones)")

@@ -28,6 +28,9 @@ PALM_Z = 0.066
 #: z of the finger joints (finger roots) in the Panda hand frame, metres.
 FINGER_JOINT_Z = 0.0584
 
+#: Metres between the Panda's fingers fully open (:class:`PandaParams` ``max_opening``).
+PANDA_MAX_OPENING = 0.08
+
 
 @dataclass(frozen=True)
 class PandaParams:
@@ -44,7 +47,7 @@ class PandaParams:
     finger_friction: Coulomb coefficient of the finger pads.
     """
 
-    max_opening: float = 0.08
+    max_opening: float = PANDA_MAX_OPENING
     finger_force: float = 40.0
     finger_speed: float = 0.1
     hold_force: float = 300.0
@@ -193,7 +196,7 @@ def panda_advance(T_cloud_hand: np.ndarray, points: np.ndarray, max_advance: flo
     return np.clip(adv - margin, 0.0, max_advance)
 
 
-def panda_closing_region(max_opening: float = 0.08) -> tuple[np.ndarray, np.ndarray]:
+def panda_closing_region(max_opening: float = PANDA_MAX_OPENING) -> tuple[np.ndarray, np.ndarray]:
     """The box between the open Panda's fingers in GPD's hand frame (x approach from the palm's
     face to the fingertips, y closing, z the fingers' thickness), ``(min (3,), max (3,))``."""
     left, _ = panda_finger_boxes()
@@ -201,7 +204,7 @@ def panda_closing_region(max_opening: float = 0.08) -> tuple[np.ndarray, np.ndar
     return np.array([0.0, -half, left[0][2]]), np.array([left[1][0], half, left[1][2]])
 
 
-def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float = 0.08,
+def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float = PANDA_MAX_OPENING,
                axis_reach: float = 0.03, contact_band: float = 0.002):
     """What the Panda at each GPD hand pose ``T_cloud_hand`` (M, 4, 4) would close on, from
     ``points`` (N, 3, same frame, metres) in :func:`panda_closing_region`.
@@ -247,7 +250,7 @@ def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float 
     return count, overlap, offset, axis_offset, span
 
 
-def panda_contact_depth(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float = 0.08,
+def panda_contact_depth(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float = PANDA_MAX_OPENING,
                         band: float = 0.003) -> np.ndarray:
     """(M,) metres: how far inside the fingertips the Panda's pads would first meet what is
     between them, for each GPD hand pose ``T_cloud_hand`` (M, 4, 4).
@@ -485,4 +488,4 @@ class PandaHand:
         return self.opening()
 
 
-__all__ = ["advanced", "FINGER_JOINT_Z", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_finger_faces", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
+__all__ = ["advanced", "FINGER_JOINT_Z", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_finger_faces", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
