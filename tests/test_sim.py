@@ -1089,6 +1089,73 @@ def test_summarise_hand_made_log():
     assert clutter.mean_std([0.5, 1.0, None]) == (0.75, 0.25)
 
 
+def _seed_result(seed: int, rounds: list[dict], **settings) -> dict:
+    """A results dict as gpd bench clutter writes it, for one seed's hand-made rounds."""
+    per_seed = [{"seed": seed, "summary": clutter.summarise(rounds), "rounds": rounds}]
+    return {"protocol": {"name": "vgn", "scene": "pile"}, "seeds": [seed], "rounds_per_seed": len(rounds),
+            "per_seed": per_seed, "overall": clutter.overall_summary(per_seed), "planner": "gpd",
+            "model": f"/checkout{seed}/models/m.pt", "objects": f"/home/u{seed}/test_meshes.txt", "min_score": 0.5,
+            **settings}
+
+
+def _hand_round(objects: int, removed: int, outcomes: list[bool]) -> dict:
+    names = [f"o{i}" for i in range(objects)]
+    return {"objects": names, "removed": names[:removed], "fell_out": [], "end": "cleared", "seconds": 10.0,
+            "attempts": [{"planned": True, "success": ok, "failure": None if ok else "slipped"} for ok in outcomes]}
+
+
+def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
+    """Two runs on seeds 3 and 1 (one round each) merge into one result whose seeds are in order
+    and whose GSR and DR over the seeds are the exact mean and population std of the two; runs
+    that differ in a setting, or share a seed, do not merge, and the error names the file."""
+    from gpd.bench.clutter import merge_results
+    from gpd.errors import GpdInputError
+
+    a = _seed_result(3, [_hand_round(5, 4, [True, True, False, True, True])])  # GSR 0.8, DR 0.8
+    b = _seed_result(1, [_hand_round(4, 1, [True, False])])  # GSR 0.5, DR 0.25
+    before = json.dumps([a, b], sort_keys=True)
+    m = merge_results([a, b], ["a.json", "b.json"])
+    assert json.dumps([a, b], sort_keys=True) == before  # the inputs are left as they were
+    assert m["seeds"] == [1, 3] and [p["seed"] for p in m["per_seed"]] == [1, 3]
+    o = m["overall"]
+    assert (o["objects"], o["attempts"], o["successes"], o["removed"]) == (9, 7, 5, 5)
+    assert o["gsr_mean"] == pytest.approx(0.65) and o["gsr_std"] == pytest.approx(0.15)
+    assert o["dr_mean"] == pytest.approx(0.525) and o["dr_std"] == pytest.approx(0.275)
+    assert m["merged_from"] == ["a.json", "b.json"] and m["min_score"] == 0.5 and m["objects"] == a["objects"]
+    single = merge_results([a], ["a.json"])
+    assert single["overall"] == a["overall"]  # merging one run changes nothing but the provenance
+    with pytest.raises(GpdInputError, match=r"^b\.json: min_score differs"):
+        merge_results([a, {**b, "min_score": 0.8}], ["a.json", "b.json"])
+    with pytest.raises(GpdInputError, match=r"^b\.json: protocol differs"):
+        merge_results([a, {**b, "protocol": {"name": "vgn", "scene": "packed"}, "label": "x"}], ["a.json", "b.json"])
+    with pytest.raises(GpdInputError, match=r"^b\.json: model differs"):
+        merge_results([a, {**b, "model": "/elsewhere/other.pt"}], ["a.json", "b.json"])
+    with pytest.raises(GpdInputError, match=r"^c\.json: seed 3 is also in a\.json"):
+        merge_results([a, b, _seed_result(3, [_hand_round(2, 2, [True])])], ["a.json", "b.json", "c.json"])
+
+
+def test_cli_bench_merge_writes_the_merged_result_and_rejects_bad_files(tmp_path):
+    a = _seed_result(0, [_hand_round(5, 5, [True] * 5)])
+    b = _seed_result(1, [_hand_round(5, 0, [False, False])])
+    for name, res in (("a.json", a), ("b.json", b)):
+        (tmp_path / name).write_text(json.dumps(res))
+    out = tmp_path / "all.json"
+    r = subprocess.run([GPD, "bench", "merge", str(tmp_path / "a.json"), str(tmp_path / "b.json"), "--json", str(out)],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    merged = json.loads(out.read_text())
+    assert merged["seeds"] == [0, 1] and merged["overall"]["gsr_mean"] == pytest.approx(0.5)
+    assert "50.0 +/- 50.0" in r.stdout  # GSR over the seeds: 100 and 0
+    (tmp_path / "bad.json").write_text("{not json")
+    (tmp_path / "other.json").write_text(json.dumps({"rows": []}))
+    for bad, why in (("bad.json", "not valid JSON"), ("other.json", "not the results of gpd bench clutter"),
+                     ("none.json", "no such file")):
+        r = subprocess.run([GPD, "bench", "merge", str(tmp_path / "a.json"), str(tmp_path / bad), "--json",
+                            str(tmp_path / "x.json")], capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode != 0 and bad in r.stderr and why in r.stderr and "Traceback" not in r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "x.json").exists()
+
+
 def test_benchmark_takes_any_planner_and_is_reproducible():
     meshes, names = _meshes(3)
     pool = list(zip(names, meshes))

@@ -41,4 +41,67 @@ def object_pool(paths, max_width: float = PANDA_MAX_OPENING, report=None) -> lis
     return pool
 
 
-__all__ = ["CONTINGENCIES", "object_pool"]
+#: Result keys that :func:`merge_results` does not compare: what each run holds for itself (its
+#: seeds and rounds, their totals), where it read the objects from (``objects``, the skipped
+#: meshes' paths) and the model's path (compared by file name; different checkouts put it in
+#: different places).
+RUN_KEYS = ("per_seed", "overall", "seeds", "objects", "skipped_meshes", "model", "merged_from")
+
+
+def read_results(path: str) -> dict:
+    """A results JSON written by ``gpd bench clutter --json``; GpdInputError naming ``path`` when
+    it is missing, unreadable, or not such a file."""
+    import json
+
+    from ..errors import GpdInputError
+
+    try:
+        with open(path) as f:
+            res = json.load(f)
+    except FileNotFoundError:
+        raise GpdInputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise GpdInputError(f"{path}: is a directory, not a results JSON") from None
+    except OSError as e:
+        raise GpdInputError(f"{path}: cannot read ({e.strerror or e})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        raise GpdInputError(f"{path}: not valid JSON") from None
+    if not isinstance(res, dict) or not isinstance(res.get("per_seed"), list) or "protocol" not in res:
+        raise GpdInputError(f"{path}: not the results of gpd bench clutter (no protocol and per_seed)")
+    return res
+
+
+def merge_results(results: list[dict], names: list[str]) -> dict:
+    """One result from runs of ``gpd bench clutter`` on disjoint seeds (``results``, read from the
+    files ``names``): every setting equal (all keys but :data:`RUN_KEYS`; the model by file
+    name), the seeds' logs together in seed order, and the totals and the mean and standard
+    deviation over all the seeds recomputed (:func:`gpd.sim.clutter.overall_summary`), so that a
+    5-seed benchmark can run as five processes, on several machines or in several sessions.
+    GpdInputError naming the file and the first setting that differs, or the seed run twice."""
+    import os
+
+    from ..errors import GpdInputError
+    from ..sim.clutter import overall_summary
+
+    if len(results) != len(names) or not results:
+        raise ValueError("merge_results: need one name per result, and at least one")
+    first, owner = results[0], {}
+    for res, name in zip(results, names):
+        for k in sorted((set(first) | set(res)) - set(RUN_KEYS), key=lambda k: (k != "protocol", k)):
+            if res.get(k) != first.get(k):
+                raise GpdInputError(f"{name}: {k} differs from {names[0]}'s ({res.get(k)!r} against {first.get(k)!r})")
+        model = [None if r.get("model") is None else os.path.basename(r["model"]) for r in (res, first)]
+        if model[0] != model[1]:
+            raise GpdInputError(f"{name}: model differs from {names[0]}'s ({model[0]} against {model[1]})")
+        for p in res["per_seed"]:
+            if p["seed"] in owner:
+                raise GpdInputError(f"{name}: seed {p['seed']} is also in {owner[p['seed']]}")
+            owner[p["seed"]] = name
+    per_seed = sorted((p for res in results for p in res["per_seed"]), key=lambda p: p["seed"])
+    out = {k: v for k, v in first.items() if k not in ("per_seed", "overall", "seeds")}
+    out.update(seeds=[p["seed"] for p in per_seed], per_seed=per_seed, overall=overall_summary(per_seed),
+               merged_from=list(names))
+    return out
+
+
+__all__ = ["CONTINGENCIES", "merge_results", "object_pool", "read_results", "RUN_KEYS"]

@@ -133,7 +133,7 @@ def _off_mm(metres: float | None) -> float:
 def cmd_bench_clutter(args) -> int:
     from ..dataset.meshes import mesh_list
     from .clutter import CONTINGENCIES, object_pool
-    from ..sim.clutter import format_table, paper_protocol, run_benchmark, vgn_protocol
+    from ..sim.clutter import paper_protocol, run_benchmark, vgn_protocol
     from ..shipped import sim_model_path
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.planners import effective_prefer_score, planner_from_name
@@ -252,10 +252,28 @@ def cmd_bench_clutter(args) -> int:
                prefer_face_unseen=prefer_face_unseen,
                objects=args.objects,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
+    _print_clutter(res, label)
+    write_results(args.json, res)
+    return 0
+
+
+def _print_clutter(res: dict, label: str) -> None:
+    """A clutter benchmark's table (the paper's Table I row with GSR and DR over seeds) and its
+    failure and ending counts."""
+    from ..sim.clutter import format_table
+
     o = res["overall"]
     print(format_table(res, label))
     print(f"failures: {o['failures']}; round endings: {o['ends']}; objects fallen out: {o['fell_out']}; "
           f"wrong object lifted: {o['wrong_object']}; {o['seconds_per_round']:.1f} s per round")
+
+
+def cmd_bench_merge(args) -> int:
+    from .clutter import merge_results, read_results
+
+    check_output("--json", args.json)
+    res = merge_results([read_results(p) for p in args.results], list(args.results))
+    _print_clutter(res, res.get("label") or "merged")
     write_results(args.json, res)
     return 0
 
@@ -359,10 +377,15 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--video", metavar="DIR", help="write a PNG per attempt: the fused cloud and the chosen grasp")
     c.add_argument("--no-progress", action="store_true", help="no progress lines")
     c.set_defaults(func=cmd_bench_clutter)
+    m = bsub.add_parser("merge", help="one result from gpd bench clutter runs on disjoint seeds (same settings): "
+                                      "the seeds' logs together, GSR and DR over all of them")
+    m.add_argument("results", nargs="+", metavar="RESULTS_JSON", help="files written by gpd bench clutter --json")
+    m.add_argument("--json", metavar="FILE", help="write the merged results here")
+    m.set_defaults(func=cmd_bench_merge)
 
 
 def add_bench_parser(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks: recall (classifier PR), detect (precision on rendered scenes), clutter (simulated clutter removal), circles (GraspCNN)")
+    p = sub.add_parser("bench", help="benchmarks: recall (classifier PR), detect (precision on rendered scenes), clutter (simulated clutter removal), merge (clutter runs on disjoint seeds), circles (GraspCNN)")
     bsub = p.add_subparsers(dest="bench_command", required=True)
     r = bsub.add_parser("recall", help="precision-recall of a LeNet model on a labelled dataset (RA99P)")
     r.add_argument("--dataset", required=True, metavar="DIR", help="a dataset made by `gpd dataset build`")

@@ -328,13 +328,20 @@ def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], po
             if on_round is not None:
                 on_round(d)
         per_seed.append({"seed": int(s), "summary": summarise(logs), "rounds": logs})
-    all_rounds = [r for p in per_seed for r in p["rounds"]]
+    return {"protocol": protocol.__dict__ | {"max_attempts": protocol.max_attempts}, "seeds": [int(s) for s in seeds],
+            "rounds_per_seed": rounds, "per_seed": per_seed, "overall": overall_summary(per_seed)}
+
+
+def overall_summary(per_seed: Sequence[dict]) -> dict:
+    """The totals over every round of ``per_seed`` (each ``{"seed", "summary", "rounds"}``, as
+    :func:`run_benchmark` returns them; :func:`summarise`) plus the mean and (population)
+    standard deviation over the seeds of the success rate (``gsr_mean``, ``gsr_std``) and the
+    cleared rate (``dr_mean``, ``dr_std``), as fractions."""
+    overall = summarise([r for p in per_seed for r in p["rounds"]])
     gsr = mean_std([p["summary"]["success_rate"] for p in per_seed])
     dr = mean_std([p["summary"]["cleared_rate"] for p in per_seed])
-    overall = summarise(all_rounds)
     overall.update(gsr_mean=gsr[0], gsr_std=gsr[1], dr_mean=dr[0], dr_std=dr[1])
-    return {"protocol": protocol.__dict__ | {"max_attempts": protocol.max_attempts}, "seeds": [int(s) for s in seeds],
-            "rounds_per_seed": rounds, "per_seed": per_seed, "overall": overall}
+    return overall
 
 
 def format_table(result: dict, label: str) -> str:
@@ -354,5 +361,5 @@ def format_table(result: dict, label: str) -> str:
             f"{pct(o['cleared_rate'])} | {pm(o['gsr_mean'], o['gsr_std'])} | {pm(o['dr_mean'], o['dr_std'])} |")
 
 
-__all__ = ["Protocol", "RoundLog", "VGN_OBJECT_SCALE", "camera_poses", "cloud_has_objects", "draw_objects", "failure_counts", "format_table", "mean_std",
+__all__ = ["Protocol", "RoundLog", "VGN_OBJECT_SCALE", "camera_poses", "cloud_has_objects", "draw_objects", "failure_counts", "format_table", "mean_std", "overall_summary",
            "paper_protocol", "run_benchmark", "run_round", "summarise", "vgn_protocol"]
