@@ -239,7 +239,10 @@ PREFER_LEVEL = None
 #: experiments/README.md, 5 x 10 rounds each), the first tier's hands with a face share of 0
 #: lifted 184 of 205 times at a score of 0.9 or more against 73 of 89 above 0, and 50 of 68 under
 #: 0.9 against 23 of 52; 30 of those 122 under 0.9 had a fingertip's inner edge stop on the target
-#: on the way in, their shares mostly 0.015-0.019, just under :data:`MAX_FACE_UNSEEN`.
+#: on the way in, their shares mostly 0.015-0.019, just under :data:`MAX_FACE_UNSEEN`. Off: with
+#: 0 the same 5 x 10 pile rounds gave GSR 73.6 +/- 7.7 and DR 72.8 against 75.7 and 74.0 without
+#: it; it halved the first tier's hands with an unseen share on their faces, and the hands sent
+#: instead lifted no more often (experiments/README.md).
 PREFER_FACE_UNSEEN = None
 
 #: Points less than this many metres above the fitted table plane are the table (noise included:
