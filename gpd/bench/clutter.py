@@ -51,21 +51,10 @@ RUN_KEYS = ("per_seed", "overall", "seeds", "objects", "skipped_meshes", "model"
 def read_results(path: str) -> dict:
     """A results JSON written by ``gpd bench clutter --json``; GpdInputError naming ``path`` when
     it is missing, unreadable, or not such a file."""
-    import json
-
     from ..errors import GpdInputError
+    from ..io.grasps import read_json
 
-    try:
-        with open(path) as f:
-            res = json.load(f)
-    except FileNotFoundError:
-        raise GpdInputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise GpdInputError(f"{path}: is a directory, not a results JSON") from None
-    except OSError as e:
-        raise GpdInputError(f"{path}: cannot read ({e.strerror or e})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise GpdInputError(f"{path}: not valid JSON") from None
+    res = read_json(path, "results file of gpd bench clutter")
     if not isinstance(res, dict) or not isinstance(res.get("per_seed"), list) or "protocol" not in res:
         raise GpdInputError(f"{path}: not the results of gpd bench clutter (no protocol and per_seed)")
     return res

@@ -6,7 +6,6 @@ non-finite points dropped, and raises :class:`GpdInputError` naming the file on 
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import os
 import tempfile
@@ -69,17 +68,9 @@ class Intrinsics:
     def from_json(cls, path: str, default_depth_scale: float | None = None) -> "Intrinsics":
         """``{"fx", "fy", "cx", "cy"}`` or ``{"K": 3x3}`` (alias ``intrinsics_matrix``), optional
         ``"depth_scale"`` (metres per unit; else ``default_depth_scale``)."""
-        try:
-            with open(path) as f:
-                d = json.load(f)
-        except FileNotFoundError:
-            raise GpdInputError(f"{path}: no such file") from None
-        except IsADirectoryError:
-            raise GpdInputError(f"{path}: is a directory, not a JSON file") from None
-        except OSError as e:
-            raise GpdInputError(f"{path}: cannot read ({e.strerror or e})") from None
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            raise GpdInputError(f"{path}: not valid JSON intrinsics") from None
+        from .grasps import read_json
+
+        d = read_json(path, "JSON intrinsics file")
         if not isinstance(d, dict):
             raise GpdInputError(f"{path}: intrinsics need fx, fy, cx, cy or a 3x3 K")
         try:

@@ -50,6 +50,24 @@ def grasps_to_dict(grasps: Grasps, timing_s: dict | None = None, config: dict | 
     return out
 
 
+def read_json(path: str, what: str = "JSON file"):
+    """The content of the JSON file ``path``; GpdInputError naming it when it is missing, a
+    directory, unreadable or not valid JSON (``what`` says what it should have been)."""
+    from ..errors import GpdInputError
+
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except FileNotFoundError:
+        raise GpdInputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise GpdInputError(f"{path}: is a directory, not a {what}") from None
+    except OSError as e:
+        raise GpdInputError(f"{path}: cannot read ({e.strerror or e})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        raise GpdInputError(f"{path}: not valid JSON (expected a {what})") from None
+
+
 def write_json_atomic(path: str, data: dict) -> None:
     """Write ``data`` as JSON to ``path``, complete or not at all (:func:`gpd.io.atomic.write_atomic`)."""
     write_atomic(path, lambda f: json.dump(data, f, indent=1), binary=False)
