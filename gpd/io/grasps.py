@@ -54,16 +54,11 @@ def read_json(path: str, what: str = "JSON file"):
     """The content of the JSON file ``path``; GpdInputError naming it when it is missing, a
     directory, unreadable or not valid JSON (``what`` says what it should have been)."""
     from ..errors import GpdInputError
+    from .files import read_bytes
 
+    raw = read_bytes(path, what)
     try:
-        with open(path) as f:
-            return json.load(f)
-    except FileNotFoundError:
-        raise GpdInputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise GpdInputError(f"{path}: is a directory, not a {what}") from None
-    except OSError as e:
-        raise GpdInputError(f"{path}: cannot read ({e.strerror or e})") from None
+        return json.loads(raw)
     except (json.JSONDecodeError, UnicodeDecodeError):
         raise GpdInputError(f"{path}: not valid JSON (expected a {what})") from None
 

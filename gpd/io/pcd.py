@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import GpdInputError
+from .files import read_bytes
 
 _TYPES = {("F", 4): "<f4", ("F", 8): "<f8", ("U", 1): "<u1", ("U", 2): "<u2", ("U", 4): "<u4",
           ("U", 8): "<u8", ("I", 1): "<i1", ("I", 2): "<i2", ("I", 4): "<i4", ("I", 8): "<i8"}
@@ -156,15 +157,7 @@ def read_pcd(path: str) -> PcdData:
 
     Each field keeps the dtype its header declares (SIZE and TYPE), whatever the DATA kind.
     """
-    try:
-        with open(path, "rb") as f:
-            raw = f.read()
-    except FileNotFoundError:
-        raise GpdInputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise GpdInputError(f"{path}: is a directory, not a PCD file") from None
-    except OSError as e:
-        raise GpdInputError(f"{path}: cannot read ({e.strerror or e})") from None
+    raw = read_bytes(path, "PCD file")
     if not raw.strip():
         raise GpdInputError(f"{path}: empty file")
     header, offset = _parse_header(raw, path)

@@ -9,6 +9,7 @@ import zlib
 import numpy as np
 
 from ..errors import GpdInputError
+from .files import read_bytes
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _CHANNELS = {0: 1, 2: 3, 4: 2, 6: 4}  # colour type -> samples per pixel (8-bit only)
@@ -138,9 +139,4 @@ def decode_png(data: bytes, name: str = "<png>") -> np.ndarray:
 def read_png(path) -> np.ndarray:
     """Read an 8-bit RGB/RGBA (or grey) non-interlaced PNG file as (H, W, 3) uint8 RGB."""
     path = os.fspath(path)
-    try:
-        with open(path, "rb") as f:
-            data = f.read()
-    except OSError as e:
-        raise GpdInputError(f"{path}: cannot read ({e.strerror or e})") from None
-    return decode_png(data, path)
+    return decode_png(read_bytes(path, "PNG file"), path)
