@@ -265,13 +265,21 @@ def test_resume_continues_exactly(dataset, tmp_path):
 
 
 def test_saved_weights_carry_no_subnormals():
-    from gpd.train import _flushed
+    from gpd.train import _flush_to_zero_on, _flushed
 
-    tiny = torch.finfo(torch.float32).tiny
-    state = {"w": torch.tensor([1.0, tiny / 4, -tiny / 8, tiny, 0.0]), "n": torch.tensor([3])}
-    out = _flushed(state)
-    assert out["w"].tolist() == [1.0, 0.0, 0.0, tiny, 0.0] and out["n"].tolist() == [3]
-    assert state["w"][1] > 0  # a copy
+    # an earlier in-process `gpd train` (cmd_train) leaves flush-to-zero on, which would turn the
+    # subnormal inputs below into zeros before _flushed sees them
+    was = _flush_to_zero_on()
+    torch.set_flush_denormal(False)
+    try:
+        tiny = torch.finfo(torch.float32).tiny
+        state = {"w": torch.tensor([1.0, tiny / 4, -tiny / 8, tiny, 0.0]), "n": torch.tensor([3])}
+        assert state["w"][1] > 0  # the input really is subnormal
+        out = _flushed(state)
+        assert out["w"].tolist() == [1.0, 0.0, 0.0, tiny, 0.0] and out["n"].tolist() == [3]
+        assert state["w"][1] > 0  # a copy
+    finally:
+        torch.set_flush_denormal(was)
 
 
 def _cli(argv):
