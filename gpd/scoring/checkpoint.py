@@ -21,6 +21,7 @@ Every problem reading a file is a one-line :class:`~gpd.errors.GpdInputError` na
 from __future__ import annotations
 
 import dataclasses
+import io
 import math
 import os
 import pickle
@@ -182,15 +183,12 @@ def read_payload(path):
     """``torch.load`` of ``path`` with ``weights_only`` (plain data and tensors only) on the CPU;
     GpdInputError (one line, naming the file) when it is missing, unreadable, truncated or not a
     PyTorch file."""
+    from ..io.files import read_bytes
+
     path = os.fspath(path)
+    raw = read_bytes(path, "checkpoint")
     try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise GpdInputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise GpdInputError(f"{path}: is a directory, not a checkpoint") from None
-    except PermissionError as e:
-        raise GpdInputError(f"{path}: cannot read ({e.strerror})") from None
+        data = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
     except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, ValueError, TypeError,
             AttributeError, ImportError, IndexError, KeyError, OSError, UnicodeDecodeError) as e:
         raise GpdInputError(f"{path}: not a readable checkpoint: corrupt, truncated or not a PyTorch "
