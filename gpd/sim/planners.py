@@ -19,11 +19,12 @@ overlap that by enough (``min_overlap``), with a collision-free way in.
 Selection then runs over tiers (:meth:`GpdPlanner.tiers`): first the hands whose fingers go
 where the cameras saw and whose pads meet the object inside the tips, then the rest; with
 ``prefer_score``, the passes over the tiers (:meth:`GpdPlanner.passes`) take the hands scoring
-at least that first. Four options act around the passes: a call may search again while the
+at least that first. Five options act around the passes: a call may search again while the
 first pass is empty (``max_searches``); a planner told each grasp's outcome by the benchmark
 (``begin_round``, ``outcome``) may try hands away from a failed grasp first (``avoid_radius``);
-within a pass it may try the hands that close level first (``prefer_level``); and with
-``seen_only`` it sends nothing outside the first tier.
+within a pass it may try first the hands whose fingers' inner faces were seen
+(``prefer_face_unseen``) and those that close level (``prefer_level``); and with ``seen_only``
+it sends nothing outside the first tier.
 """
 from __future__ import annotations
 
@@ -667,10 +668,9 @@ class GpdPlanner:
         """Selection (step 6) over the :meth:`passes` in turn until one leaves a grasp, each pass's
         hands away from remembered failures first (:meth:`outcome`; one go per pass while none
         is remembered) and, within those, in the groups of :meth:`_orders` (the preferences for
-        seen inner faces and level closing). Returns,
-        for the pass that left a grasp (the last pass when none did): the index of its tier in
-        :meth:`tiers`, whether it held the hands away from failures,
-        the hands it admitted (M,) bool, the :class:`~gpd.selection.Selection`, the tier's limits
+        seen inner faces and level closing). Returns, for the pass that left a grasp (the last
+        pass when none did): the index of its tier in :meth:`tiers`, whether it held the hands
+        away from failures, the hands it admitted (M,) bool, the :class:`~gpd.selection.Selection`, the tier's limits
         (min overlap, max unseen, max face unseen, min contact depth, max width; None: no
         limit), and the score the pass asked for beyond the config's (``prefer_score`` or
         None)."""
