@@ -1134,6 +1134,34 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
         merge_results([a, b, _seed_result(3, [_hand_round(2, 2, [True])])], ["a.json", "b.json", "c.json"])
 
 
+def test_object_pool_takes_the_objects_narrower_than_the_limit_in_any_pose(tmp_path):
+    """Boxes 50, 60 and 70 mm across at their narrowest, each saved under a random rigid motion:
+    a 65 mm limit keeps the first two, 80 mm all three, 55 mm the first; each one left out is
+    reported with its path and width. The protocols' defaults: the planner's width for the
+    paper's tray, the Panda's opening for VGN's scaled scenes."""
+    from gpd.bench.clutter import object_pool, pool_width
+    from gpd.sim.hand import PANDA_MAX_OPENING
+
+    rng = np.random.default_rng(7)
+    paths = []
+    for mm in (50, 60, 70):
+        box = trimesh.creation.box(extents=(0.12, mm / 1000.0, 0.09))
+        box.apply_transform(trimesh.transformations.random_rotation_matrix(rng.random(3)))
+        box.apply_translation(rng.uniform(-1, 1, 3))
+        paths.append(str(tmp_path / f"box{mm}.ply"))
+        box.export(paths[-1])
+    for limit, kept in ((0.065, ["box50", "box60"]), (0.08, ["box50", "box60", "box70"]), (0.055, ["box50"])):
+        skipped = {}
+        pool = object_pool(paths, limit, report=lambda p, why: skipped.__setitem__(p, why))
+        assert [n for n, _ in pool] == kept
+        assert sorted(skipped) == paths[len(kept):]
+        for p, why in skipped.items():
+            assert f"{p[-6:-4]}.0 mm across at its narrowest" in why and f"{limit * 1000:g} mm" in why
+    assert pool_width("paper", 0.06) == 0.06 and pool_width("vgn", 0.06) == PANDA_MAX_OPENING
+    with pytest.raises(ValueError, match="unknown protocol"):
+        pool_width("tray", 0.06)
+
+
 def test_cli_bench_merge_writes_the_merged_result_and_rejects_bad_files(tmp_path):
     a = _seed_result(0, [_hand_round(5, 5, [True] * 5)])
     b = _seed_result(1, [_hand_round(5, 0, [False, False])])
@@ -1223,6 +1251,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert o["rounds"] == 1 and o["objects"] == 1 and o["attempts"] >= 0
     assert (res["prefer_score"], res["prefer_scope"]) == (0.9, "seen")  # the CLI's default preference
     assert res["max_width"] == 0.065  # the CLI's default width limit (PANDA_MAX_WIDTH), in metres
+    assert res["pool_width"] == 0.08 and res["pool"] == ["Amicelli", "BakingSoda"]  # vgn: the Panda's opening
     assert "| vgn packed" in r.stdout
     pngs = os.listdir(vid)
     assert len(pngs) == len(res["per_seed"][0]["rounds"][0]["attempts"]) and all(p.endswith(".png") for p in pngs)
@@ -1242,7 +1271,8 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--shadow-length-mm", "0"), ("--floor-overlap-mm", "10"), ("--prefer-score", "-0.1"),
                         ("--prefer-score", "1.0"), ("--max-width-mm", "0"), ("--max-width-mm", "81"),
                         ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
-                        ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2")):
+                        ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
+                        ("--pool-width-mm", "0"), ("--pool-width-mm", "81")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],

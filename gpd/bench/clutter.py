@@ -15,10 +15,28 @@ CONTINGENCIES = {"active": ("gpd", "active"), "passive": ("gpd", "passive"),
                  "no-selection": ("random", "active"), "no-classification": ("antipodal", "active")}
 
 
+def pool_width(protocol: str, max_width: float) -> float:
+    """The widest object, metres across at its narrowest and at full size, that a protocol's
+    scenes take by default (``max_width``: the widest the planner grasps, metres).
+
+    * ``"paper"``: ``max_width``. The paper's 27 objects were chosen to fit its gripper (3-7 cm),
+      and its tray holds them at full size, so an object the planner's width limit rules out at
+      every orientation is left out of the pool rather than failed on three times.
+    * ``"vgn"``: the Panda's opening (:data:`PANDA_MAX_OPENING`), as every run before the paper's
+      rule: VGN's scenes scale the objects down (0.8-1.0 in piles, 0.7-0.9 packed) and its
+      published object sets carry no such rule.
+    """
+    if protocol == "paper":
+        return float(max_width)
+    if protocol == "vgn":
+        return PANDA_MAX_OPENING
+    raise ValueError(f"pool_width: unknown protocol {protocol!r}: paper or vgn")
+
+
 def object_pool(paths, max_width: float = PANDA_MAX_OPENING, report=None) -> list:
     """(name, mesh) of each loadable mesh that a hand opening ``max_width`` metres can span (the
-    smallest extent of its oriented bounding box); the others are reported through
-    ``report(path, why)``."""
+    smallest extent of its oriented bounding box, at full size; limit inclusive); the others are
+    reported through ``report(path, why)``."""
     from ..dataset.meshes import MeshSkipped, load_mesh
 
     pool = []
@@ -35,7 +53,8 @@ def object_pool(paths, max_width: float = PANDA_MAX_OPENING, report=None) -> lis
             smallest = float(min(m.mesh.extents))
         if smallest > max_width:
             if report:
-                report(p, f"{smallest:.3f} m across at its narrowest: wider than the hand's {max_width} m opening")
+                report(p, f"{smallest * 1000:.1f} mm across at its narrowest: wider than the pool's limit of "
+                          f"{max_width * 1000:g} mm")
             continue
         pool.append((m.name, m.mesh))
     return pool
@@ -93,4 +112,4 @@ def merge_results(results: list[dict], names: list[str]) -> dict:
     return out
 
 
-__all__ = ["CONTINGENCIES", "merge_results", "object_pool", "read_results", "RUN_KEYS"]
+__all__ = ["CONTINGENCIES", "merge_results", "object_pool", "pool_width", "read_results", "RUN_KEYS"]

@@ -132,7 +132,7 @@ def _off_mm(metres: float | None) -> float:
 
 def cmd_bench_clutter(args) -> int:
     from ..dataset.meshes import mesh_list
-    from .clutter import CONTINGENCIES, object_pool
+    from .clutter import CONTINGENCIES, object_pool, pool_width
     from ..sim.clutter import paper_protocol, run_benchmark, vgn_protocol
     from ..shipped import sim_model_path
     from ..sim.hand import PANDA_MAX_OPENING
@@ -198,9 +198,13 @@ def cmd_bench_clutter(args) -> int:
                  f"planner {planner_name}")
     if planner_name != "gpd" and planner_name != "random" and args.model:
         raise GpdInputError("--model: only for the gpd and random planners")
+    if args.pool_width_mm is None:
+        widest = pool_width(args.protocol, max_width)
+    else:
+        widest = _positive_mm("--pool-width-mm", args.pool_width_mm, PANDA_MAX_OPENING * 1000, " (the Panda's opening)")
     paths = mesh_list(args.objects)
     skipped = {}
-    pool = object_pool(paths, report=lambda p, why: skipped.__setitem__(p, why))
+    pool = object_pool(paths, widest, report=lambda p, why: skipped.__setitem__(p, why))
     if not pool:
         raise GpdInputError(f"{args.objects}: none of the {len(paths)} meshes can be used ({len(skipped)} skipped)")
     if skipped:
@@ -250,7 +254,7 @@ def cmd_bench_clutter(args) -> int:
                max_extra_span=max_extra_span, shadow_length=shadow_length, prefer_width=prefer_width,
                floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
                prefer_face_unseen=prefer_face_unseen,
-               objects=args.objects,
+               objects=args.objects, pool_width=widest,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     _print_clutter(res, label)
     write_results(args.json, res)
@@ -362,6 +366,11 @@ def _add_bench_clutter_parser(bsub) -> None:
                    help="widest object, as measured on the cloud between the fingers, that the planner searches and "
                         f"selects grasps for, in millimetres (default {PANDA_MAX_WIDTH * 1000:g}; at most the Panda's "
                         f"{PANDA_MAX_OPENING * 1000:g} mm opening)")
+    c.add_argument("--pool-width-mm", type=float, metavar="MM",
+                   help="widest object the scenes take, in millimetres across its narrowest side at full size "
+                        "(default: --max-width-mm for --protocol paper, whose objects were chosen to fit the gripper; "
+                        f"the Panda's {PANDA_MAX_OPENING * 1000:g} mm opening for --protocol vgn, whose scenes "
+                        "scale them down); the meshes left out are listed in the JSON")
     c.add_argument("--prefer-width-mm", type=float, default=_off_mm(PREFER_WIDTH),
                    help="prefer grasps at most this many millimetres wide, as measured on the cloud "
                         "(default 0: no preference; 50 helped on the train objects and hurt on the test ones)")
