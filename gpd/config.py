@@ -88,6 +88,12 @@ class SearchConfig:
         is more than ``approach_max_angle_deg`` from it are dropped.
     hand_workspace: (xmin, xmax, ymin, ymax, zmin, zmax) metres the hand base centre must lie in,
         or None.
+    floor_clearance: metres, or None (off, as the original). With a fitted table plane, the points
+        less than this above it are the table: they do not block a finger placement at the
+        initial bite (3b) and are not part of the width (3d), but they still stop the push (3c).
+        Objects lying flat, thinner than the initial bite, then get hands whose model fingertips
+        reach the table; a shorter real finger (the Panda's is 14 mm shorter than the model's)
+        closes above it.
     """
 
     num_samples: int = 500
@@ -101,8 +107,11 @@ class SearchConfig:
     approach_direction: tuple[float, float, float] | None = None
     approach_max_angle_deg: float = 90.0
     hand_workspace: tuple[float, float, float, float, float, float] | None = None
+    floor_clearance: float | None = None
 
     def __post_init__(self):
+        if self.floor_clearance is not None and not (math.isfinite(self.floor_clearance) and self.floor_clearance > 0):
+            raise GpdInputError(f"floor_clearance: must be positive metres or None, got {self.floor_clearance}")
         if self.num_samples < 0:
             raise GpdInputError(f"samples: must be >= 0, got {self.num_samples}")
         if not self.nn_radius > 0:

@@ -105,7 +105,7 @@ def find_candidates(cloud: Cloud, config: Config = Config(), rng: np.random.Gene
     t = time.perf_counter()
     tree = cKDTree(pre.points) if len(pre) else None
     if len(sample_idx):
-        grasps, stats = search_hands(pre, sample_idx, config.hand, config.search, tree=tree)
+        grasps, stats = search_hands(pre, sample_idx, config.hand, config.search, tree=tree, table_plane=plane)
     else:
         grasps, stats = Grasps.empty(cloud.frame), SearchStats()
     timing["search"] = time.perf_counter() - t

@@ -5,6 +5,7 @@ from scipy.spatial import cKDTree
 
 from fixtures import cylinder_cloud, plate_cloud
 from gpd.config import Config, PreprocessConfig, SearchConfig
+from gpd.errors import GpdInputError
 from gpd.pipeline import find_candidates
 from gpd.sampling.collision import FclHandChecker, points_in_hand
 from gpd.sampling.frames import local_frames
@@ -192,3 +193,71 @@ def test_free_advance_is_invariant_under_rigid_transforms():
     assert stopped.any()
     moved[:, :3, 3] += 2e-9 * T[:, :3, 0]
     assert points_in_boxes(moved[stopped], points, [(lo, hi + [1e-8, 0, 0]) for lo, hi in box]).all()
+
+
+def _bar_on_table(thickness=0.006):
+    """A bar 100 x 30 mm and ``thickness`` thick lying on a table (z = 0): the table's grid
+    (4 mm, outside the bar's footprint) and the bar's top face (2 mm grid, z = thickness) and
+    long sides, exact normals, seen by a camera 0.6 m above. Returns the cloud and the number
+    of table points (they come first)."""
+    from gpd.types import Cloud
+
+    u = np.arange(-0.1, 0.1 + 1e-12, 0.004)
+    tx, ty = (a.ravel() for a in np.meshgrid(u, u, indexing="ij"))
+    out = (np.abs(tx) > 0.05 + 1e-9) | (np.abs(ty) > 0.015 + 1e-9)
+    table = np.stack([tx[out], ty[out], np.zeros(out.sum())], axis=1)
+    bx, by = (a.ravel() for a in np.meshgrid(np.arange(-0.05, 0.05 + 1e-12, 0.002),
+                                             np.arange(-0.015, 0.015 + 1e-12, 0.002), indexing="ij"))
+    top = np.stack([bx, by, np.full(bx.size, thickness)], axis=1)
+    sx, sz = (a.ravel() for a in np.meshgrid(np.arange(-0.05, 0.05 + 1e-12, 0.002),
+                                             np.linspace(0.0, thickness, 4), indexing="ij"))
+    sides = [np.stack([sx, np.full(sx.size, s * 0.015), sz], axis=1) for s in (-1, 1)]
+    pts = np.concatenate([table, top, *sides])
+    normals = np.concatenate([np.tile([0.0, 0, 1], (len(table) + len(top), 1)),
+                              np.tile([0.0, -1, 0], (len(sx), 1)), np.tile([0.0, 1, 0], (len(sx), 1))])
+    return Cloud.from_points(pts, camera_position=(0.0, 0.0, 0.6), normals=normals), len(table)
+
+
+def test_search_floor_lets_fingers_reach_the_table_beside_a_bar_thinner_than_the_bite():
+    """A 6 mm bar on a table: at the 10 mm initial bite every hand from above puts its fingertips
+    into the table. With ``floor_clearance`` (3 mm) the table's points block no placement and are
+    not part of the width, but they still stop the push: the hands from above stay at the initial
+    bite, no point of the bar above the clearance is inside a hand, and each width is those
+    points' extent in the closing region (30 mm across the bar). A table plane that no point
+    comes near changes nothing. (A flat top's curvature axis is degenerate, so rigid motions are
+    left to the other tests.)"""
+    cloud, n_table = _bar_on_table()
+    bar = cloud.points[n_table:]
+    on_top = n_table + np.flatnonzero(np.abs(bar[:, 2] - 0.006) < 1e-12)
+    idx = on_top[np.abs(cloud.points[on_top, :2]).max(axis=1) < 0.01]  # the middle of the top
+    plane = np.array([0.0, 0.0, 1.0, 0.0])
+    down = np.cos(np.radians(30))
+
+    def search(floor, table_plane=plane):
+        return search_hands(cloud, idx, HAND, SearchConfig(floor_clearance=floor), table_plane=table_plane)[0]
+
+    plain = search(None)
+    assert not np.any(plain.approach @ [0, 0, -1.0] >= down)  # nothing from above without the floor
+    g = search(0.003)
+    above = g.approach @ [0, 0, -1.0] >= down
+    assert above.sum() >= 10
+    solid = bar[bar[:, 2] >= 0.003]  # what is not the table: the bar above the clearance
+    assert not points_in_hand(g.T_cloud_hand, solid, HAND).any()
+    assert points_in_hand(g.T_cloud_hand[above], cloud.points[:n_table], HAND).all()  # in the table, at the bite
+    t = np.einsum("mi,mi->m", g.position - g.sample, g.approach) + HAND.depth
+    np.testing.assert_allclose(t[above], HAND.init_bite, atol=1e-12)
+    T_hc = invert(g.T_cloud_hand)
+    for m in range(len(g)):
+        p = solid @ T_hc[m, :3, :3].T + T_hc[m, :3, 3]
+        inside = (p[:, 0] >= 0) & (p[:, 0] <= HAND.depth) & (np.abs(p[:, 1]) < 0.05) & (np.abs(p[:, 2]) <= 0.01)
+        assert np.isclose(np.ptp(p[inside, 1]), g.width[m], atol=1e-12)
+    across = above & (np.abs(g.binormal[:, 1]) > 1 - 1e-9)
+    assert across.any() and np.allclose(g.width[across], 0.03, atol=1e-12)
+    far = search(0.003, table_plane=np.array([0.0, 0.0, 1.0, 1.0]))  # the plane 1 m below every point
+    assert far.T_cloud_hand.tobytes() == plain.T_cloud_hand.tobytes() and far.width.tobytes() == plain.width.tobytes()
+
+
+def test_search_floor_needs_positive_metres():
+    for bad in (0.0, -0.001, float("nan")):
+        with pytest.raises(GpdInputError, match="floor_clearance"):
+            SearchConfig(floor_clearance=bad)

@@ -1252,6 +1252,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert (res["prefer_score"], res["prefer_scope"]) == (0.9, "seen")  # the CLI's default preference
     assert res["max_width"] == 0.065  # the CLI's default width limit (PANDA_MAX_WIDTH), in metres
     assert res["pool_width"] == 0.08 and res["pool"] == ["Amicelli", "BakingSoda"]  # vgn: the Panda's opening
+    assert res["search_floor"] is None  # off unless asked for
     assert "| vgn packed" in r.stdout
     pngs = os.listdir(vid)
     assert len(pngs) == len(res["per_seed"][0]["rounds"][0]["attempts"]) and all(p.endswith(".png") for p in pngs)
@@ -1272,7 +1273,8 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--prefer-score", "1.0"), ("--max-width-mm", "0"), ("--max-width-mm", "81"),
                         ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
                         ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
-                        ("--pool-width-mm", "0"), ("--pool-width-mm", "81")):
+                        ("--pool-width-mm", "0"), ("--pool-width-mm", "81"),
+                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],
@@ -1311,6 +1313,8 @@ def test_planner_from_name_passes_the_width_limit_to_search_and_selection():
     assert plain.config.selection.max_width == PANDA_MAX_WIDTH == plain.config.search.max_aperture
     wide = planner_from_name("antipodal", np.random.default_rng(0), max_width=0.075)
     assert wide.config.selection.max_width == 0.075 == wide.config.search.max_aperture
+    assert plain.config.search.floor_clearance is None
+    assert planner_from_name("antipodal", np.random.default_rng(0), search_floor=0.005).config.search.floor_clearance == 0.005
     T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
     g = Grasps(T, [0.06, 0.07, 0.08], [0.95] * 3, T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
     np.testing.assert_array_equal(kept_wherever(g, plain.config.hand, plain.config.selection), [True, False, False])

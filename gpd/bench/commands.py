@@ -172,6 +172,7 @@ def cmd_bench_clutter(args) -> int:
     max_extra_span = _mm_or_off("--max-extra-span-mm", args.max_extra_span_mm, 80, "the check")
     avoid_radius = _mm_or_off("--avoid-failures-mm", args.avoid_failures_mm, 300, "the memory of failed grasps")
     floor_overlap = _mm_or_off("--floor-overlap-mm", args.floor_overlap_mm, 9, "the floor tier")
+    search_floor = _mm_or_off("--search-floor-mm", args.search_floor_mm, 20, "the search's floor")
     max_width = _positive_mm("--max-width-mm", args.max_width_mm, PANDA_MAX_OPENING * 1000, " (the Panda's opening)")
     if args.seen_only and max_unseen is None:
         raise GpdInputError("--seen-only: needs the first tier (--max-unseen below 1)")
@@ -218,7 +219,7 @@ def cmd_bench_clutter(args) -> int:
 
     def factory(rng):
         return planner_from_name(planner_name, rng, model=args.model, threads=args.threads or 1, samples=args.samples,
-                                 min_score=args.min_score, max_width=max_width,
+                                 min_score=args.min_score, max_width=max_width, search_floor=search_floor,
                                  max_advance=max_advance, max_unseen=max_unseen, prefer_width=prefer_width,
                                  max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth,
                                  fallback_unseen=fallback_unseen, max_searches=args.max_searches,
@@ -253,7 +254,7 @@ def cmd_bench_clutter(args) -> int:
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
                max_extra_span=max_extra_span, shadow_length=shadow_length, prefer_width=prefer_width,
                floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
-               prefer_face_unseen=prefer_face_unseen,
+               prefer_face_unseen=prefer_face_unseen, search_floor=search_floor,
                objects=args.objects, pool_width=widest,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     _print_clutter(res, label)
@@ -346,6 +347,10 @@ def _add_bench_clutter_parser(bsub) -> None:
                    help="when no grasp overlaps the object by 10 mm, try those overlapping it by this many millimetres "
                         f"whose fingertips reach within {FLOOR_REACH * 1000:g} mm of the table: objects lying flat "
                         f"(default {_off_mm(FLOOR_OVERLAP):g}; 0 is off; below 10)")
+    c.add_argument("--search-floor-mm", type=float, default=0.0,
+                   help="in the hand search, points less than this many millimetres above the fitted table plane only "
+                        "stop the push: they block no finger placement and are not part of the width, so objects "
+                        "thinner than the 10 mm initial bite get hands (default 0: off, as the original)")
     c.add_argument("--max-searches", type=int, default=MAX_SEARCHES,
                    help="search for candidates again (fresh samples, hands pooled) while no grasp is in the first "
                         f"tier, at most this many searches per attempt (default {MAX_SEARCHES})")

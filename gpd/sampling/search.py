@@ -10,6 +10,10 @@ For each sample point p, in its local frame F(p):
   3d. keep it when the closing region holds a point; its width is those points' extent along the
       closing direction; filter by aperture, workspace and approach direction.
 
+With ``SearchConfig.floor_clearance`` and a table plane, the table's points (those less than the
+clearance above it) take part only in 3c: they stop the push but neither block a placement nor
+count in the width (an addition; the original treats the table as any other point).
+
 All samples, rotations and placements of a chunk are evaluated at once with numpy: the loop is
 over chunks of samples, never over points or hands.
 
@@ -170,13 +174,16 @@ def _push(g, x, dy, G, bites, hand):
 
 def search_hands(cloud: Cloud, sample_indices: np.ndarray, hand: HandGeometry = HandGeometry(),
                  cfg: SearchConfig = SearchConfig(), tree: cKDTree | None = None,
-                 chunk: int = 64) -> tuple[Grasps, SearchStats]:
+                 chunk: int = 64, table_plane: np.ndarray | None = None) -> tuple[Grasps, SearchStats]:
     """Hand candidates for the samples ``cloud.points[sample_indices]``.
 
     Args:
         cloud: preprocessed cloud with normals.
         sample_indices: (S,) int indices of the sample points.
         chunk: samples evaluated together (bounds memory: about chunk x cloud size booleans).
+        table_plane: (4,) ``[a, b, c, d]``, unit normal up, in the cloud frame, or None; used only
+            with ``cfg.floor_clearance`` (then its points less than that above the plane are the
+            table: see the module doc).
     Returns:
         The candidates (score NaN, antipodal unknown), ordered by sample then rotation, and counts.
     """
@@ -197,6 +204,10 @@ def search_hands(cloud: Cloud, sample_indices: np.ndarray, hand: HandGeometry = 
     seen_by = cloud.camera_positions[np.argmax(cloud.seen_by[sample_indices], axis=1)]
     frames_all = local_frames(tree, cloud.normals, samples_all, cfg.nn_radius, view_points=seen_by)
     sq_norms = np.einsum("ij,ij->i", points, points)
+    floor = np.zeros(len(points), dtype=bool)
+    if cfg.floor_clearance is not None and table_plane is not None:
+        plane = np.asarray(table_plane, dtype=np.float64)
+        floor = points @ plane[:3] + plane[3] < cfg.floor_clearance
     out_T, out_w, out_s = [], [], []
     n_rot = n_free = 0
     for c0 in range(0, len(sample_indices), chunk):
@@ -217,7 +228,8 @@ def search_hands(cloud: Cloud, sample_indices: np.ndarray, hand: HandGeometry = 
         pid = box[pid]
         q = np.einsum("pi,pij->pj", points[pid] - samples[owner], frames[owner])  # local coords
         # 3a. every (sample, rotation) pair is a "slot" g = s * R + r
-        g_list, x_list, y_list = [], [], []
+        g_list, x_list, y_list, f_list = [], [], [], []
+        on_floor = floor[pid]
         for r in range(R):
             h = q @ L[r]
             ok = (h[:, 0] >= t0 - hand.depth - hand.palm_depth - _TOUCH) & (h[:, 0] <= bites[-1] + _TOUCH)
@@ -226,13 +238,15 @@ def search_hands(cloud: Cloud, sample_indices: np.ndarray, hand: HandGeometry = 
             g_list.append(owner[ok] * R + r)
             x_list.append(h[ok, 0])
             y_list.append(h[ok, 1])
+            f_list.append(on_floor[ok])
         g = np.concatenate(g_list)
         x = np.concatenate(x_list)
         y = np.concatenate(y_list)
+        fl = np.concatenate(f_list)  # the table's points (floor_clearance): they only stop the push
         G = S * R
         n_rot += G
         # 3b. finger placements at the initial bite
-        has, jstar = _choose_placements(g, x, y, G, centres, t0, hand)
+        has, jstar = _choose_placements(g[~fl], x[~fl], y[~fl], G, centres, t0, hand)
         n_free += int(has.sum())
         # 3c. push forward until contact
         sel = has[g]
@@ -240,7 +254,7 @@ def search_hands(cloud: Cloud, sample_indices: np.ndarray, hand: HandGeometry = 
         dys = y[sel] - centres[jstar[gs]]
         tstar = bites[np.clip(_push(gs, xs, dys, G, bites, hand), 0, None)]
         # 3d. closing region at the final depth: width
-        inside = _in_closing(dys, xs, tstar[gs], hand)
+        inside = _in_closing(dys, xs, tstar[gs], hand) & ~fl[sel]
         ymin = np.full(G, np.inf)
         ymax = np.full(G, -np.inf)
         np.minimum.at(ymin, gs[inside], dys[inside])

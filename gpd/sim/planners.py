@@ -372,16 +372,20 @@ class FeasibleHands:
 
 
 def sim_config(base: Config = Config(), max_width: float = PANDA_MAX_WIDTH, approach_max_angle_deg: float = 60.0,
-               height_weight: float = 0.25, top_weight: float = 0.5, min_score: float = MIN_SCORE) -> Config:
+               height_weight: float = 0.25, top_weight: float = 0.5, min_score: float = MIN_SCORE,
+               search_floor: float | None = None) -> Config:
     """``base`` adapted to the simulated Panda over a table: the table plane fitted and only points
     above it sampled; objects at most ``max_width`` metres wide (search and selection); approaches
     within ``approach_max_angle_deg`` of straight down (world -z; nothing from under the table);
     and the paper's selection heuristics: utility = score + ``height_weight`` x height in the pile
     + ``top_weight`` x top-grasp term (:class:`gpd.config.SelectionConfig`), among the grasps the
     scorer accepts (score >= ``min_score``: the paper prunes low-scoring grasps before its
-    heuristics rank the rest). The workspace crop is set per observation."""
+    heuristics rank the rest). ``search_floor``: metres or None, the hand search's
+    ``floor_clearance`` (the table's points only stop the push). The workspace crop is set per
+    observation."""
     search = dataclasses.replace(base.search, max_aperture=min(base.search.max_aperture, max_width),
-                                 approach_direction=(0.0, 0.0, -1.0), approach_max_angle_deg=approach_max_angle_deg)
+                                 approach_direction=(0.0, 0.0, -1.0), approach_max_angle_deg=approach_max_angle_deg,
+                                 floor_clearance=search_floor)
     selection = dataclasses.replace(base.selection, max_width=max_width, approach_direction=(0.0, 0.0, -1.0),
                                     approach_max_angle_deg=approach_max_angle_deg, height_weight=height_weight,
                                     top_weight=top_weight, up_direction=(0.0, 0.0, 1.0), min_score=min_score)
@@ -853,16 +857,16 @@ class GpdPlanner:
 
 def planner_from_name(name: str, rng: np.random.Generator, model: str | None = None, threads: int = 1,
                       samples: int | None = None, base: Config = Config(), min_score: float = MIN_SCORE,
-                      max_width: float = PANDA_MAX_WIDTH, **options):
+                      max_width: float = PANDA_MAX_WIDTH, search_floor: float | None = None, **options):
     """A :class:`GpdPlanner` by contingency name: "gpd" (the LeNet ``model``, default
     :func:`gpd.shipped.sim_model_path`, with selection), "random" (the same, no selection strategy),
     "antipodal" (no classification: the antipodal scorer with selection). ``options`` go to
-    :class:`GpdPlanner` (e.g. ``max_advance``); ``min_score`` and ``max_width`` (metres) go to
-    :func:`sim_config`."""
+    :class:`GpdPlanner` (e.g. ``max_advance``); ``min_score``, ``max_width`` and ``search_floor``
+    (metres) go to :func:`sim_config`."""
     from ..config import ImageConfig
     from ..scoring.scorers import AntipodalScorer, LeNetScorer
 
-    cfg = sim_config(base, min_score=min_score, max_width=max_width)
+    cfg = sim_config(base, min_score=min_score, max_width=max_width, search_floor=search_floor)
     if samples is not None:
         cfg = cfg.replace(search=dataclasses.replace(cfg.search, num_samples=int(samples)))
     if name == "antipodal":
