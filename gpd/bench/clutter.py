@@ -19,9 +19,10 @@ def pool_width(protocol: str, max_width: float) -> float:
     """The widest object, metres across at its narrowest and at full size, that a protocol's
     scenes take by default (``max_width``: the widest the planner grasps, metres).
 
-    * ``"paper"``: ``max_width``. The paper's 27 objects were chosen to fit its gripper (3-7 cm),
-      and its tray holds them at full size, so an object the planner's width limit rules out at
-      every orientation is left out of the pool rather than failed on three times.
+    * ``"paper"``: ``max_width``. The paper's Baxter gripper opened 3-7 cm, so each of its 27
+      objects had a side it could close on; its tray holds them at full size. An object the
+      planner's width limit rules out at every orientation is left out of the pool rather than
+      failed on three times.
     * ``"vgn"``: the Panda's opening (:data:`PANDA_MAX_OPENING`), as every run before the paper's
       rule: VGN's scenes scale the objects down (0.8-1.0 in piles, 0.7-0.9 packed) and its
       published object sets carry no such rule.

@@ -373,7 +373,7 @@ def _add_bench_clutter_parser(bsub) -> None:
                         f"{PANDA_MAX_OPENING * 1000:g} mm opening)")
     c.add_argument("--pool-width-mm", type=float, metavar="MM",
                    help="widest object the scenes take, in millimetres across its narrowest side at full size "
-                        "(default: --max-width-mm for --protocol paper, whose objects were chosen to fit the gripper; "
+                        "(default: --max-width-mm for --protocol paper, whose gripper opened 3-7 cm, so its objects fit it; "
                         f"the Panda's {PANDA_MAX_OPENING * 1000:g} mm opening for --protocol vgn, whose scenes "
                         "scale them down); the meshes left out are listed in the JSON")
     c.add_argument("--prefer-width-mm", type=float, default=_off_mm(PREFER_WIDTH),
