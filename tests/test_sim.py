@@ -1132,6 +1132,14 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
         merge_results([a, {**b, "model": "/elsewhere/other.pt"}], ["a.json", "b.json"])
     with pytest.raises(GpdInputError, match=r"^c\.json: seed 3 is also in a\.json"):
         merge_results([a, b, _seed_result(3, [_hand_round(2, 2, [True])])], ["a.json", "b.json", "c.json"])
+    # a file made before pool_width and search_floor existed merges with one that holds the values
+    # every run had then, and not with one that holds others
+    new_b = {**b, "pool_width": 0.08, "search_floor": None}
+    assert merge_results([a, new_b], ["a.json", "b.json"])["overall"] == m["overall"]
+    with pytest.raises(GpdInputError, match=r"^b\.json: pool_width differs from a\.json's \(0\.065 against 0\.08\)"):
+        merge_results([a, {**new_b, "pool_width": 0.065}], ["a.json", "b.json"])
+    with pytest.raises(GpdInputError, match=r"^b\.json: search_floor differs"):
+        merge_results([a, {**new_b, "search_floor": 0.005}], ["a.json", "b.json"])
 
 
 def test_object_pool_takes_the_objects_narrower_than_the_limit_in_any_pose(tmp_path):

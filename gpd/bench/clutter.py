@@ -68,6 +68,13 @@ def object_pool(paths, max_width: float = PANDA_MAX_OPENING, report=None) -> lis
 RUN_KEYS = ("per_seed", "overall", "seeds", "objects", "skipped_meshes", "model", "merged_from")
 
 
+#: Settings a results file holds only since a later version, with the value that every run made
+#: before then had: a file without the key is compared as if it held that value, so a long
+#: benchmark begun before the key existed still merges with the seeds run after.
+#: ``pool_width``: every earlier pool took what the Panda's opening spans; ``search_floor``: off.
+ADDED_KEYS = {"pool_width": PANDA_MAX_OPENING, "search_floor": None}
+
+
 def read_results(path: str) -> dict:
     """A results JSON written by ``gpd bench clutter --json``; GpdInputError naming ``path`` when
     it is missing, unreadable, or not such a file."""
@@ -83,7 +90,8 @@ def read_results(path: str) -> dict:
 def merge_results(results: list[dict], names: list[str]) -> dict:
     """One result from runs of ``gpd bench clutter`` on disjoint seeds (``results``, read from the
     files ``names``): every setting equal (all keys but :data:`RUN_KEYS`; the model by file
-    name), the seeds' logs together in seed order, and the totals and the mean and standard
+    name; a key of :data:`ADDED_KEYS` that a file lacks as the value it had then), the seeds' logs
+    together in seed order, and the totals and the mean and standard
     deviation over all the seeds recomputed (:func:`gpd.sim.clutter.overall_summary`), so that a
     5-seed benchmark can run as five processes, on several machines or in several sessions.
     GpdInputError naming the file and the first setting that differs, or the seed run twice."""
@@ -94,6 +102,7 @@ def merge_results(results: list[dict], names: list[str]) -> dict:
 
     if len(results) != len(names) or not results:
         raise ValueError("merge_results: need one name per result, and at least one")
+    results = [{**ADDED_KEYS, **res} for res in results]  # files older than a key: its value then
     first, owner = results[0], {}
     for res, name in zip(results, names):
         for k in sorted((set(first) | set(res)) - set(RUN_KEYS), key=lambda k: (k != "protocol", k)):
@@ -113,4 +122,4 @@ def merge_results(results: list[dict], names: list[str]) -> dict:
     return out
 
 
-__all__ = ["CONTINGENCIES", "merge_results", "object_pool", "pool_width", "read_results", "RUN_KEYS"]
+__all__ = ["ADDED_KEYS", "CONTINGENCIES", "merge_results", "object_pool", "pool_width", "read_results", "RUN_KEYS"]
