@@ -138,14 +138,25 @@ def cluster(grasps: Grasps, cfg: SelectionConfig = SelectionConfig()) -> tuple[n
     return np.array(reps, dtype=np.int64), np.array(sizes, dtype=np.int64), np.array(bounds, dtype=np.float64)
 
 
+def pose_free_tests(grasps: Grasps, hand: HandGeometry = HandGeometry(),
+                    cfg: SelectionConfig = SelectionConfig()) -> dict[str, np.ndarray]:
+    """Each of :func:`select_grasps`' tests that moving a hand along its own axes cannot change,
+    as an (M,) bool mask over the scored ``grasps``, in selection's order: ``"width"``,
+    ``"approach"`` (the approach cone), ``"score"`` (at least ``min_score``)."""
+    if len(grasps) == 0:
+        empty = np.zeros(0, dtype=bool)
+        return {"width": empty, "approach": empty, "score": empty}
+    return {"width": width_ok(grasps, hand, cfg.min_width, cfg.max_width), "approach": _in_approach_cone(grasps, cfg),
+            "score": grasps.score >= cfg.min_score}
+
+
 def kept_wherever(grasps: Grasps, hand: HandGeometry = HandGeometry(), cfg: SelectionConfig = SelectionConfig()) -> np.ndarray:
     """(M,) bool: the scored ``grasps`` that pass :func:`select_grasps`' tests which moving a hand
-    along its own axes cannot change (width, approach direction, ``min_score``); those it fails
-    are dropped by selection wherever the hand is pushed or slid, so they may be dropped first."""
-    if len(grasps) == 0:
-        return np.zeros(0, dtype=bool)
-    return (width_ok(grasps, hand, cfg.min_width, cfg.max_width) & (grasps.score >= cfg.min_score)
-            & _in_approach_cone(grasps, cfg))
+    along its own axes cannot change (width, approach direction, ``min_score``:
+    :func:`pose_free_tests`); those it fails are dropped by selection wherever the hand is pushed
+    or slid, so they may be dropped first."""
+    t = pose_free_tests(grasps, hand, cfg)
+    return t["width"] & t["approach"] & t["score"]
 
 
 def _in_approach_cone(grasps: Grasps, cfg: SelectionConfig) -> np.ndarray:

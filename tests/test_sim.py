@@ -1080,7 +1080,20 @@ def test_summarise_hand_made_log():
          "attempts": [{"planned": True, "success": False, "failure": "missed"},
                       {"planned": False, "success": False, "failure": "no_grasp"}]},
     ]
+    # empty plans: each counted at the first funnel stage that held none
+    funnel = {"candidates": 40, "clear_of_obstacles": 38, "width": 30, "approach": 20, "score": 0, "panda_free": 0,
+              "best_score": 0.31}
+    rounds[1]["attempts"] += [
+        {"planned": False, "success": False, "failure": "no_grasp", "planner": {"funnel": funnel}},
+        {"planned": False, "success": False, "failure": "no_grasp", "planner": {"funnel": funnel | {"score": 5, "panda_free": 0}}},
+        {"planned": False, "success": False, "failure": "no_grasp", "planner": {"funnel": funnel | {"score": 5, "panda_free": 2}}},
+        {"planned": False, "success": False, "failure": "no_grasp", "planner": {"funnel": funnel | {"candidates": 0}}}]
+    assert [clutter.empty_plan_stage(a) for a in rounds[1]["attempts"][1:]] == ["unknown", "score", "panda_free", "tiers",
+                                                                              "candidates"]
     s = clutter.summarise(rounds)
+    assert s["empty_plans"] == 5
+    assert s["empty_plan_stages"] == {"candidates": 1, "score": 1, "panda_free": 1, "tiers": 1, "unknown": 1}
+    assert list(s["empty_plan_stages"]) == ["candidates", "score", "panda_free", "tiers", "unknown"]  # the funnel's order
     assert (s["objects"], s["attempts"], s["successes"], s["removed"]) == (5, 4, 2, 2)
     assert s["success_rate"] == 0.5 and s["cleared_rate"] == 0.4
     assert s["failures"] == {"missed": 1, "slipped": 1}
@@ -1210,6 +1223,27 @@ def test_benchmark_takes_any_planner_and_is_reproducible():
     assert o["rounds"] == 2 and o["objects"] == 4 and o["gsr_mean"] == 1.0 and o["gsr_std"] == 0.0
 
 
+def test_benchmark_first_round_replays_a_round_of_a_longer_run():
+    """Rounds 1-2 of seed 4 run alone (first_round=1) are those of a run from round 0: the same
+    objects, scales and attempts, with their indices; first_round < 0 is refused."""
+    meshes, names = _meshes(3)
+    pool = list(zip(names, meshes))
+    protocol = clutter.vgn_protocol("packed", objects=2)
+    whole = clutter.run_benchmark(lambda rng: OraclePlanner(), pool, protocol, rounds=3, seeds=[4])
+    tail = clutter.run_benchmark(lambda rng: OraclePlanner(), pool, protocol, rounds=2, seeds=[4], first_round=1)
+
+    def played(run):
+        return [{"index": r["index"], "objects": r["objects"], "scales": r["scales"], "removed": r["removed"],
+                 "attempts": [{k: v for k, v in a.items() if k not in ("seconds", "plan_s")} for a in r["attempts"]]}
+                for r in run["per_seed"][0]["rounds"]]
+
+    assert played(tail) == played(whole)[1:] and [r["index"] for r in played(tail)] == [1, 2]
+    assert (tail["first_round"], whole["first_round"]) == (1, 0) and tail["overall"]["rounds"] == 2
+    assert played(whole)[0]["objects"] != played(whole)[1]["objects"] or played(whole)[0]["scales"] != played(whole)[1]["scales"]
+    with pytest.raises(ValueError):
+        clutter.run_benchmark(lambda rng: OraclePlanner(), pool, protocol, rounds=1, seeds=[4], first_round=-1)
+
+
 def test_benchmark_gives_each_round_its_own_planner_generator():
     """Round r of seed s gets a planner made with default_rng([s, 1, r]): its draws do not
     depend on what the planners of earlier rounds drew, and a round's draws are the same whether
@@ -1282,7 +1316,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
                         ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
                         ("--pool-width-mm", "0"), ("--pool-width-mm", "81"),
-                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25")):
+                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--first-round", "-1")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],
@@ -1370,6 +1404,16 @@ def test_gpd_planner_with_its_default_model_respects_the_panda_limits():
     np.testing.assert_array_equal(pruned.grasps.T_cloud_hand, full.grasps.T_cloud_hand[kept])
     np.testing.assert_array_equal(pruned.overlap, full.overlap[kept])
     np.testing.assert_array_equal(pruned.contact_depth, full.contact_depth[kept])
+    # the funnel counts every candidate whether or not feasible() pruned; its last stage is the pruned hands
+    from gpd.sim.planners import FUNNEL_STAGES
+
+    assert full.funnel == pruned.funnel and full.funnel["candidates"] == full.candidates
+    counts = [pruned.funnel[k] for k in FUNNEL_STAGES]
+    assert counts == sorted(counts, reverse=True) and counts[-1] == len(pruned.grasps) == int(kept.sum()) > 0
+    assert float(pruned.grasps.score.max()) - 1e-4 <= pruned.funnel["best_score"] <= 1.0  # a kept hand is within the limits
+    assert planner.last["funnel"]["candidates"] == planner.last["candidates"]
+    twice = pruned.merged(pruned).funnel
+    assert [twice[k] for k in FUNNEL_STAGES] == [2 * c for c in counts] and twice["best_score"] == pruned.funnel["best_score"]
     (_, tier_full, _, sel_full, _, _), (_, tier, _, sel, _, _) = planner._select(full, obs), planner._select(pruned, obs)
     assert tier_full == tier
     np.testing.assert_array_equal(sel_full.grasps.T_cloud_hand, sel.grasps.T_cloud_hand)

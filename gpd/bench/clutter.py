@@ -71,8 +71,9 @@ RUN_KEYS = ("per_seed", "overall", "seeds", "objects", "skipped_meshes", "model"
 #: Settings a results file holds only since a later version, with the value that every run made
 #: before then had: a file without the key is compared as if it held that value, so a long
 #: benchmark begun before the key existed still merges with the seeds run after.
-#: ``pool_width``: every earlier pool took what the Panda's opening spans; ``search_floor``: off.
-ADDED_KEYS = {"pool_width": PANDA_MAX_OPENING, "search_floor": None}
+#: ``pool_width``: every earlier pool took what the Panda's opening spans; ``search_floor``: off;
+#: ``first_round``: every earlier run began at round 0.
+ADDED_KEYS = {"pool_width": PANDA_MAX_OPENING, "search_floor": None, "first_round": 0}
 
 
 def read_results(path: str) -> dict:

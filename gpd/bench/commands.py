@@ -142,6 +142,8 @@ def cmd_bench_clutter(args) -> int:
     check_output("--json", args.json)
     if args.rounds < 1 or args.seeds < 1:
         raise GpdInputError("--rounds and --seeds: must be >= 1")
+    if args.first_round < 0:
+        raise GpdInputError(f"--first-round: must be >= 0, got {args.first_round}")
     if args.samples is not None and args.samples < 1:
         raise GpdInputError(f"--samples: must be >= 1, got {args.samples}")
     if args.threads is not None and args.threads < 1:
@@ -244,7 +246,8 @@ def cmd_bench_clutter(args) -> int:
 
     on_attempt = _snapshot_writer(args.video, HandGeometry()) if args.video else None
     seeds = list(range(args.seed, args.seed + args.seeds))
-    res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt)
+    res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt,
+                        first_round=args.first_round)
     model = None if planner_name == "antipodal" else os.path.abspath(args.model or sim_model_path())
     res.update(planner=planner_name, model=model, samples=args.samples, min_score=args.min_score,
                prefer_score=prefer_score,
@@ -271,6 +274,8 @@ def _print_clutter(res: dict, label: str) -> None:
     print(format_table(res, label))
     print(f"failures: {o['failures']}; round endings: {o['ends']}; objects fallen out: {o['fell_out']}; "
           f"wrong object lifted: {o['wrong_object']}; {o['seconds_per_round']:.1f} s per round")
+    if o.get("empty_plans"):
+        print(f"empty plans: {o['empty_plans']}, by the stage that left none: {o.get('empty_plan_stages', {})}")
 
 
 def cmd_bench_merge(args) -> int:
@@ -303,6 +308,9 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--rounds", type=int, default=10, help="rounds per seed (default 10)")
     c.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     c.add_argument("--seeds", type=int, default=1, help="how many seeds from --seed (default 1)")
+    c.add_argument("--first-round", type=int, default=0,
+                   help="start at this round of each seed (default 0): rounds are played exactly as in a run "
+                        "from round 0, so a round of a longer run can be replayed alone")
     c.add_argument("--contingency", choices=tuple(CONTINGENCIES), help="paper: active (default), passive, "
                                                                         "no-selection, no-classification")
     c.add_argument("--planner", choices=("gpd", "random", "antipodal"),

@@ -260,12 +260,41 @@ def failure_counts(attempts: Sequence[dict]) -> dict[str, int]:
     return dict(sorted(out.items()))
 
 
+#: Why a planner call came back empty (:func:`empty_plan_stage`), in the funnel's order.
+EMPTY_PLAN_STAGES = ("candidates", "clear_of_obstacles", "width", "approach", "score", "panda_free", "tiers", "unknown")
+
+
+def empty_plan_stage(attempt: dict) -> str:
+    """Where an empty plan (an attempt entry with ``"planned": False``) lost its last hand: the
+    first stage of the planner's funnel (:attr:`gpd.sim.planners.FeasibleHands.funnel`,
+    ``attempt["planner"]["funnel"]``) that counted none, e.g. ``"score"`` when hands within the
+    width and approach limits were found but none scored at the floor; ``"tiers"`` when the
+    Panda could reach some but none met a selection tier; ``"unknown"`` when the planner kept
+    no funnel (another planner, or a results file made before the funnel was recorded)."""
+    from .planners import FUNNEL_STAGES
+
+    funnel = (attempt.get("planner") or {}).get("funnel")
+    if not isinstance(funnel, dict):
+        return "unknown"
+    for stage in FUNNEL_STAGES:
+        if not funnel.get(stage):
+            return stage
+    return "tiers"
+
+
 def summarise(rounds: Sequence[dict]) -> dict:
     """Totals over rounds (their ``to_dict()``): objects (present after setup), attempts
     (executed grasps), successes, success rate, cleared rate (removed by grasps / objects), the
-    planner's empty answers, the failure classes, the round endings, seconds per round."""
+    planner's empty answers (``empty_plans``) and where each lost its last hand
+    (``empty_plan_stages``, :func:`empty_plan_stage`), the failure classes, the round endings,
+    seconds per round."""
     objects = sum(len(r["objects"]) for r in rounds)
     attempts = [a for r in rounds for a in r["attempts"] if a.get("planned", True)]
+    empty = [a for r in rounds for a in r["attempts"] if not a.get("planned", True)]
+    stages: dict[str, int] = {}
+    for a in empty:
+        k = empty_plan_stage(a)
+        stages[k] = stages.get(k, 0) + 1
     successes = sum(1 for a in attempts if a["success"])
     removed = sum(len(r["removed"]) for r in rounds)
     failures = failure_counts(attempts)
@@ -277,7 +306,8 @@ def summarise(rounds: Sequence[dict]) -> dict:
             "cleared_rate": removed / objects if objects else None, "removed": removed,
             "fell_out": sum(len(r["fell_out"]) for r in rounds),
             "wrong_object": sum(1 for a in attempts if a.get("wrong_object")),
-            "failures": failures, "ends": dict(sorted(ends.items())),
+            "failures": failures, "ends": dict(sorted(ends.items())), "empty_plans": len(empty),
+            "empty_plan_stages": {k: stages[k] for k in EMPTY_PLAN_STAGES if k in stages},
             "seconds_per_round": float(np.mean([r["seconds"] for r in rounds])) if rounds else None}
 
 
@@ -297,28 +327,31 @@ def draw_objects(pool: Sequence, k: int, rng: np.random.Generator) -> list:
 
 def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], pool: Sequence, protocol: Protocol,
                   rounds: int, seeds: Sequence[int], physics=None, execution: ExecutionParams = ExecutionParams(),
-                  on_round: Callable | None = None, on_attempt: Callable | None = None) -> dict:
-    """``rounds`` rounds per seed; ``planner_factory(rng)`` makes the planner for a round.
+                  on_round: Callable | None = None, on_attempt: Callable | None = None, first_round: int = 0) -> dict:
+    """``rounds`` rounds per seed, from round ``first_round``; ``planner_factory(rng)`` makes the
+    planner for a round.
 
     ``pool``: (name, mesh) pairs to draw each round's objects from. Round r of seed s draws its
-    objects and scene from ``np.random.default_rng(s).spawn(rounds)[r]`` and its planner is made
-    with ``np.random.default_rng([s, 1, r])``, so a round does not depend on the ones before it:
-    two planners that differ in one decision of a round still start every other round alike.
+    objects and scene from ``np.random.default_rng(s).spawn(r + 1)[r]`` (the r-th child, the
+    same however many are spawned) and its planner is made with ``np.random.default_rng([s, 1,
+    r])``, so a round does not depend on the ones before it: two planners that differ in one
+    decision of a round still start every other round alike, and ``first_round`` replays rounds
+    of a longer run exactly as that run played them.
 
     Returns a JSON-ready dict: ``protocol``, ``per_seed`` (each seed's :func:`summarise` and its
     rounds), and ``overall``: the totals over every round plus the mean and standard deviation
     over the seeds of the success rate (GSR) and the cleared rate (DR).
     """
-    if rounds < 1 or not seeds:
-        raise ValueError("run_benchmark: need rounds >= 1 and at least one seed")
+    if rounds < 1 or not seeds or first_round < 0:
+        raise ValueError("run_benchmark: need rounds >= 1, first_round >= 0 and at least one seed")
     if not pool:
         raise ValueError("run_benchmark: no objects")
     per_seed = []
     for s in seeds:
         root = np.random.default_rng(int(s))
-        scene_rngs = root.spawn(rounds)
+        scene_rngs = root.spawn(first_round + rounds)[first_round:]
         logs = []
-        for r, rr in enumerate(scene_rngs):
+        for r, rr in enumerate(scene_rngs, start=first_round):
             planner = planner_factory(np.random.default_rng([int(s), 1, r]))
             chosen = draw_objects(pool, protocol.objects, rr)
             log = run_round(planner, [m for _, m in chosen], [n for n, _ in chosen], protocol, rr, r, physics,
@@ -329,7 +362,8 @@ def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], po
                 on_round(d)
         per_seed.append({"seed": int(s), "summary": summarise(logs), "rounds": logs})
     return {"protocol": protocol.__dict__ | {"max_attempts": protocol.max_attempts}, "seeds": [int(s) for s in seeds],
-            "rounds_per_seed": rounds, "per_seed": per_seed, "overall": overall_summary(per_seed)}
+            "rounds_per_seed": rounds, "first_round": int(first_round), "per_seed": per_seed,
+            "overall": overall_summary(per_seed)}
 
 
 def overall_summary(per_seed: Sequence[dict]) -> dict:
@@ -361,5 +395,6 @@ def format_table(result: dict, label: str) -> str:
             f"{pct(o['cleared_rate'])} | {pm(o['gsr_mean'], o['gsr_std'])} | {pm(o['dr_mean'], o['dr_std'])} |")
 
 
-__all__ = ["Protocol", "RoundLog", "VGN_OBJECT_SCALE", "camera_poses", "cloud_has_objects", "draw_objects", "failure_counts", "format_table", "mean_std", "overall_summary",
+__all__ = ["EMPTY_PLAN_STAGES", "Protocol", "RoundLog", "VGN_OBJECT_SCALE", "camera_poses", "cloud_has_objects", "draw_objects",
+           "empty_plan_stage", "failure_counts", "format_table", "mean_std", "overall_summary",
            "paper_protocol", "run_benchmark", "run_round", "summarise", "vgn_protocol"]

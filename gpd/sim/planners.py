@@ -56,6 +56,9 @@ class Observation:
     obstacles: tuple = ()
 
 
+#: The counted stages of :attr:`FeasibleHands.funnel`, in order (each at most the one before).
+FUNNEL_STAGES = ("candidates", "clear_of_obstacles", "width", "approach", "score", "panda_free")
+
 #: Widest object the simulated Panda (0.08 m opening) is asked to grasp, metres: 1.5 cm of margin,
 #: because a single view sees only the near side of an object, so the width measured between the
 #: fingers is often less than the true one. In the first diagnostic runs (10 VGN pile rounds with
@@ -297,6 +300,14 @@ class FeasibleHands:
         the Panda's push and centring), with ``feasible(keep_images=True)``; None otherwise.
     config: the config used (this observation's workspace; for ``strategy="random"`` no ranking).
     candidates: how many candidates the search found.
+    funnel: where the candidates went (:data:`FUNNEL_STAGES`, counts over all of them whether or
+        not ``feasible`` pruned): how many were found (``candidates``), had no known obstacle
+        between the fingers (``clear_of_obstacles``), then passed selection's width test
+        (``width``), then its approach cone (``approach``), then the score floor (``score``), and
+        how many of those the Panda could reach collision-free once fitted (``panda_free``, the
+        hands the selection tiers then choose from); ``best_score``, the highest score among the
+        hands within the width and approach limits (None when there were none). So an empty plan
+        tells whether the search, the limits, the classifier or the Panda's fit left nothing.
     """
 
     grasps: Grasps
@@ -311,6 +322,7 @@ class FeasibleHands:
     span: np.ndarray | None = None
     tip_height: np.ndarray | None = None
     images: np.ndarray | None = None
+    funnel: dict | None = None
 
     def seen(self, max_unseen: float | None, max_face_unseen: float | None) -> np.ndarray:
         """(M,) bool: the hands whose fingers' way in is at most ``max_unseen`` unobserved and
@@ -335,11 +347,16 @@ class FeasibleHands:
         def both(a, b):
             return None if a is None or b is None else np.concatenate([a, b])
 
+        funnel = None
+        if self.funnel is not None and other.funnel is not None:
+            funnel = {k: self.funnel[k] + other.funnel[k] for k in FUNNEL_STAGES}
+            best = [b for b in (self.funnel["best_score"], other.funnel["best_score"]) if b is not None]
+            funnel["best_score"] = max(best) if best else None
         return FeasibleHands(Grasps.concatenate([self.grasps, other.grasps]), np.concatenate([self.overlap, other.overlap]),
                              np.concatenate([self.unseen, other.unseen]), self.cloud, self.table_plane, self.config,
                              self.candidates + other.candidates, both(self.face_unseen, other.face_unseen),
                              both(self.contact_depth, other.contact_depth), both(self.span, other.span),
-                             both(self.tip_height, other.tip_height), both(self.images, other.images))
+                             both(self.tip_height, other.tip_height), both(self.images, other.images), funnel)
 
     def on_floor(self, max_tip_height: float) -> np.ndarray:
         """(M,) bool: the hands whose fingertips reach within ``max_tip_height`` metres of the
@@ -638,7 +655,7 @@ class GpdPlanner:
                      "min_overlap": overlap, "max_unseen": unseen, "max_face_unseen": face, "min_contact_depth": depth,
                      "max_width": width, "failures_avoided": len(self._failed),
                      "near_failure": not away and len(selection.grasps) > 0,
-                     "selection": selection.counts}
+                     "selection": selection.counts, "funnel": f.funnel}
         grasps = selection.grasps
         if self.strategy == "random" and len(grasps):
             grasps = grasps[[int(self.rng.integers(len(grasps)))]]
@@ -780,7 +797,7 @@ class GpdPlanner:
         selection unchanged and skips most of their cost. With ``keep_images``, each hand's scored
         image is kept (:attr:`FeasibleHands.images`; with a scorer that needs images)."""
         from ..pipeline import find_candidates, score_candidates
-        from ..selection import kept_wherever
+        from ..selection import kept_wherever, pose_free_tests
         from .hand import panda_collision_free, panda_contact_depth, panda_face_unseen, panda_tip_height, panda_unseen
 
         if keep_images and not self.scorer.needs_images:
@@ -800,14 +817,20 @@ class GpdPlanner:
             grasps = grasps[~obstacle_between_fingers(grasps.T_cloud_hand, obs.obstacles, cfg.hand)]
         scored, images, _ = score_candidates(grasps, cand.cloud, cfg, self.scorer, tree=cand.tree,
                                              keep_images=keep_images)
+        tests = pose_free_tests(scored, cfg.hand, cfg.selection)
+        limits = tests["width"] & tests["approach"]
+        funnel = {"candidates": len(cand.grasps), "clear_of_obstacles": len(grasps), "width": int(tests["width"].sum()),
+                  "approach": int(limits.sum()), "score": int((limits & tests["score"]).sum()),
+                  "best_score": round(float(scored.score[limits].max()), 4) if limits.any() else None}
         rows = np.arange(len(scored))  # which scored hand (and image) each remaining one is
         if prune:
-            rows = rows[kept_wherever(scored, cfg.hand, cfg.selection)]
+            rows = rows[limits & tests["score"]]
             scored = scored[rows]
         scored, overlap, span = self._fit_panda(scored, cand.cloud.points, cand.table_plane)
         if self.panda_check and len(scored):
             free = panda_collision_free(scored.T_cloud_hand, cand.cloud.points)
             scored, overlap, span, rows = scored[free], overlap[free], span[free], rows[free]
+        funnel["panda_free"] = int(kept_wherever(scored, cfg.hand, cfg.selection).sum())  # moving a hand keeps these tests
         unseen, face = np.zeros(len(scored)), None
         if self.max_unseen is not None and len(scored):
             volume = workspace_unobserved(cand.cloud, obs.workspace, length=self.shadow_length)
@@ -827,7 +850,7 @@ class GpdPlanner:
         elif keep_images:
             kept = np.zeros((0, cfg.image.channels, cfg.image.size, cfg.image.size), np.uint8)
         return FeasibleHands(scored, overlap, unseen, cand.cloud, cand.table_plane, cfg, len(cand.grasps), face, depth,
-                             span, tips, kept)
+                             span, tips, kept, funnel)
 
     def _fit_panda(self, grasps: Grasps, points: np.ndarray, table_plane) -> tuple[Grasps, np.ndarray, np.ndarray]:
         """The robot's own push (``max_advance``) and centring (``centre``) of the scored hands
@@ -886,4 +909,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
