@@ -9,7 +9,7 @@ inside the collision body, nothing can touch them, and they lie deep inside the 
 the distance of the rest from the visual mesh: mean, 95th percentile and maximum, and the share
 of samples dropped.
 
-    .venv/bin/python experiments/sim_collision_fidelity.py test_meshes.txt [--collision auto|hull|vhacd] [--vhacd-resolution N]
+    .venv/bin/python experiments/sim_collision_fidelity.py test_meshes.txt [--collision auto|hull|vhacd] [--vhacd-resolution N] [--vhacd-concavity C]
 """
 from __future__ import annotations
 
@@ -81,12 +81,14 @@ def main() -> None:
     ap.add_argument("objects", help="meshes: a folder or a list file")
     ap.add_argument("--collision", choices=("auto", "hull", "vhacd"), default="auto")
     ap.add_argument("--vhacd-resolution", type=int, default=ObjectPhysics().vhacd_resolution)
+    ap.add_argument("--vhacd-concavity", type=float, default=ObjectPhysics().vhacd_concavity)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
     pb = import_pybullet()
     client = pb.connect(pb.DIRECT)
-    physics = ObjectPhysics(collision=args.collision, vhacd_resolution=args.vhacd_resolution)
+    physics = ObjectPhysics(collision=args.collision, vhacd_resolution=args.vhacd_resolution,
+                            vhacd_concavity=args.vhacd_concavity)
     rng = np.random.default_rng(args.seed)
     print(f"{'object':32s} {'fill':>5s} {'pieces':>6s} {'cut':>5s} {'mean mm':>8s} {'p95 mm':>7s} {'max mm':>7s}")
     try:

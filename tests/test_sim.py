@@ -1153,6 +1153,19 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
         merge_results([a, {**new_b, "pool_width": 0.065}], ["a.json", "b.json"])
     with pytest.raises(GpdInputError, match=r"^b\.json: search_floor differs"):
         merge_results([a, {**new_b, "search_floor": 0.005}], ["a.json", "b.json"])
+    # the same for the first round and the objects' physics, recorded since; the default physics
+    # today is what every earlier run had
+    import dataclasses
+
+    from gpd.sim.world import ObjectPhysics
+
+    newer_b = {**new_b, "first_round": 0, "physics": dataclasses.asdict(ObjectPhysics())}
+    assert merge_results([a, newer_b], ["a.json", "b.json"])["overall"] == m["overall"]
+    with pytest.raises(GpdInputError, match=r"^b\.json: physics differs"):
+        merge_results([a, {**newer_b, "physics": dataclasses.asdict(ObjectPhysics(vhacd_concavity=0.0005))}],
+                      ["a.json", "b.json"])
+    with pytest.raises(GpdInputError, match=r"^b\.json: first_round differs"):
+        merge_results([a, {**newer_b, "first_round": 2}], ["a.json", "b.json"])
 
 
 def test_object_pool_takes_the_objects_narrower_than_the_limit_in_any_pose(tmp_path):
@@ -1295,6 +1308,8 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["max_width"] == 0.065  # the CLI's default width limit (PANDA_MAX_WIDTH), in metres
     assert res["pool_width"] == 0.08 and res["pool"] == ["Amicelli", "BakingSoda"]  # vgn: the Panda's opening
     assert res["search_floor"] is None  # off unless asked for
+    assert res["first_round"] == 0 and res["physics"]["vhacd_concavity"] == 0.0025  # the defaults, recorded
+    assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])
     assert "| vgn packed" in r.stdout
     pngs = os.listdir(vid)
     assert len(pngs) == len(res["per_seed"][0]["rounds"][0]["attempts"]) and all(p.endswith(".png") for p in pngs)
@@ -1316,7 +1331,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
                         ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
                         ("--pool-width-mm", "0"), ("--pool-width-mm", "81"),
-                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--first-round", "-1")):
+                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],
@@ -1460,3 +1475,46 @@ def test_round_ends_when_the_cloud_shows_no_object():
     log = clutter.run_round(NothingPlanner(), tiny, ["speck"], clutter.vgn_protocol("packed", objects=1),
                             np.random.default_rng(0)).to_dict()
     assert log["objects"] == ["speck"] and log["end"] == "cloud_empty" and log["attempts"] == []
+
+
+def test_collision_file_follows_the_physics_decomposition_settings():
+    """A U of three 2 cm boxes (it fills well under 90% of its hull) is decomposed by V-HACD into
+    several convex pieces that stay within its bounds; a lower concavity is a different cached
+    decomposition with at least as many pieces; a box is its own hull; bad settings are refused."""
+    from gpd.sim.world import ObjectPhysics, collision_file, import_pybullet
+
+    def block(x0, x1, y0, y1):
+        return trimesh.creation.box(bounds=[(x0, y0, 0.0), (x1, y1, 0.02)])
+
+    u = trimesh.util.concatenate([block(-0.03, -0.01, -0.03, 0.03), block(0.01, 0.03, -0.03, 0.03),
+                                  block(-0.01, 0.01, -0.03, -0.01)])
+    pb = import_pybullet()
+    client = pb.connect(pb.DIRECT)
+    try:
+        def pieces(path):
+            blocks, cur = [], None
+            for line in open(path):
+                if line.startswith("o "):
+                    cur = []
+                    blocks.append(cur)
+                elif line.startswith("v "):
+                    if cur is None:
+                        cur = []
+                        blocks.append(cur)
+                    cur.append([float(v) for v in line.split()[1:4]])
+            return [np.array(b) for b in blocks if b]
+
+        coarse = collision_file(pb, u, ObjectPhysics())
+        fine = collision_file(pb, u, ObjectPhysics(vhacd_concavity=0.0005))
+        box = collision_file(pb, block(0, 0.02, 0, 0.02), ObjectPhysics())
+    finally:
+        pb.disconnect(client)
+    assert coarse != fine
+    got_coarse, got_fine = pieces(coarse), pieces(fine)
+    assert len(got_coarse) >= 2 and len(got_fine) >= len(got_coarse)
+    for p in got_coarse + got_fine:
+        assert np.all(p >= [-0.031, -0.031, -0.001]) and np.all(p <= [0.031, 0.031, 0.021])
+    assert len(pieces(box)) == 1 and np.allclose(np.ptp(pieces(box)[0], axis=0), 0.02)
+    for bad in ({"vhacd_concavity": 0.0}, {"vhacd_concavity": 1.5}, {"vhacd_resolution": 5000}):
+        with pytest.raises(ValueError):
+            ObjectPhysics(**bad)

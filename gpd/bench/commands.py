@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import sys
@@ -137,6 +138,7 @@ def cmd_bench_clutter(args) -> int:
     from ..shipped import sim_model_path
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.planners import effective_prefer_score, planner_from_name
+    from ..sim.world import ObjectPhysics
     from ..types import HandGeometry
 
     check_output("--json", args.json)
@@ -178,6 +180,11 @@ def cmd_bench_clutter(args) -> int:
     max_width = _positive_mm("--max-width-mm", args.max_width_mm, PANDA_MAX_OPENING * 1000, " (the Panda's opening)")
     if args.seen_only and max_unseen is None:
         raise GpdInputError("--seen-only: needs the first tier (--max-unseen below 1)")
+    if not 10_000 <= args.vhacd_resolution <= 16_000_000:
+        raise GpdInputError(f"--vhacd-resolution: must be 10,000-16,000,000 voxels, got {args.vhacd_resolution}")
+    if not 0 < args.vhacd_concavity <= 1:
+        raise GpdInputError(f"--vhacd-concavity: must be within (0, 1], got {args.vhacd_concavity:g}")
+    physics = ObjectPhysics(vhacd_resolution=args.vhacd_resolution, vhacd_concavity=args.vhacd_concavity)
     if args.protocol == "paper":
         if args.scene not in (None, "tray"):
             raise GpdInputError("--scene: the paper's protocol pours the objects into a tray (leave --scene out)")
@@ -246,8 +253,8 @@ def cmd_bench_clutter(args) -> int:
 
     on_attempt = _snapshot_writer(args.video, HandGeometry()) if args.video else None
     seeds = list(range(args.seed, args.seed + args.seeds))
-    res = run_benchmark(factory, pool, protocol, args.rounds, seeds, on_round=on_round, on_attempt=on_attempt,
-                        first_round=args.first_round)
+    res = run_benchmark(factory, pool, protocol, args.rounds, seeds, physics=physics, on_round=on_round,
+                        on_attempt=on_attempt, first_round=args.first_round)
     model = None if planner_name == "antipodal" else os.path.abspath(args.model or sim_model_path())
     res.update(planner=planner_name, model=model, samples=args.samples, min_score=args.min_score,
                prefer_score=prefer_score,
@@ -258,7 +265,7 @@ def cmd_bench_clutter(args) -> int:
                max_extra_span=max_extra_span, shadow_length=shadow_length, prefer_width=prefer_width,
                floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
                prefer_face_unseen=prefer_face_unseen, search_floor=search_floor,
-               objects=args.objects, pool_width=widest,
+               objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics),
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     _print_clutter(res, label)
     write_results(args.json, res)
@@ -293,6 +300,7 @@ def _add_bench_clutter_parser(bsub) -> None:
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH)
     from ..sim.hand import PANDA_MAX_OPENING
+    from ..sim.world import ObjectPhysics
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -359,6 +367,11 @@ def _add_bench_clutter_parser(bsub) -> None:
                    help="in the hand search, points less than this many millimetres above the fitted table plane only "
                         "stop the push: they block no finger placement and are not part of the width, so objects "
                         "thinner than the 10 mm initial bite get hands (default 0: off, as the original)")
+    c.add_argument("--vhacd-concavity", type=float, default=ObjectPhysics.vhacd_concavity,
+                   help="the objects' collision shapes: V-HACD's concavity for the meshes that are not nearly convex "
+                        f"(default {ObjectPhysics.vhacd_concavity:g}; lower: more pieces, closer to the mesh)")
+    c.add_argument("--vhacd-resolution", type=int, default=ObjectPhysics.vhacd_resolution,
+                   help=f"V-HACD's voxel budget (default {ObjectPhysics.vhacd_resolution:,})")
     c.add_argument("--max-searches", type=int, default=MAX_SEARCHES,
                    help="search for candidates again (fresh samples, hands pooled) while no grasp is in the first "
                         f"tier, at most this many searches per attempt (default {MAX_SEARCHES})")

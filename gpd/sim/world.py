@@ -64,6 +64,8 @@ class ObjectPhysics:
         volume, else a V-HACD convex decomposition), "vhacd" or "hull" (one convex hull per mesh).
     convex_fill: see "auto".
     vhacd_resolution: V-HACD voxel budget (10,000-16,000,000).
+    vhacd_concavity: V-HACD's largest concavity left in a piece (its own unit: a fraction of the
+        mesh's size, 0-1); lower gives more pieces that follow the mesh more closely.
     """
 
     mass: float = 0.1
@@ -74,10 +76,15 @@ class ObjectPhysics:
     collision: str = "auto"
     convex_fill: float = 0.9
     vhacd_resolution: int = 100_000
+    vhacd_concavity: float = 0.0025
 
     def __post_init__(self):
         if not self.mass > 0:
             raise ValueError(f"object physics: mass must be positive kg, got {self.mass}")
+        if not 10_000 <= int(self.vhacd_resolution) <= 16_000_000:
+            raise ValueError(f"object physics: vhacd_resolution must be 10,000-16,000,000 voxels, got {self.vhacd_resolution}")
+        if not 0.0 < self.vhacd_concavity <= 1.0:
+            raise ValueError(f"object physics: vhacd_concavity must be in (0, 1], got {self.vhacd_concavity}")
         if self.collision not in ("auto", "vhacd", "hull"):
             raise ValueError(f"object physics: collision must be 'auto', 'vhacd' or 'hull', got {self.collision!r}")
         if min(self.lateral_friction, self.rolling_friction, self.spinning_friction, self.restitution) < 0:
@@ -150,7 +157,7 @@ def collision_file(pb, mesh_local, physics: ObjectPhysics) -> str:
     kind = physics.collision
     if kind == "auto":
         kind = "hull" if _fill(mesh_local) >= physics.convex_fill else "vhacd"
-    key = _mesh_key(mesh_local) + f"-{kind}-{physics.vhacd_resolution}"
+    key = _mesh_key(mesh_local) + f"-{kind}-{physics.vhacd_resolution}-{physics.vhacd_concavity:g}"
     out = os.path.join(_cache_dir(), key + ".obj")
     if os.path.exists(out):
         return out
@@ -162,7 +169,8 @@ def collision_file(pb, mesh_local, physics: ObjectPhysics) -> str:
         return out
     tmp = out + ".tmp.obj"
     with _quiet_stdout():
-        pb.vhacd(src, tmp, os.path.join(_cache_dir(), key + ".log"), resolution=int(physics.vhacd_resolution))
+        pb.vhacd(src, tmp, os.path.join(_cache_dir(), key + ".log"), resolution=int(physics.vhacd_resolution),
+                 concavity=float(physics.vhacd_concavity))
     if not os.path.exists(tmp) or os.path.getsize(tmp) == 0:  # V-HACD failed: fall back to the hull
         os.replace(src, out)
         return out
