@@ -1518,3 +1518,20 @@ def test_collision_file_follows_the_physics_decomposition_settings():
     for bad in ({"vhacd_concavity": 0.0}, {"vhacd_concavity": 1.5}, {"vhacd_resolution": 5000}):
         with pytest.raises(ValueError):
             ObjectPhysics(**bad)
+
+    # at the default concavity V-HACD is called as before the setting existed (no concavity
+    # argument: passing pybullet's default explicitly cuts some meshes differently)
+    class Recorder:
+        calls = []
+
+        def vhacd(self, src, out, log, **kw):
+            self.calls.append(kw)
+            with open(out, "w") as fh:
+                fh.write(open(src).read())
+
+    recorder = Recorder()
+    shifted = u.copy()
+    shifted.vertices = shifted.vertices + 0.001  # a mesh not cached yet
+    collision_file(recorder, shifted, ObjectPhysics())
+    collision_file(recorder, shifted, ObjectPhysics(vhacd_concavity=0.001))
+    assert recorder.calls == [{"resolution": 100_000}, {"resolution": 100_000, "concavity": 0.001}]

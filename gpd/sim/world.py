@@ -51,6 +51,10 @@ def _quiet_stdout():
             os.close(fd)
 
 
+#: pybullet's V-HACD default concavity (what ``pb.vhacd`` uses when not given one).
+VHACD_DEFAULT_CONCAVITY = 0.0025
+
+
 @dataclass(frozen=True)
 class ObjectPhysics:
     """Physical parameters of the objects.
@@ -76,7 +80,7 @@ class ObjectPhysics:
     collision: str = "auto"
     convex_fill: float = 0.9
     vhacd_resolution: int = 100_000
-    vhacd_concavity: float = 0.0025
+    vhacd_concavity: float = VHACD_DEFAULT_CONCAVITY
 
     def __post_init__(self):
         if not self.mass > 0:
@@ -169,8 +173,11 @@ def collision_file(pb, mesh_local, physics: ObjectPhysics) -> str:
         return out
     tmp = out + ".tmp.obj"
     with _quiet_stdout():
-        pb.vhacd(src, tmp, os.path.join(_cache_dir(), key + ".log"), resolution=int(physics.vhacd_resolution),
-                 concavity=float(physics.vhacd_concavity))
+        # V-HACD's own default concavity is left to the binding: passing 0.0025 explicitly cuts some
+        # meshes differently (the bowl into 60 pieces instead of 63), which would change every scene
+        # made before the setting existed
+        extra = {} if physics.vhacd_concavity == VHACD_DEFAULT_CONCAVITY else {"concavity": float(physics.vhacd_concavity)}
+        pb.vhacd(src, tmp, os.path.join(_cache_dir(), key + ".log"), resolution=int(physics.vhacd_resolution), **extra)
     if not os.path.exists(tmp) or os.path.getsize(tmp) == 0:  # V-HACD failed: fall back to the hull
         os.replace(src, out)
         return out
