@@ -18,24 +18,6 @@ import argparse
 import numpy as np
 
 
-def convex_pieces(path: str) -> list[np.ndarray]:
-    """The vertices (P, 3) of each convex piece of a collision OBJ file: one ``o`` block per piece
-    (V-HACD's output), or the whole file as one piece (pybullet takes its convex hull)."""
-    pieces: list[list[list[float]]] = []
-    current = None
-    with open(path) as fh:
-        for line in fh:
-            if line.startswith("o "):
-                current = []
-                pieces.append(current)
-            elif line.startswith("v "):
-                if current is None:
-                    current = []
-                    pieces.append(current)
-                current.append([float(x) for x in line.split()[1:4]])
-    return [np.asarray(p, dtype=np.float64) for p in pieces if len(p) >= 4]
-
-
 def inside_other_piece(points: np.ndarray, owner: np.ndarray, pieces: list[np.ndarray],
                        tolerance: float = 2e-4) -> np.ndarray:
     """(S,) bool: the ``points`` (S, 3) that lie inside (or within ``tolerance`` metres outside) a
@@ -75,7 +57,7 @@ def standoff(mesh, pieces: list[np.ndarray], rng: np.random.Generator, per_piece
 def main() -> None:
     from gpd.bench.clutter import object_pool
     from gpd.dataset.meshes import mesh_list
-    from gpd.sim.world import ObjectPhysics, _com, _fill, collision_file, import_pybullet
+    from gpd.sim.world import ObjectPhysics, _com, _fill, collision_file, convex_pieces, import_pybullet
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("objects", help="meshes: a folder or a list file")

@@ -1482,6 +1482,7 @@ def test_collision_file_follows_the_physics_decomposition_settings():
     several convex pieces that stay within its bounds; a lower concavity is a different cached
     decomposition with at least as many pieces; a box is its own hull; bad settings are refused."""
     from gpd.sim.world import ObjectPhysics, collision_file, import_pybullet
+    from gpd.sim.world import convex_pieces as pieces
 
     def block(x0, x1, y0, y1):
         return trimesh.creation.box(bounds=[(x0, y0, 0.0), (x1, y1, 0.02)])
@@ -1491,19 +1492,6 @@ def test_collision_file_follows_the_physics_decomposition_settings():
     pb = import_pybullet()
     client = pb.connect(pb.DIRECT)
     try:
-        def pieces(path):
-            blocks, cur = [], None
-            for line in open(path):
-                if line.startswith("o "):
-                    cur = []
-                    blocks.append(cur)
-                elif line.startswith("v "):
-                    if cur is None:
-                        cur = []
-                        blocks.append(cur)
-                    cur.append([float(v) for v in line.split()[1:4]])
-            return [np.array(b) for b in blocks if b]
-
         coarse = collision_file(pb, u, ObjectPhysics())
         fine = collision_file(pb, u, ObjectPhysics(vhacd_concavity=0.0005))
         box = collision_file(pb, block(0, 0.02, 0, 0.02), ObjectPhysics())

@@ -185,6 +185,25 @@ def collision_file(pb, mesh_local, physics: ObjectPhysics) -> str:
     return out
 
 
+def convex_pieces(path: str) -> list[np.ndarray]:
+    """The vertices (P, 3), metres, of each convex piece of a collision OBJ file
+    (:func:`collision_file`): one ``o`` block per piece (V-HACD's output), or the whole file as one
+    piece (a mesh pybullet takes the convex hull of); pieces of fewer than 4 vertices are left out."""
+    pieces: list[list[list[float]]] = []
+    current = None
+    with open(path) as fh:
+        for line in fh:
+            if line.startswith("o "):
+                current = []
+                pieces.append(current)
+            elif line.startswith("v "):
+                if current is None:
+                    current = []
+                    pieces.append(current)
+                current.append([float(x) for x in line.split()[1:4]])
+    return [np.asarray(p, dtype=np.float64) for p in pieces if len(p) >= 4]
+
+
 def _com(mesh) -> np.ndarray:
     """Centre of mass: the mesh's as a uniform solid when watertight with positive volume, else the
     centre of its convex hull (or of its bounding box when it has no 3-D hull)."""
@@ -426,5 +445,5 @@ class SimWorld:
         self.close()
 
 
-__all__ = ["COLLISION_MARGIN", "ObjectPhysics", "SimObject", "SimWorld", "collision_file", "import_pybullet",
+__all__ = ["COLLISION_MARGIN", "ObjectPhysics", "SimObject", "SimWorld", "VHACD_DEFAULT_CONCAVITY", "collision_file", "convex_pieces", "import_pybullet",
            "pose_matrix", "quaternion_xyzw"]
