@@ -1510,7 +1510,8 @@ def test_collision_file_follows_the_physics_decomposition_settings():
     # at the default concavity V-HACD is called as before the setting existed (no concavity
     # argument: passing pybullet's default explicitly cuts some meshes differently)
     class Recorder:
-        calls = []
+        def __init__(self):
+            self.calls = []
 
         def vhacd(self, src, out, log, **kw):
             self.calls.append(kw)

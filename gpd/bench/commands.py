@@ -180,11 +180,10 @@ def cmd_bench_clutter(args) -> int:
     max_width = _positive_mm("--max-width-mm", args.max_width_mm, PANDA_MAX_OPENING * 1000, " (the Panda's opening)")
     if args.seen_only and max_unseen is None:
         raise GpdInputError("--seen-only: needs the first tier (--max-unseen below 1)")
-    if not 10_000 <= args.vhacd_resolution <= 16_000_000:
-        raise GpdInputError(f"--vhacd-resolution: must be 10,000-16,000,000 voxels, got {args.vhacd_resolution}")
-    if not 0 < args.vhacd_concavity <= 1:
-        raise GpdInputError(f"--vhacd-concavity: must be within (0, 1], got {args.vhacd_concavity:g}")
-    physics = ObjectPhysics(vhacd_resolution=args.vhacd_resolution, vhacd_concavity=args.vhacd_concavity)
+    try:  # ObjectPhysics holds the limits
+        physics = ObjectPhysics(vhacd_resolution=args.vhacd_resolution, vhacd_concavity=args.vhacd_concavity)
+    except ValueError as e:
+        raise GpdInputError(f"--vhacd-concavity / --vhacd-resolution: {e}") from None
     if args.protocol == "paper":
         if args.scene not in (None, "tray"):
             raise GpdInputError("--scene: the paper's protocol pours the objects into a tray (leave --scene out)")

@@ -797,7 +797,7 @@ class GpdPlanner:
         selection unchanged and skips most of their cost. With ``keep_images``, each hand's scored
         image is kept (:attr:`FeasibleHands.images`; with a scorer that needs images)."""
         from ..pipeline import find_candidates, score_candidates
-        from ..selection import kept_wherever, pose_free_tests
+        from ..selection import pose_free_tests
         from .hand import panda_collision_free, panda_contact_depth, panda_face_unseen, panda_tip_height, panda_unseen
 
         if keep_images and not self.scorer.needs_images:
@@ -819,18 +819,19 @@ class GpdPlanner:
                                              keep_images=keep_images)
         tests = pose_free_tests(scored, cfg.hand, cfg.selection)
         limits = tests["width"] & tests["approach"]
+        kept_anywhere = limits & tests["score"]  # gpd.selection.kept_wherever
         funnel = {"candidates": len(cand.grasps), "clear_of_obstacles": len(grasps), "width": int(tests["width"].sum()),
-                  "approach": int(limits.sum()), "score": int((limits & tests["score"]).sum()),
+                  "approach": int(limits.sum()), "score": int(kept_anywhere.sum()),
                   "best_score": round(float(scored.score[limits].max()), 4) if limits.any() else None}
         rows = np.arange(len(scored))  # which scored hand (and image) each remaining one is
         if prune:
-            rows = rows[limits & tests["score"]]
+            rows = rows[kept_anywhere]
             scored = scored[rows]
         scored, overlap, span = self._fit_panda(scored, cand.cloud.points, cand.table_plane)
         if self.panda_check and len(scored):
             free = panda_collision_free(scored.T_cloud_hand, cand.cloud.points)
             scored, overlap, span, rows = scored[free], overlap[free], span[free], rows[free]
-        funnel["panda_free"] = int(kept_wherever(scored, cfg.hand, cfg.selection).sum())  # moving a hand keeps these tests
+        funnel["panda_free"] = int(kept_anywhere[rows].sum())
         unseen, face = np.zeros(len(scored)), None
         if self.max_unseen is not None and len(scored):
             volume = workspace_unobserved(cand.cloud, obs.workspace, length=self.shadow_length)
