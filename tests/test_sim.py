@@ -1153,17 +1153,17 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
         merge_results([a, {**new_b, "pool_width": 0.065}], ["a.json", "b.json"])
     with pytest.raises(GpdInputError, match=r"^b\.json: search_floor differs"):
         merge_results([a, {**new_b, "search_floor": 0.005}], ["a.json", "b.json"])
-    # the same for the first round and the objects' physics, recorded since; the default physics
-    # today is what every earlier run had
+    # the same for the first round and the objects' physics, recorded since; every earlier run had
+    # pybullet's V-HACD defaults, so a file without physics does not merge with today's default
     import dataclasses
 
-    from gpd.sim.world import ObjectPhysics
+    from gpd.sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
 
-    newer_b = {**new_b, "first_round": 0, "physics": dataclasses.asdict(ObjectPhysics())}
+    earlier = ObjectPhysics(vhacd_resolution=VHACD_DEFAULT_RESOLUTION, vhacd_concavity=VHACD_DEFAULT_CONCAVITY)
+    newer_b = {**new_b, "first_round": 0, "physics": dataclasses.asdict(earlier)}
     assert merge_results([a, newer_b], ["a.json", "b.json"])["overall"] == m["overall"]
     with pytest.raises(GpdInputError, match=r"^b\.json: physics differs"):
-        merge_results([a, {**newer_b, "physics": dataclasses.asdict(ObjectPhysics(vhacd_concavity=0.0005))}],
-                      ["a.json", "b.json"])
+        merge_results([a, {**newer_b, "physics": dataclasses.asdict(ObjectPhysics())}], ["a.json", "b.json"])
     with pytest.raises(GpdInputError, match=r"^b\.json: first_round differs"):
         merge_results([a, {**newer_b, "first_round": 2}], ["a.json", "b.json"])
 
@@ -1308,7 +1308,8 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["max_width"] == 0.065  # the CLI's default width limit (PANDA_MAX_WIDTH), in metres
     assert res["pool_width"] == 0.08 and res["pool"] == ["Amicelli", "BakingSoda"]  # vgn: the Panda's opening
     assert res["search_floor"] is None  # off unless asked for
-    assert res["first_round"] == 0 and res["physics"]["vhacd_concavity"] == 0.0025  # the defaults, recorded
+    assert res["first_round"] == 0  # the defaults, recorded
+    assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
     assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])
     assert "| vgn packed" in r.stdout
     pngs = os.listdir(vid)
@@ -1492,8 +1493,8 @@ def test_collision_file_follows_the_physics_decomposition_settings():
     pb = import_pybullet()
     client = pb.connect(pb.DIRECT)
     try:
-        coarse = collision_file(pb, u, ObjectPhysics())
-        fine = collision_file(pb, u, ObjectPhysics(vhacd_concavity=0.0005))
+        coarse = collision_file(pb, u, ObjectPhysics(vhacd_concavity=0.0025, vhacd_resolution=100_000))
+        fine = collision_file(pb, u, ObjectPhysics())  # the default: 0.0005, 1,000,000 voxels
         box = collision_file(pb, block(0, 0.02, 0, 0.02), ObjectPhysics())
     finally:
         pb.disconnect(client)
@@ -1507,8 +1508,9 @@ def test_collision_file_follows_the_physics_decomposition_settings():
         with pytest.raises(ValueError):
             ObjectPhysics(**bad)
 
-    # at the default concavity V-HACD is called as before the setting existed (no concavity
-    # argument: passing pybullet's default explicitly cuts some meshes differently)
+    # at pybullet's default concavity V-HACD is called as before the setting existed (no concavity
+    # argument: passing pybullet's default explicitly cuts some meshes differently); at any other
+    # (the default's 0.0005 among them) it is passed
     class Recorder:
         def __init__(self):
             self.calls = []
@@ -1521,6 +1523,6 @@ def test_collision_file_follows_the_physics_decomposition_settings():
     recorder = Recorder()
     shifted = u.copy()
     shifted.vertices = shifted.vertices + 0.001  # a mesh not cached yet
+    collision_file(recorder, shifted, ObjectPhysics(vhacd_concavity=0.0025, vhacd_resolution=100_000))
     collision_file(recorder, shifted, ObjectPhysics())
-    collision_file(recorder, shifted, ObjectPhysics(vhacd_concavity=0.001))
-    assert recorder.calls == [{"resolution": 100_000}, {"resolution": 100_000, "concavity": 0.001}]
+    assert recorder.calls == [{"resolution": 100_000}, {"resolution": 1_000_000, "concavity": 0.0005}]

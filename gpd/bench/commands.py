@@ -299,7 +299,7 @@ def _add_bench_clutter_parser(bsub) -> None:
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH)
     from ..sim.hand import PANDA_MAX_OPENING
-    from ..sim.world import ObjectPhysics
+    from ..sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
     from .clutter import CONTINGENCIES
 
     c = bsub.add_parser("clutter", help="clutter removal in pybullet: the paper's tray protocol or VGN/GIGA's "
@@ -368,9 +368,11 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "thinner than the 10 mm initial bite get hands (default 0: off, as the original)")
     c.add_argument("--vhacd-concavity", type=float, default=ObjectPhysics.vhacd_concavity,
                    help="the objects' collision shapes: V-HACD's concavity for the meshes that are not nearly convex "
-                        f"(default {ObjectPhysics.vhacd_concavity:g}; lower: more pieces, closer to the mesh)")
+                        f"(default {ObjectPhysics.vhacd_concavity:g}; lower: more pieces, closer to the mesh; "
+                        f"pybullet's own default, which every run before this default had, is {VHACD_DEFAULT_CONCAVITY:g})")
     c.add_argument("--vhacd-resolution", type=int, default=ObjectPhysics.vhacd_resolution,
-                   help=f"V-HACD's voxel budget (default {ObjectPhysics.vhacd_resolution:,})")
+                   help=f"V-HACD's voxel budget (default {ObjectPhysics.vhacd_resolution:,}; "
+                        f"pybullet's own {VHACD_DEFAULT_RESOLUTION:,})")
     c.add_argument("--max-searches", type=int, default=MAX_SEARCHES,
                    help="search for candidates again (fresh samples, hands pooled) while no grasp is in the first "
                         f"tier, at most this many searches per attempt (default {MAX_SEARCHES})")

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import GpdInputError
+from .world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
 
 #: Scene kinds: "mixed" alternates pile (even scene index) and packed (odd).
 SCENE_KINDS = ("pile", "packed", "mixed")
@@ -54,6 +55,12 @@ SCENE_KINDS = ("pile", "packed", "mixed")
 #: (after 2 failures in a row, the VGN round's end, or when the planner has no grasp, a random
 #: object is taken away instead).
 ADVANCES = ("success", "planner")
+
+#: The objects' physics in labelled scenes: pybullet's V-HACD defaults, the shapes the labels of
+#: the shipped ``models/gpd_lenet_15_sim.pt`` were made on (before the benchmark's default became
+#: the finer :data:`gpd.sim.world.FINE_VHACD_CONCAVITY`), so that models/README.md's recipe still
+#: makes the same labels.
+LABEL_PHYSICS = ObjectPhysics(vhacd_resolution=VHACD_DEFAULT_RESOLUTION, vhacd_concavity=VHACD_DEFAULT_CONCAVITY)
 
 
 @dataclass(frozen=True)
@@ -221,7 +228,7 @@ def label_scene(index: int, pool, config: SimLabelConfig, seed: int, model: str 
     parts = {k: [] for k in ("images", "labels", "T", "width", "state")}
     cams_T, points, trials = [], [], []
     objects, scales = [], []
-    with SimWorld() as world:
+    with SimWorld(physics=LABEL_PHYSICS) as world:
         hand = PandaHand(world)
         hand.park()
         obs = scene_view(world, chosen, protocol, rng)
@@ -430,5 +437,5 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
     return manifest
 
 
-__all__ = ["ADVANCES", "SCENE_KINDS", "SceneLabels", "SimLabelConfig", "build_sim_dataset", "label_scene", "pick_hands",
+__all__ = ["ADVANCES", "LABEL_PHYSICS", "SCENE_KINDS", "SceneLabels", "SimLabelConfig", "build_sim_dataset", "label_scene", "pick_hands",
            "selectable"]

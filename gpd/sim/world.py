@@ -54,6 +54,20 @@ def _quiet_stdout():
 #: pybullet's V-HACD default concavity (what ``pb.vhacd`` uses when not given one).
 VHACD_DEFAULT_CONCAVITY = 0.0025
 
+#: pybullet's V-HACD default voxel budget, which the objects' shapes had before the finer ones
+#: (:data:`FINE_VHACD_RESOLUTION`) became the default.
+VHACD_DEFAULT_RESOLUTION = 100_000
+
+#: The objects' V-HACD settings by default: shapes that follow the meshes. Against pybullet's
+#: defaults (0.0025, 100,000), on the YCB test objects (experiments/README.md, "Finer collision
+#: shapes"): the standoff of the decomposed meshes about halves (the mustard bottle 5.4 / 8.7 mm at
+#: p95 / max to 2.7 / 5.5, the peg test 11.4 / 22.6 to 3.7 / 10.4); the paper's tray protocol
+#: (active cloud, seeds 0-3) gave 88.9% success and 89.0% cleared against 84.2% and 87.2%; the VGN
+#: protocol's 5 x 10 rounds were level (piles GSR 76.3 against the default's, packed 92.5). A
+#: mesh takes about 3 s to decompose, once per process.
+FINE_VHACD_CONCAVITY = 0.0005
+FINE_VHACD_RESOLUTION = 1_000_000
+
 
 @dataclass(frozen=True)
 class ObjectPhysics:
@@ -79,8 +93,8 @@ class ObjectPhysics:
     restitution: float = 0.0
     collision: str = "auto"
     convex_fill: float = 0.9
-    vhacd_resolution: int = 100_000
-    vhacd_concavity: float = VHACD_DEFAULT_CONCAVITY
+    vhacd_resolution: int = FINE_VHACD_RESOLUTION
+    vhacd_concavity: float = FINE_VHACD_CONCAVITY
 
     def __post_init__(self):
         if not self.mass > 0:
@@ -445,5 +459,6 @@ class SimWorld:
         self.close()
 
 
-__all__ = ["COLLISION_MARGIN", "ObjectPhysics", "SimObject", "SimWorld", "VHACD_DEFAULT_CONCAVITY", "collision_file", "convex_pieces", "import_pybullet",
+__all__ = ["COLLISION_MARGIN", "FINE_VHACD_CONCAVITY", "FINE_VHACD_RESOLUTION", "ObjectPhysics", "SimObject", "SimWorld",
+           "VHACD_DEFAULT_CONCAVITY", "VHACD_DEFAULT_RESOLUTION", "collision_file", "convex_pieces", "import_pybullet",
            "pose_matrix", "quaternion_xyzw"]
