@@ -299,3 +299,28 @@ def test_the_planner_defaults_to_the_sim_fine_tuned_model():
         assert np.array_equal(a.numpy(), b.numpy())
     assert any(not np.array_equal(a.numpy(), b.numpy()) for a, b in
                zip(sim.model.state_dict().values(), shipped.model.state_dict().values()))
+
+
+def test_labelled_scenes_keep_pybullets_shapes_whatever_the_bench_default(monkeypatch):
+    """label_scene builds its world with LABEL_PHYSICS, pybullet's own V-HACD settings (0.0025,
+    100,000 voxels), the shapes the shipped sim model's labels were made on, while the benchmark's
+    default physics is the finer one."""
+    import gpd.sim.world as world
+    from gpd.sim.labels import LABEL_PHYSICS, label_scene
+
+    assert (LABEL_PHYSICS.vhacd_concavity, LABEL_PHYSICS.vhacd_resolution) == (0.0025, 100_000)
+    assert (world.ObjectPhysics().vhacd_concavity, world.ObjectPhysics().vhacd_resolution) == (0.0005, 1_000_000)
+    built = []
+
+    class Stop(Exception):
+        pass
+
+    def recording_world(physics=None, **kw):
+        built.append(physics)
+        raise Stop
+
+    monkeypatch.setattr(world, "SimWorld", recording_world)
+    box = trimesh.creation.box(extents=(0.04, 0.05, 0.06))
+    with pytest.raises(Stop):
+        label_scene(0, [(f"box{i}", box) for i in range(5)], SimLabelConfig(), seed=0)
+    assert built == [LABEL_PHYSICS]
