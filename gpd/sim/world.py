@@ -63,7 +63,7 @@ VHACD_DEFAULT_RESOLUTION = 100_000
 #: that follow the meshes" and "The finer collision shapes on the VGN protocol"): the standoff of
 #: the decomposed meshes about halves (the mustard bottle 5.4 / 8.7 mm at p95 / max to 2.7 / 5.5,
 #: the peg test 11.4 / 22.6 to 3.7 / 10.4); the paper's tray protocol
-#: (active cloud, seeds 0-3) gave 88.9% success and 89.0% cleared against 84.2% and 87.2%; the VGN
+#: (active cloud, seeds 0-4) gave 85.6% success and 87.0% cleared against 80.5% and 81.4%; the VGN
 #: protocol's 5 x 10 rounds were level or a little ahead (piles GSR 76.3 and DR 76.8 against 74.5
 #: and 74.4, packed 92.5 and 84.8 against 91.8 and 82.4), with fewer hands stopped short on their
 #: way in (28 of 239 pile attempts against 41 of 232). A mesh takes about 3 s to decompose, once per
