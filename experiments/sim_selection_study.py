@@ -17,10 +17,13 @@ Then, from the same saved state each time, the simulator executes
 * up to ``--random`` candidates drawn uniformly (an unbiased sample: P(success | feature));
 * the first grasp of each selection rule (:data:`RULES`), the rules' answers in the benchmark.
 
-Prints success rates per feature bin and per rule; ``--json`` keeps every trial. Use train objects
-(``experiments/mesh_split.py train``) to choose rules, so that the test objects stay unseen.
+Prints success rates per feature bin, the first tier's hands by width and contact depth, and
+per rule; ``--json`` keeps every trial, and ``--summary`` prints a kept file's tables again
+without simulating. Use train objects (``experiments/mesh_split.py train``) to choose rules, so
+that the test objects stay unseen.
 
     .venv/bin/python experiments/sim_selection_study.py /tmp/train_meshes.txt --scenes 20 --json out.json
+    .venv/bin/python experiments/sim_selection_study.py --summary out.json
 """
 from __future__ import annotations
 
@@ -77,6 +80,11 @@ def candidate_features(planner, obs, world, rng):
 #: Metres: the longer shadow behind observed points that the ``*_long`` unseen shares use.
 LONG_SHADOW = 0.30
 
+#: Metres: the width from which the table of the first tier's hands counts a hand as wide, and
+#: the contact depth bands (metres, [low, high)) it splits them by.
+WIDE = 0.055
+DEPTH_BANDS = ((0.003, 0.005), (0.005, 0.01), (0.01, 1.0))
+
 
 def _planner_rule(min_score=0.5, max_extra_span=None, long_shadow=False):
     """The planner's first tier, then any hand (both at 20 mm of overlap), by utility, with a
@@ -126,67 +134,11 @@ RULES = {
 }
 
 
-def main() -> None:
-    from gpd.bench.clutter import object_pool
-    from gpd.dataset.meshes import mesh_list
-    from gpd.sim.clutter import draw_objects, failure_counts, scene_view, vgn_protocol
-    from gpd.sim.execute import execute_grasp
-    from gpd.sim.hand import PandaHand
-    from gpd.sim.planners import planner_from_name
-    from gpd.sim.world import SimWorld
-
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("objects", help="meshes: a folder or a list file")
-    ap.add_argument("--scenes", type=int, default=10)
-    ap.add_argument("--scene", choices=("pile", "packed"), default="pile")
-    ap.add_argument("--random", type=int, default=12, help="uniformly drawn candidates executed per scene")
-    ap.add_argument("--model", default=None)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--max-advance", type=float, default=0.04,
-                    help="metres the planner may push the Panda forward (GpdPlanner.max_advance; 0: off)")
-    ap.add_argument("--no-centre", action="store_true", help="no centring of the hands (GpdPlanner.centre)")
-    ap.add_argument("--min-overlap", type=float, default=0.02, help="metres (GpdPlanner.min_overlap; 0: off)")
-    ap.add_argument("--rules", choices=("all", "planner"), default="all",
-                    help="all: every rule (RULES and PLANNER_RULES); planner: the planner's rule and its variants")
-    ap.add_argument("--json")
-    ap.add_argument("--object-scale", type=float, nargs=2, metavar=("LOW", "HIGH"),
-                    help="scale range of the objects (default the VGN protocol's, gpd.sim.clutter.VGN_OBJECT_SCALE; 1 1: full size)")
-    args = ap.parse_args()
-    rules = PLANNER_RULES if args.rules == "planner" else {**RULES, **PLANNER_RULES}
-
-    pool = object_pool(mesh_list(args.objects))
-    protocol = vgn_protocol(args.scene, object_scale=args.object_scale)
-    trials, t0 = [], time.perf_counter()
-    for s, rng in enumerate(np.random.default_rng(args.seed).spawn(args.scenes)):
-        planner = planner_from_name("gpd", rng, model=args.model, max_advance=args.max_advance,
-                                    centre=not args.no_centre, min_overlap=args.min_overlap)
-        chosen = draw_objects(pool, protocol.objects, rng)
-        with SimWorld() as world:
-            hand = PandaHand(world)
-            hand.park()
-            obs = scene_view(world, chosen, protocol, rng)
-            if obs is None:
-                continue
-            g, f = candidate_features(planner, obs, world, rng)
-            if not len(g):
-                print(f"scene {s}: no candidate", flush=True)
-                continue
-            picks: dict[int, list[str]] = {}
-            for name, rule in rules.items():
-                p = rule(f)
-                if np.isfinite(p).any():
-                    picks.setdefault(int(np.argmax(p)), []).append(name)
-            for i in rng.permutation(len(g))[:args.random]:
-                picks.setdefault(int(i), []).append("random")
-            state = world.save()
-            for i, why in picks.items():
-                world.restore(state)
-                hand.park()
-                res = execute_grasp(world, hand, g.T_cloud_hand[i], remove=False)
-                trials.append({"scene": s, "picked_by": why, "success": res.success, "failure": res.failure,
-                               "target": res.target, "shortfall": res.shortfall, "opening": res.opening,
-                               "touched": res.touched_on_approach, **{k: float(v[i]) for k, v in f.items()}})
-        print(f"scene {s}: {len(g)} candidates, {len(picks)} executed, {time.perf_counter() - t0:.0f} s", flush=True)
+def report(trials: list[dict], rules: dict) -> None:
+    """Print the success rates of the uniformly drawn ``trials`` per feature bin, the width and
+    contact depth table of the first tier's hands, and each rule's first grasps (only the rules
+    the trials were run with have picks)."""
+    from gpd.sim.clutter import failure_counts
 
     def rate(rows):
         return f"{sum(r['success'] for r in rows)}/{len(rows)} ({100 * np.mean([r['success'] for r in rows]):.0f}%)" if rows else "-"
@@ -223,6 +175,19 @@ def main() -> None:
         rows = [r for r in rand if keep(r)]
         short = sum(r["shortfall"] > 0.005 for r in rows)
         print(f"  {name:34s} {rate(rows)}  stopped > 5 mm short {short}/{len(rows)}")
+    print(f"\nthe first tier's hands (contact depth from {1000 * MIN_CONTACT_DEPTH:g} mm) by width and depth:")
+    admitted = [r for r in rand if first_tier(r) and r["contact_depth"] >= MIN_CONTACT_DEPTH]
+    for name, narrow in ((f"under {1000 * WIDE:g} mm", True), (f"{1000 * WIDE:g} mm or more", False)):
+        cells = []
+        for lo, hi in DEPTH_BANDS:
+            rows = [r for r in admitted if (r["width"] < WIDE) == narrow and lo <= r["contact_depth"] < hi]
+            cells.append(f"{1000 * lo:g}-{1000 * hi:g} mm {rate(rows)}" if hi < 1 else f"{1000 * lo:g} mm+ {rate(rows)}")
+        failed = [r for r in admitted if (r["width"] < WIDE) == narrow and not r["success"]]
+        worst = max({(r["target"], r["scene"]) for r in failed},
+                    key=lambda k: sum((r["target"], r["scene"]) == k for r in failed), default=None)
+        most = "" if worst is None else (f"; most failures on one object in one scene: {worst[0]} in scene {worst[1]}, "
+                                         f"{sum((r['target'], r['scene']) == worst for r in failed)} of {len(failed)}")
+        print(f"  {name:16s} " + " | ".join(cells) + most)
     print("\nfirst grasp of each rule:")
     for name in rules:
         rows = [t for t in trials if name in t["picked_by"]]
@@ -240,6 +205,81 @@ def main() -> None:
         pairs = [(p[base], p[name]) for p in by_scene.values() if base in p and name in p and p[base] is not p[name]]
         print(f"  {name:40s} {len(pairs)} scenes: {base} {sum(a['success'] for a, _ in pairs)}, "
               f"this rule {sum(b['success'] for _, b in pairs)}")
+
+
+def main() -> None:
+    from gpd.bench.clutter import object_pool
+    from gpd.dataset.meshes import mesh_list
+    from gpd.sim.clutter import draw_objects, failure_counts, scene_view, vgn_protocol
+    from gpd.sim.execute import execute_grasp
+    from gpd.sim.hand import PandaHand
+    from gpd.sim.planners import planner_from_name
+    from gpd.sim.world import SimWorld
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("objects", nargs="?", help="meshes: a folder or a list file (not with --summary)")
+    ap.add_argument("--scenes", type=int, default=10)
+    ap.add_argument("--scene", choices=("pile", "packed"), default="pile")
+    ap.add_argument("--random", type=int, default=12, help="uniformly drawn candidates executed per scene")
+    ap.add_argument("--model", default=None)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--max-advance", type=float, default=0.04,
+                    help="metres the planner may push the Panda forward (GpdPlanner.max_advance; 0: off)")
+    ap.add_argument("--no-centre", action="store_true", help="no centring of the hands (GpdPlanner.centre)")
+    ap.add_argument("--min-overlap", type=float, default=0.02, help="metres (GpdPlanner.min_overlap; 0: off)")
+    ap.add_argument("--rules", choices=("all", "planner"), default="all",
+                    help="all: every rule (RULES and PLANNER_RULES); planner: the planner's rule and its variants")
+    ap.add_argument("--json")
+    ap.add_argument("--summary", metavar="JSON",
+                    help="print the tables of an earlier run's --json file instead of running (no objects)")
+    ap.add_argument("--object-scale", type=float, nargs=2, metavar=("LOW", "HIGH"),
+                    help="scale range of the objects (default the VGN protocol's, gpd.sim.clutter.VGN_OBJECT_SCALE; 1 1: full size)")
+    args = ap.parse_args()
+    rules = PLANNER_RULES if args.rules == "planner" else {**RULES, **PLANNER_RULES}
+    if args.summary:
+        if args.objects:
+            ap.error("--summary prints an earlier run: no objects")
+        with open(args.summary) as fh:
+            report(json.load(fh)["trials"], rules)
+        return
+    if not args.objects:
+        ap.error("the objects are needed (or --summary JSON)")
+
+    pool = object_pool(mesh_list(args.objects))
+    protocol = vgn_protocol(args.scene, object_scale=args.object_scale)
+    trials, t0 = [], time.perf_counter()
+    for s, rng in enumerate(np.random.default_rng(args.seed).spawn(args.scenes)):
+        planner = planner_from_name("gpd", rng, model=args.model, max_advance=args.max_advance,
+                                    centre=not args.no_centre, min_overlap=args.min_overlap)
+        chosen = draw_objects(pool, protocol.objects, rng)
+        with SimWorld() as world:
+            hand = PandaHand(world)
+            hand.park()
+            obs = scene_view(world, chosen, protocol, rng)
+            if obs is None:
+                continue
+            g, f = candidate_features(planner, obs, world, rng)
+            if not len(g):
+                print(f"scene {s}: no candidate", flush=True)
+                continue
+            picks: dict[int, list[str]] = {}
+            for name, rule in rules.items():
+                p = rule(f)
+                if np.isfinite(p).any():
+                    picks.setdefault(int(np.argmax(p)), []).append(name)
+            for i in rng.permutation(len(g))[:args.random]:
+                picks.setdefault(int(i), []).append("random")
+            state = world.save()
+            for i, why in picks.items():
+                world.restore(state)
+                hand.park()
+                res = execute_grasp(world, hand, g.T_cloud_hand[i], remove=False)
+                trials.append({"scene": s, "picked_by": why, "success": res.success, "failure": res.failure,
+                               "target": res.target, "shortfall": res.shortfall, "opening": res.opening,
+                               "touched": res.touched_on_approach, **{k: float(v[i]) for k, v in f.items()}})
+        print(f"scene {s}: {len(g)} candidates, {len(picks)} executed, {time.perf_counter() - t0:.0f} s", flush=True)
+
+    report(trials, rules)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"args": vars(args), "trials": trials}, fh, indent=1)
