@@ -8,7 +8,9 @@ features: the LeNet score, the antipodal label on the observed cloud (what the p
 the label on the true meshes (what it cannot), width, angle from straight down, height, the
 fingers' overlap with the object, and how much of a finger's way in no camera saw (``unseen``,
 swept from the pre-grasp, and ``unseen_final``, at the pose; :func:`gpd.sim.hand.panda_unseen`),
-the same over the fingers' inner faces (``face_unseen``, :func:`gpd.sim.hand.panda_face_unseen`),
+the same over the fingers' inner faces (``face_unseen``, :func:`gpd.sim.hand.panda_face_unseen`)
+and over their closing gaps near the tips (``gap_unseen``, :func:`gpd.sim.hand.panda_gap_unseen`;
+absent from runs made before it),
 the closing direction's angle to the view (``view_cos``), and how far inside the fingertips the
 pads would first meet the object (``contact_depth``, :func:`gpd.sim.hand.panda_contact_depth`).
 
@@ -57,7 +59,7 @@ def candidate_features(planner, obs, world, rng):
     true, _ = label_detections(g, world.meshes_in_world(), world.wall_meshes()[0], rng, cfg.hand, cfg.antipodal)
     up = up_direction(cloud, table_plane, sel.up_direction)
     angle = np.degrees(np.arccos(np.clip(g.approach @ np.array([0.0, 0.0, -1.0]), -1, 1)))
-    from gpd.sim.hand import panda_contact_depth, panda_face_unseen, panda_grip, panda_unseen
+    from gpd.sim.hand import panda_contact_depth, panda_face_unseen, panda_gap_unseen, panda_grip, panda_unseen
     from gpd.sim.planners import above_table, workspace_unobserved
 
     count, overlap, offset, _, _ = panda_grip(g.T_cloud_hand, cloud.points)
@@ -73,7 +75,8 @@ def candidate_features(planner, obs, world, rng):
              "face_unseen": panda_face_unseen(g.T_cloud_hand, volume), "view_cos": view_cos,
              "unseen_long": panda_unseen(g.T_cloud_hand, long_volume),
              "face_unseen_long": panda_face_unseen(g.T_cloud_hand, long_volume),
-             "contact_depth": panda_contact_depth(g.T_cloud_hand, above)}
+             "contact_depth": panda_contact_depth(g.T_cloud_hand, above),
+             "gap_unseen": panda_gap_unseen(g.T_cloud_hand, above, volume)}
     return g, feats
 
 
@@ -163,6 +166,9 @@ def report(trials: list[dict], rules: dict) -> None:
     first_tier = lambda r: r["unseen"] <= MAX_UNSEEN and r["face_unseen"] <= MAX_FACE_UNSEEN  # noqa: E731
     bins.append(("seen, depth < 3 mm", lambda r: first_tier(r) and r["contact_depth"] < MIN_CONTACT_DEPTH))
     bins.append(("seen, depth >= 3 mm", lambda r: first_tier(r) and r["contact_depth"] >= MIN_CONTACT_DEPTH))
+    for lo, hi in ((0.0, 0.02), (0.02, 0.2), (0.2, 1.01)):
+        bins.append((f"seen, closing gap unseen {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: first_tier(r) and r[
+            "contact_depth"] >= MIN_CONTACT_DEPTH and "gap_unseen" in r and lo <= r["gap_unseen"] < hi))
     for lo, hi in ((-1.0, 0.005), (0.005, 0.01), (0.01, 1.0)):
         bins.append((f"span - width {1000 * lo:.0f}-{1000 * hi:.0f} mm", lambda r, lo=lo, hi=hi: lo <= r["span"] - r["width"] < hi))
     bins.append(("seen, seen with 0.3 m shadows too", lambda r: first_tier(r) and r["unseen_long"] <= MAX_UNSEEN

@@ -239,6 +239,36 @@ def test_panda_face_unseen_sees_a_sliver_of_shadow_along_the_pad():
     assert 0.0 < panda_face_unseen(T[:1], vol)[0] < pad[0]  # the way in from 5 cm back passes over the shadow
 
 
+def test_panda_gap_unseen_is_the_gap_behind_the_cloud_towards_the_far_pad():
+    """The face of the tests above (y within 2 cm, z up to 5 cm, at x = 0.5 m, seen from the
+    origin), and top grasps with their fingertips at z = 0.0138. Closing along the view with the
+    hand's middle at x = 0.52, the face lies at hand y = -0.02: the +y finger's gap near the tips
+    (hand y from 3 mm past the middle, as no point lies on that side, to 2 mm before the pad,
+    x = 0.523-0.558 in the world) is all in the face's shadow (z <= x / 10, |y| <= x / 25),
+    while the -y finger's (3 mm past the face, x = 0.482-0.497) is in front of it and seen.
+    Turned round, the fingers swap and the share is the same. At x = 0.47 the face lies at hand
+    y = +0.03 and the +y gap, x = 0.503-0.508, is still in its shadow. Closing across the view in
+    front of it, both gaps pass beside the face: nothing hidden. A hand with nothing between its
+    fingers far from the face sees its gaps. A gap that would begin where the slab does (a margin
+    of 38 mm from the middle: 2 mm before the pad at 40 mm) is empty."""
+    from gpd.encoding.unobserved import unobserved_volume
+    from gpd.sim.hand import FINGER_JOINT_Z, panda_gap_unseen
+    from gpd.types import Cloud
+
+    ys, zs = np.meshgrid(np.arange(-0.02, 0.02001, 0.001), np.arange(0.0, 0.05001, 0.001), indexing="ij")
+    points = np.stack([np.full(ys.size, 0.5), ys.ravel(), zs.ravel()], 1)
+    # 3 mm voxels (the default) over 1 mm points: the shadow has no gaps between the rays
+    vol = unobserved_volume(Cloud.from_points(points, camera_position=(0, 0, 0)), (0.3, -0.2, -0.02), (0.8, 0.2, 0.3))
+    base_z = 0.0138 + FINGER_JOINT_Z - PALM_Z + FINGER_LENGTH  # the fingertips at z = 0.0138
+    T = np.stack([top_grasp(0.52, 0.0, base_z, closing=(1, 0, 0)), top_grasp(0.52, 0.0, base_z, closing=(-1, 0, 0)),
+                  top_grasp(0.47, 0.0, base_z, closing=(1, 0, 0)), top_grasp(0.49, 0.0, base_z, closing=(0, 1, 0)),
+                  top_grasp(0.40, 0.1, base_z, closing=(0, 1, 0))])
+    np.testing.assert_array_equal(panda_gap_unseen(T, points, vol), [1.0, 1.0, 1.0, 0.0, 0.0])
+    assert panda_gap_unseen(T[:1], points, vol, margin=0.038)[0] == 0.0  # a gap that starts where the slab does is empty
+    assert panda_gap_unseen(T[:1], points, vol, margin=0.037)[0] == 1.0
+    assert panda_gap_unseen(np.zeros((0, 4, 4)), points, vol).shape == (0,)
+
+
 def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_depth=None, span=None, tip_height=None,
                    **options):
     """A GpdPlanner (the antipodal scorer, sim_config without clustering) whose ``feasible()``

@@ -309,6 +309,58 @@ def panda_face_unseen(T_cloud_hand: np.ndarray, volume, pregrasp: float = 0.05) 
     return unobserved_fraction(volume, T_cloud_hand, panda_finger_faces(pregrasp)).max(axis=1)
 
 
+def panda_gap_unseen(T_cloud_hand: np.ndarray, points: np.ndarray, volume, tip_length: float = 0.01,
+                     margin: float = 0.003, front: float = 0.002, cells: int = 6,
+                     max_opening: float = PANDA_MAX_OPENING) -> np.ndarray:
+    """(M,) float in [0, 1]: for the open Panda at each GPD hand pose ``T_cloud_hand`` (M, 4, 4),
+    the larger over its two fingers of the share of the finger's closing gap near the tips that
+    lies in ``volume`` (:class:`gpd.encoding.unobserved.UnobservedVolume`, same frame): where the
+    object may reach out towards a pad beyond what the cameras saw.
+
+    A finger's gap is the box from ``margin`` metres outside the cloud's extreme on its side (the
+    ``points``, (N, 3), same frame, metres, in :func:`panda_closing_region`; the hand's middle
+    when none are on that side) to ``front`` metres in front of its open pad (where
+    :func:`panda_finger_faces`' slab begins), over the last ``tip_length`` metres of the finger
+    along the approach and its whole thickness; empty (share 0) when the cloud already reaches
+    that far. Each gap is sampled by ``cells`` cells per axis, whatever its size, so the share
+    is per gap. From a single view an object's far side is often wider than seen: in three of
+    the YCB test piles' slips a pad met the object at its tip 7-9 mm further out than half the
+    cloud's width, in space the inner-face slab does not cover (experiments/README.md, "Wide
+    hands that meet the object near their tips").
+    """
+    from ..neighbours import points_in_hand_box
+
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    m = len(T)
+    lo, hi = panda_closing_region(max_opening)
+    extreme = np.zeros((m, 2))  # (+y side's largest y, -y side's smallest y) per hand; 0: nothing there
+    if m and len(points):
+        owner, _, p = points_in_hand_box(T, points, lo, hi)
+        if len(owner):
+            starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])  # pairs come grouped by hand
+            extreme[owner[starts], 0] = np.maximum(np.maximum.reduceat(p[:, 1], starts), 0.0)
+            extreme[owner[starts], 1] = np.minimum(np.minimum.reduceat(p[:, 1], starts), 0.0)
+    pad = max_opening / 2 - front
+    u = (np.arange(cells) + 0.5) / cells
+    gu, gv, gw = (a.ravel() for a in np.meshgrid(u, u, u, indexing="ij"))  # unit cube cells (C,)
+    x = hi[0] - tip_length + gu * tip_length
+    z = lo[2] + gw * (hi[2] - lo[2])
+    out = np.zeros(m)
+    for side, sign in ((0, 1.0), (1, -1.0)):
+        start = np.abs(extreme[:, side]) + margin  # (M,) distance from the hand's middle
+        length = pad - start
+        has = length > 0
+        if not has.any():
+            continue
+        y = sign * (start[has, None] + gv[None] * length[has, None])  # (m, C)
+        local = np.stack([np.broadcast_to(x, y.shape), y, np.broadcast_to(z, y.shape)], axis=-1)
+        Th = T[has]
+        world = np.einsum("mij,mcj->mci", Th[:, :3, :3], local) + Th[:, None, :3, 3]
+        out[has] = np.maximum(out[has], volume.contains(world).mean(axis=1))
+    return out
+
+
 def panda_tip_height(T_cloud_hand: np.ndarray, table_plane: np.ndarray) -> np.ndarray:
     """(M,) metres: how high above ``table_plane`` (4,: unit normal up, offset; the frame of
     ``T_cloud_hand``) the lowest corner of the open Panda's fingertips is, for each GPD hand pose
@@ -488,4 +540,4 @@ class PandaHand:
         return self.opening()
 
 
-__all__ = ["advanced", "FINGER_JOINT_Z", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_finger_faces", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
+__all__ = ["advanced", "FINGER_JOINT_Z", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_gap_unseen", "panda_finger_faces", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
