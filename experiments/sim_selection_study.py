@@ -216,7 +216,7 @@ def report(trials: list[dict], rules: dict) -> None:
 def main() -> None:
     from gpd.bench.clutter import object_pool
     from gpd.dataset.meshes import mesh_list
-    from gpd.sim.clutter import draw_objects, failure_counts, scene_view, vgn_protocol
+    from gpd.sim.clutter import draw_objects, scene_view, vgn_protocol
     from gpd.sim.execute import execute_grasp
     from gpd.sim.hand import PandaHand
     from gpd.sim.planners import planner_from_name
