@@ -250,6 +250,13 @@ def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float 
     return count, overlap, offset, axis_offset, span
 
 
+def _hand_runs(owner: np.ndarray) -> np.ndarray:
+    """(R,) int: where each hand's run of points begins in ``owner`` ((P,) hand index of each
+    point from :func:`gpd.neighbours.points_in_hand_box`, which returns them grouped by hand),
+    for ``np.split`` or ``ufunc.reduceat``; ``owner[starts]`` are the hands that hold points."""
+    return np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+
+
 def panda_contact_depth(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float = PANDA_MAX_OPENING,
                         band: float = 0.003) -> np.ndarray:
     """(M,) metres: how far inside the fingertips the Panda's pads would first meet what is
@@ -279,7 +286,7 @@ def panda_contact_depth(T_cloud_hand: np.ndarray, points: np.ndarray, max_openin
     owner, _, p = points_in_hand_box(T, points, lo, hi)
     if not len(owner):
         return depth
-    starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])  # pairs come grouped by hand
+    starts = _hand_runs(owner)
     for k, q in zip(owner[starts], np.split(p, starts[1:])):
         y = q[:, 1]
         shallow_x = max(np.median(q[y >= y.max() - band, 0]), np.median(q[y <= y.min() + band, 0]))
@@ -338,7 +345,7 @@ def panda_gap_unseen(T_cloud_hand: np.ndarray, points: np.ndarray, volume, tip_l
     if m and len(points):
         owner, _, p = points_in_hand_box(T, points, lo, hi)
         if len(owner):
-            starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])  # pairs come grouped by hand
+            starts = _hand_runs(owner)
             extreme[owner[starts], 0] = np.maximum(np.maximum.reduceat(p[:, 1], starts), 0.0)
             extreme[owner[starts], 1] = np.minimum(np.minimum.reduceat(p[:, 1], starts), 0.0)
     pad = max_opening / 2 - front
