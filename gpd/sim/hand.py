@@ -333,7 +333,9 @@ def panda_gap_unseen(T_cloud_hand: np.ndarray, points: np.ndarray, volume, tip_l
     is per gap. From a single view an object's far side is often wider than seen: in three of
     the YCB test piles' slips a pad met the object at its tip 7-9 mm further out than half the
     cloud's width, in space the inner-face slab does not cover (experiments/README.md, "Wide
-    hands that meet the object near their tips").
+    hands that meet the object near their tips"). Measured on the train objects (the selection
+    study, 40 pile and 40 packed scenes), it did not separate the first tier's successes from
+    its failures, so the planner does not use it; the study records it.
     """
     from ..neighbours import points_in_hand_box
 
