@@ -186,7 +186,10 @@ FLOOR_REACH = 0.008
 #: with it, 69.8 +/- 14.8 without; piles 56.5% pooled over 30 rounds against 62.2% over 41).
 #: The hand stopped short of its pose on 31 of the 89 packed grasps 0.03-0.05 m wide, against 11
 #: of 59 without: a single view sees part of a round fruit, which then measures narrow. Kept as
-#: an option (``prefer_width``, ``gpd bench clutter --prefer-width-mm``) for experiments.
+#: an option (``prefer_width``, ``gpd bench clutter --prefer-width-mm``) for experiments. Tried
+#: again with the first tier's face and depth conditions (0.055, the same 5 x 10 rounds): piles
+#: GSR 78.6 +/- 8.5 against 76.3 +/- 4.6 (up on 4 seeds, down 8.6 on one), packed the same 92.5;
+#: the wide objects' hands slip as before, later in the round (experiments/README.md). Still off.
 PREFER_WIDTH = None
 
 #: The score under which the simulated planners drop a scored hand before selection
