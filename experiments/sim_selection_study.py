@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections import Counter
 
 import numpy as np
 
@@ -163,17 +164,22 @@ def report(trials: list[dict], rules: dict) -> None:
     bins.append(("finger <= 0.05 and face > 0.02", lambda r: r["unseen"] <= MAX_UNSEEN and r["face_unseen"] > MAX_FACE_UNSEEN))
     for lo, hi in ((0.0, 0.003), (0.003, 0.005), (0.005, 0.01), (0.01, 1.0)):
         bins.append((f"contact depth {1000 * lo:.0f}-{1000 * hi:.0f} mm", lambda r, lo=lo, hi=hi: lo <= r["contact_depth"] < hi))
-    first_tier = lambda r: r["unseen"] <= MAX_UNSEEN and r["face_unseen"] <= MAX_FACE_UNSEEN  # noqa: E731
-    bins.append(("seen, depth < 3 mm", lambda r: first_tier(r) and r["contact_depth"] < MIN_CONTACT_DEPTH))
-    bins.append(("seen, depth >= 3 mm", lambda r: first_tier(r) and r["contact_depth"] >= MIN_CONTACT_DEPTH))
+    def seen(r):  # the first tier's unseen conditions
+        return r["unseen"] <= MAX_UNSEEN and r["face_unseen"] <= MAX_FACE_UNSEEN
+
+    def first_tier(r):  # and its contact depth
+        return seen(r) and r["contact_depth"] >= MIN_CONTACT_DEPTH
+
+    bins.append(("seen, depth < 3 mm", lambda r: seen(r) and r["contact_depth"] < MIN_CONTACT_DEPTH))
+    bins.append(("seen, depth >= 3 mm", first_tier))
     for lo, hi in ((0.0, 0.02), (0.02, 0.2), (0.2, 1.01)):
-        bins.append((f"seen, closing gap unseen {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: first_tier(r) and r[
-            "contact_depth"] >= MIN_CONTACT_DEPTH and "gap_unseen" in r and lo <= r["gap_unseen"] < hi))
+        bins.append((f"seen, closing gap unseen {lo:.2f}-{hi:.2f}",
+                     lambda r, lo=lo, hi=hi: first_tier(r) and "gap_unseen" in r and lo <= r["gap_unseen"] < hi))
     for lo, hi in ((-1.0, 0.005), (0.005, 0.01), (0.01, 1.0)):
         bins.append((f"span - width {1000 * lo:.0f}-{1000 * hi:.0f} mm", lambda r, lo=lo, hi=hi: lo <= r["span"] - r["width"] < hi))
-    bins.append(("seen, seen with 0.3 m shadows too", lambda r: first_tier(r) and r["unseen_long"] <= MAX_UNSEEN
+    bins.append(("seen, seen with 0.3 m shadows too", lambda r: seen(r) and r["unseen_long"] <= MAX_UNSEEN
                  and r["face_unseen_long"] <= MAX_FACE_UNSEEN))
-    bins.append(("seen, unseen with 0.3 m shadows", lambda r: first_tier(r) and not (
+    bins.append(("seen, unseen with 0.3 m shadows", lambda r: seen(r) and not (
         r["unseen_long"] <= MAX_UNSEEN and r["face_unseen_long"] <= MAX_FACE_UNSEEN)))
     for lo, hi in ((0, 0.3), (0.3, 0.6), (0.6, 0.85), (0.85, 1.01)):
         bins.append((f"|closing . view| {lo:.2f}-{hi:.2f}", lambda r, lo=lo, hi=hi: lo <= r["view_cos"] < hi))
@@ -182,17 +188,15 @@ def report(trials: list[dict], rules: dict) -> None:
         short = sum(r["shortfall"] > 0.005 for r in rows)
         print(f"  {name:34s} {rate(rows)}  stopped > 5 mm short {short}/{len(rows)}")
     print(f"\nthe first tier's hands (contact depth from {1000 * MIN_CONTACT_DEPTH:g} mm) by width and depth:")
-    admitted = [r for r in rand if first_tier(r) and r["contact_depth"] >= MIN_CONTACT_DEPTH]
+    admitted = [r for r in rand if first_tier(r)]
     for name, narrow in ((f"under {1000 * WIDE:g} mm", True), (f"{1000 * WIDE:g} mm or more", False)):
         cells = []
         for lo, hi in DEPTH_BANDS:
             rows = [r for r in admitted if (r["width"] < WIDE) == narrow and lo <= r["contact_depth"] < hi]
             cells.append(f"{1000 * lo:g}-{1000 * hi:g} mm {rate(rows)}" if hi < 1 else f"{1000 * lo:g} mm+ {rate(rows)}")
-        failed = [r for r in admitted if (r["width"] < WIDE) == narrow and not r["success"]]
-        worst = max({(r["target"], r["scene"]) for r in failed},
-                    key=lambda k: sum((r["target"], r["scene"]) == k for r in failed), default=None)
-        most = "" if worst is None else (f"; most failures on one object in one scene: {worst[0]} in scene {worst[1]}, "
-                                         f"{sum((r['target'], r['scene']) == worst for r in failed)} of {len(failed)}")
+        failed = Counter((r["target"], r["scene"]) for r in admitted if (r["width"] < WIDE) == narrow and not r["success"])
+        most = "" if not failed else ("; most failures on one object in one scene: {} in scene {}, {} of {}".format(
+            *failed.most_common(1)[0][0], failed.most_common(1)[0][1], failed.total()))
         print(f"  {name:16s} " + " | ".join(cells) + most)
     print("\nfirst grasp of each rule:")
     for name in rules:
