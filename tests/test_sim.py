@@ -754,6 +754,36 @@ def test_gpd_planner_prefers_narrow_grasps_whose_fingers_go_where_the_camera_saw
         (0.02, None, None), (0.01, None, None), (0.005, None, None)]
 
 
+def test_gpd_planner_thin_last_sends_thin_hands_only_when_no_pass_leaves_a_wider_one():
+    """With ``thin_last`` 8 mm a 5 mm hand of the first tier, the best by score, comes after a
+    30 mm hand that only the any-hand tier admits; alone, it is sent from the first tier of the
+    second sweep, with no min width recorded, after the planner has searched as often as it may
+    (a thin hand is not the first pass's); a hand exactly 8 mm wide is not thin. Off, the thin hand
+    wins at the first search; a limit of 0 is refused."""
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
+    g = Grasps(T, [0.005, 0.03, 0.008], [0.99, 0.6, 0.7], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
+    overlap, unseen = np.full(3, 0.03), np.array([0.0, 0.4, 0.4])
+    thin, wide_unseen, edge = range(3)
+
+    def first(keep, **options):
+        planner = _fixed_planner(g, overlap, unseen, keep=keep, max_searches=3, **options)
+        out = planner(_fixed_observation())
+        return int(np.flatnonzero(np.all(np.isclose(T, out.T_cloud_hand[0]), axis=(1, 2)))[0]), planner.last
+
+    got, last = first((thin, wide_unseen), thin_last=0.008)
+    assert got == wide_unseen and last["min_width"] == 0.008 and last["max_unseen"] is None
+    assert last["searches"] == 3  # the any-hand tier is not the first pass either
+    got, last = first((thin,), thin_last=0.008)
+    assert got == thin and last["min_width"] is None and last["searches"] == 3
+    assert last["max_unseen"] == 0.05  # the first tier of the second sweep
+    got, last = first((thin, edge), thin_last=0.008)
+    assert got == edge and last["min_width"] == 0.008
+    got, last = first((thin, wide_unseen))
+    assert got == thin and last["min_width"] is None and last["searches"] == 1
+    with pytest.raises(ValueError, match="thin_last"):
+        _fixed_planner(g, overlap, unseen, thin_last=0.0)
+
+
 def test_gpd_planner_seen_first_tries_seen_hands_at_the_fallback_overlap_before_unseen_ones():
     """With ``seen_first`` the tiers loop over the overlaps innermost: a seen hand overlapping by
     12 mm comes before an unseen one overlapping by 30 mm, which wins by overlap first; a seen hand
@@ -1196,6 +1226,10 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
         merge_results([a, {**newer_b, "physics": dataclasses.asdict(ObjectPhysics())}], ["a.json", "b.json"])
     with pytest.raises(GpdInputError, match=r"^b\.json: first_round differs"):
         merge_results([a, {**newer_b, "first_round": 2}], ["a.json", "b.json"])
+    # and thin_last: every earlier run had it off
+    assert merge_results([a, {**newer_b, "thin_last": None}], ["a.json", "b.json"])["overall"] == m["overall"]
+    with pytest.raises(GpdInputError, match=r"^b\.json: thin_last differs"):
+        merge_results([a, {**newer_b, "thin_last": 0.008}], ["a.json", "b.json"])
 
 
 def test_object_pool_takes_the_objects_narrower_than_the_limit_in_any_pose(tmp_path):
@@ -1338,7 +1372,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["max_width"] == 0.065  # the CLI's default width limit (PANDA_MAX_WIDTH), in metres
     assert res["pool_width"] == 0.08 and res["pool"] == ["Amicelli", "BakingSoda"]  # vgn: the Panda's opening
     assert res["search_floor"] is None  # off unless asked for
-    assert res["first_round"] == 0  # the defaults, recorded
+    assert res["first_round"] == 0 and res["thin_last"] is None  # the defaults, recorded
     assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
     assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])
     assert "| vgn packed" in r.stdout
@@ -1362,7 +1396,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
                         ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
                         ("--pool-width-mm", "0"), ("--pool-width-mm", "81"),
-                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
+                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],

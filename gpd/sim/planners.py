@@ -192,6 +192,13 @@ FLOOR_REACH = 0.008
 #: the wide objects' hands slip as before, later in the round (experiments/README.md). Still off.
 PREFER_WIDTH = None
 
+#: Metres or None (off): the hands narrower than this, as measured on the cloud, come after every
+#: selection pass (``thin_last``, ``gpd bench clutter --thin-last-mm``). 0.008 is where the VGN
+#: protocol's success test stands (the fingers more than 10% of the Panda's 0.08 m apart after
+#: closing, :class:`gpd.sim.execute.ExecutionParams`): a hand that holds a thin object as thin as
+#: the cloud measures it cannot count as a success there.
+THIN_LAST = None
+
 #: The score under which the simulated planners drop a scored hand before selection
 #: (:func:`sim_config` ``min_score``; the LeNet's output is a probability). 0.7 (with a 10 mm
 #: span check, :data:`MAX_EXTRA_SPAN`) left the first tier's success where it was (piles 86.4%
@@ -519,6 +526,10 @@ class GpdPlanner:
             room for the part of the object the cameras did not see. It helped on the train
             objects and hurt on the test objects (:data:`PREFER_WIDTH`), so it is off. The order
             of the preferences is :meth:`tiers`.
+        thin_last: metres or None (:data:`THIN_LAST`); the hands narrower than this (measured on
+            the cloud) are left out of every one of the :meth:`passes`, which then run again with
+            them only when none left a grasp; a thin hand so chosen is not the first pass's, so
+            the planner searches again before sending it.
         max_searches: how many candidate searches (fresh draws of sample points on the same
             observation, their hands pooled) may run: a further one runs while selection finds no
             grasp in the first of the :meth:`passes` (:data:`MAX_SEARCHES`).
@@ -566,7 +577,7 @@ class GpdPlanner:
                  shadow_length: float = SHADOW_LENGTH, floor_overlap: float | None = FLOOR_OVERLAP,
                  floor_reach: float = FLOOR_REACH, prefer_score: float | None = PREFER_SCORE,
                  prefer_scope: str = PREFER_SCOPE, prefer_level: float | None = PREFER_LEVEL,
-                 prefer_face_unseen: float | None = PREFER_FACE_UNSEEN):
+                 prefer_face_unseen: float | None = PREFER_FACE_UNSEEN, thin_last: float | None = THIN_LAST):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -615,6 +626,9 @@ class GpdPlanner:
         if prefer_face_unseen is not None and self.max_face_unseen is None:
             raise ValueError("GpdPlanner: prefer_face_unseen needs max_face_unseen (the faces' shares are measured with it)")
         self.prefer_face_unseen = None if prefer_face_unseen is None else float(prefer_face_unseen)
+        if thin_last is not None and not thin_last > 0:
+            raise ValueError(f"GpdPlanner: thin_last must be positive metres, got {thin_last}")
+        self.thin_last = None if thin_last is None else float(thin_last)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
@@ -648,15 +662,15 @@ class GpdPlanner:
         searches = 1
         while True:
             tier, away, keep, selection, limits, score_floor = self._select(f, obs)
-            if self._first_pass_chose(selection, tier, away, score_floor) or searches >= self.max_searches:
+            if self._first_pass_chose(selection, tier, away, score_floor, limits) or searches >= self.max_searches:
                 break
             f = f.merged(self.feasible(obs, prune=True))  # nothing from the first pass: a fresh draw of samples
             searches += 1
-        overlap, unseen, face, depth, width = limits
+        overlap, unseen, face, depth, width, min_width = limits
         self.last = {"candidates": f.candidates, "searches": searches, "tier": tier, "score_floor": score_floor,
                      "panda_feasible": int(keep.sum()),
                      "min_overlap": overlap, "max_unseen": unseen, "max_face_unseen": face, "min_contact_depth": depth,
-                     "max_width": width, "failures_avoided": len(self._failed),
+                     "max_width": width, "min_width": min_width, "failures_avoided": len(self._failed),
                      "near_failure": not away and len(selection.grasps) > 0,
                      "selection": selection.counts, "funnel": f.funnel}
         grasps = selection.grasps
@@ -678,15 +692,17 @@ class GpdPlanner:
         ``"random"`` strategy then draws one of them), and whether the first of the
         :meth:`passes` left them away from remembered failures (when it did not,
         :meth:`__call__` would search again)."""
-        tier, away, _, selection, _, score_floor = self._select(f, obs)
+        tier, away, _, selection, limits, score_floor = self._select(f, obs)
         grasps = selection.grasps
-        return grasps, self._first_pass_chose(selection, tier, away, score_floor)
+        return grasps, self._first_pass_chose(selection, tier, away, score_floor, limits)
 
-    def _first_pass_chose(self, selection, tier: int, away: bool, score_floor: float | None) -> bool:
-        """Whether :meth:`_select`'s answer (its selection, tier, away flag and score floor) has
-        grasps from the first of the :meth:`passes`, with the hands away from remembered
-        failures. (An empty answer has not chosen, even when the first pass is the only one.)"""
-        return bool(len(selection.grasps)) and away and (score_floor, tier) == self.passes()[0]
+    def _first_pass_chose(self, selection, tier: int, away: bool, score_floor: float | None, limits: tuple) -> bool:
+        """Whether :meth:`_select`'s answer (its selection, tier, away flag, score floor and
+        limits) has grasps from the first of the :meth:`passes`, with the hands away from
+        remembered failures and, with ``thin_last``, none of the thin ones admitted. (An empty
+        answer has not chosen, even when the first pass is the only one.)"""
+        return (bool(len(selection.grasps)) and away and (score_floor, tier) == self.passes()[0]
+                and limits[-1] == self.thin_last)
 
     def _select(self, f: FeasibleHands, obs: Observation):
         """Selection (step 6) over the :meth:`passes` in turn until one leaves a grasp, each pass's
@@ -695,9 +711,10 @@ class GpdPlanner:
         seen inner faces and level closing). Returns, for the pass that left a grasp (the last
         pass when none did): the index of its tier in :meth:`tiers`, whether it held the hands
         away from failures, the hands it admitted (M,) bool, the :class:`~gpd.selection.Selection`, the tier's limits
-        (min overlap, max unseen, max face unseen, min contact depth, max width; None: no
+        (min overlap, max unseen, max face unseen, min contact depth, max width, min width; None: no
         limit), and the score the pass asked for beyond the config's (``prefer_score`` or
-        None)."""
+        None). With ``thin_last`` every pass runs first with it as the min width, then, when
+        none left a grasp, again without."""
         from ..selection import select_grasps
 
         far = np.ones(len(f.grasps), dtype=bool)
@@ -708,24 +725,28 @@ class GpdPlanner:
         aways = (True, False) if self._failed else (True,)
         orders = self._orders(f)
         tiers = self.tiers()
-        for score_floor, tier in self.passes():
-            overlap, unseen, width = tiers[tier]
-            first_tier = self._is_first(unseen)
-            face = self.max_face_unseen if first_tier else None
-            depth = self.min_contact_depth if first_tier else None
-            scored = np.ones(len(f.grasps), dtype=bool) if score_floor is None else f.grasps.score >= score_floor
-            admitted = (scored & (f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth) & fits
-                        & (f.grasps.width <= (np.inf if width is None else width)))
-            if self.floor_overlap is not None and overlap == self.floor_overlap:
-                admitted &= f.on_floor(self.floor_reach)
-            for away in aways:
-                for group in orders:
-                    keep = admitted & (far if away else ~far) & group
-                    selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection,
-                                              f.table_plane, list(obs.obstacles))
-                    if len(selection.grasps):
-                        return tier, away, keep, selection, (overlap, unseen, face, depth, width), score_floor
-        return tier, away, keep, selection, (overlap, unseen, face, depth, width), score_floor
+        sweeps = (None,) if self.thin_last is None else (self.thin_last, None)
+        for min_width in sweeps:
+            wide = f.grasps.width >= (0.0 if min_width is None else min_width)
+            for score_floor, tier in self.passes():
+                overlap, unseen, width = tiers[tier]
+                first_tier = self._is_first(unseen)
+                face = self.max_face_unseen if first_tier else None
+                depth = self.min_contact_depth if first_tier else None
+                scored = np.ones(len(f.grasps), dtype=bool) if score_floor is None else f.grasps.score >= score_floor
+                admitted = (scored & (f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth) & fits
+                            & (f.grasps.width <= (np.inf if width is None else width)) & wide)
+                if self.floor_overlap is not None and overlap == self.floor_overlap:
+                    admitted &= f.on_floor(self.floor_reach)
+                limits = (overlap, unseen, face, depth, width, min_width)
+                for away in aways:
+                    for group in orders:
+                        keep = admitted & (far if away else ~far) & group
+                        selection = select_grasps(f.grasps[keep], f.cloud, f.config.hand, f.config.selection,
+                                                  f.table_plane, list(obs.obstacles))
+                        if len(selection.grasps):
+                            return tier, away, keep, selection, limits, score_floor
+        return tier, away, keep, selection, limits, score_floor
 
     def _orders(self, f: FeasibleHands) -> list[np.ndarray]:
         """The groups (each (M,) bool) that each selection pass tries in turn: with
@@ -913,4 +934,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
