@@ -90,17 +90,19 @@ WIDE = 0.055
 DEPTH_BANDS = ((0.003, 0.005), (0.005, 0.01), (0.01, 1.0))
 
 
-def _planner_rule(min_score=0.5, max_extra_span=None, long_shadow=False):
+def _planner_rule(min_score=0.5, max_extra_span=None, long_shadow=False, thin_last=None):
     """The planner's first tier, then any hand (both at 20 mm of overlap), by utility, with a
-    score floor, a span check (:meth:`gpd.sim.planners.FeasibleHands.fits_as_scored`) and the
-    unseen shares from :data:`LONG_SHADOW` shadows as options."""
+    score floor, a span check (:meth:`gpd.sim.planners.FeasibleHands.fits_as_scored`), the
+    unseen shares from :data:`LONG_SHADOW` shadows and, with ``thin_last`` (metres), the hands
+    narrower than that after all others (``GpdPlanner(thin_last=...)``) as options."""
     def rule(f):
         unseen, face = (f["unseen_long"], f["face_unseen_long"]) if long_shadow else (f["unseen"], f["face_unseen"])
         ok = f["score"] >= min_score
         if max_extra_span is not None:
             ok &= f["span"] <= f["width"] + max_extra_span
         first = (unseen <= MAX_UNSEEN) & (face <= MAX_FACE_UNSEEN) & (f["contact_depth"] >= MIN_CONTACT_DEPTH)
-        return np.where(ok, f["utility"] + 1e3 * first, -np.inf)
+        wide = np.ones(len(f["width"]), dtype=bool) if thin_last is None else f["width"] >= thin_last
+        return np.where(ok, f["utility"] + 1e3 * first + 2e3 * wide, -np.inf)
     return rule
 
 
@@ -111,6 +113,7 @@ PLANNER_RULES = {
     "planner, span <= width + 10 mm": _planner_rule(max_extra_span=0.01),
     "planner, 0.3 m shadows": _planner_rule(long_shadow=True),
     "planner, all three": _planner_rule(min_score=0.7, max_extra_span=0.01, long_shadow=True),
+    "planner, thin hands (< 8 mm) last": _planner_rule(thin_last=0.008),
 }
 
 #: Selection rules: name -> (M,) priority (higher first; -inf = not allowed), from the features.
@@ -156,7 +159,10 @@ def report(trials: list[dict], rules: dict) -> None:
             ("true 1, angle < 30", lambda r: r["true"] == 1 and r["angle_deg"] < 30),
             ("true 1, angle >= 30", lambda r: r["true"] == 1 and r["angle_deg"] >= 30),
             ("true 1, width >= 0.05", lambda r: r["true"] == 1 and r["width"] >= 0.05),
-            ("score >= 0.5 and observed FULL", lambda r: r["score"] >= 0.5 and r["observed"] == 2)]
+            ("score >= 0.5 and observed FULL", lambda r: r["score"] >= 0.5 and r["observed"] == 2),
+            ("score >= 0.5, width < 8 mm", lambda r: r["score"] >= 0.5 and r["width"] < 0.008),
+            ("score >= 0.5, width 8-15 mm", lambda r: r["score"] >= 0.5 and 0.008 <= r["width"] < 0.015),
+            ("score >= 0.5, width >= 15 mm", lambda r: r["score"] >= 0.5 and r["width"] >= 0.015)]
     for key, label in (("unseen", "finger unseen"), ("unseen_final", "final unseen"), ("face_unseen", "inner face unseen")):
         for lo, hi in ((0, 0.02), (0.02, 0.1), (0.1, 0.3), (0.3, 1.01)):
             bins.append((f"{label} {lo:.2f}-{hi:.2f}", lambda r, key=key, lo=lo, hi=hi: lo <= r[key] < hi))
