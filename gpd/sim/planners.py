@@ -196,7 +196,10 @@ PREFER_WIDTH = None
 #: selection pass (``thin_last``, ``gpd bench clutter --thin-last-mm``). 0.008 is where the VGN
 #: protocol's success test stands (the fingers more than 10% of the Panda's 0.08 m apart after
 #: closing, :class:`gpd.sim.execute.ExecutionParams`): a hand that holds a thin object as thin as
-#: the cloud measures it cannot count as a success there.
+#: the cloud measures it cannot count as a success there. Measured at 0.008 on 5 x 10 VGN pile
+#: rounds (YCB test objects), paired with the default on the same machine: it changed 6 rounds,
+#: each by swapping a thin hand (3 of 6 lifted) for a wider one (3 of 6 lifted); those rounds
+#: lifted 16 of 30 against 20 of 28, GSR 78.5 against 80.7 (experiments/README.md). Off.
 THIN_LAST = None
 
 #: The score under which the simulated planners drop a scored hand before selection
