@@ -199,7 +199,8 @@ PREFER_WIDTH = None
 #: the cloud measures it cannot count as a success there. Measured at 0.008 on 5 x 10 VGN pile
 #: rounds (YCB test objects), paired with the default on the same machine: it changed 6 rounds,
 #: each by swapping a thin hand (3 of 6 lifted) for a wider one (3 of 6 lifted); those rounds
-#: lifted 16 of 30 against 20 of 28, GSR 78.5 against 80.7 (experiments/README.md). Off.
+#: lifted 16 of 30 against 20 of 28, GSR 78.5 against 80.7; packed, 4 rounds, 16 of 17 against
+#: 13 of 15, GSR 92.3 against 91.7 (experiments/README.md). Within the seeds' spread: off.
 THIN_LAST = None
 
 #: The score under which the simulated planners drop a scored hand before selection
