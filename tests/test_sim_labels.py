@@ -35,7 +35,7 @@ def test_sim_label_config_alternates_scenes_and_holds_out_both_kinds():
     for bad in ({"scene": "tray"}, {"objects": 0}, {"states": 0}, {"random": -1}, {"random": 0, "top": 0},
                 {"min_overlap": -0.001}, {"object_scale": (0.9, 0.8)}, {"val_every": 1.5}, {"planner": -1},
                 {"advance": "random"}, {"hard_only": 1, "advance": "planner"}, {"hard_only": True},
-                {"random": 0, "top": 0, "planner": 0}):
+                {"random": 0, "top": 0, "planner": 0}, {"shapes": "coarse"}):
         with pytest.raises(GpdInputError):
             SimLabelConfig(**bad)
     assert SimLabelConfig(random=0, top=0, planner=2, advance="planner", hard_only=True).hard_only
@@ -217,9 +217,11 @@ def test_cli_dataset_sim_hard_states_and_merge(tmp_path):
         assert sorted(set(shard.view.tolist())) == list(range(len(shard.views_points)))  # labelled states only
         assert all(0 <= t["step"] < 3 for t in trials)
     easy = tmp_path / "easy"
-    r = subprocess.run(base[:4] + [str(easy)] + base[4:] + ["--scenes", "1", "--states", "1"],
+    r = subprocess.run(base[:4] + [str(easy)] + base[4:] + ["--scenes", "1", "--states", "1", "--shapes", "fine"],
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
+    assert manifest["sim_labels"]["shapes"] == "pybullet"  # the default
+    assert json.loads((easy / "manifest.json").read_text())["sim_labels"]["shapes"] == "fine"
 
     both = tmp_path / "both"
     r = subprocess.run([GPD, "dataset", "merge", str(both), str(hard), str(easy)], capture_output=True, text=True,
@@ -301,10 +303,10 @@ def test_the_planner_defaults_to_the_sim_fine_tuned_model():
                zip(sim.model.state_dict().values(), shipped.model.state_dict().values()))
 
 
-def test_labelled_scenes_keep_pybullets_shapes_whatever_the_bench_default(monkeypatch):
+def test_labelled_scenes_keep_pybullets_shapes_unless_asked_for_the_fine_ones(monkeypatch):
     """label_scene builds its world with LABEL_PHYSICS, pybullet's own V-HACD settings (0.0025,
     100,000 voxels), the shapes the shipped sim model's labels were made on, while the benchmark's
-    default physics is the finer one."""
+    default physics is the finer one; ``shapes="fine"`` labels on the benchmark's."""
     import gpd.sim.world as world
     from gpd.sim.labels import LABEL_PHYSICS, label_scene
 
@@ -323,4 +325,26 @@ def test_labelled_scenes_keep_pybullets_shapes_whatever_the_bench_default(monkey
     box = trimesh.creation.box(extents=(0.04, 0.05, 0.06))
     with pytest.raises(Stop):
         label_scene(0, [(f"box{i}", box) for i in range(5)], SimLabelConfig(), seed=0)
-    assert built == [LABEL_PHYSICS]
+    with pytest.raises(Stop):
+        label_scene(0, [(f"box{i}", box) for i in range(5)], SimLabelConfig(shapes="fine"), seed=0)
+    assert built == [LABEL_PHYSICS, world.ObjectPhysics()]
+
+
+def test_shards_from_before_the_shapes_option_resume_as_pybullet_shapes(monkeypatch):
+    """A shard whose stored settings predate ``SimLabelConfig.shapes`` was labelled on pybullet's
+    shapes: a rerun with those keeps it, a rerun with the fine shapes relabels it."""
+    import dataclasses
+    import gpd.dataset.shards as shards
+    from gpd.sim.labels import _finished, _settings
+
+    old = _settings(SimLabelConfig(), 3, "m", "w")
+    del old["sim_labels"]["shapes"]
+
+    class Stored:
+        attrs = {"settings": json.dumps(old)}
+
+    monkeypatch.setattr(shards, "finished_shard", lambda path: Stored())
+    assert _finished("x.h5", _settings(SimLabelConfig(), 3, "m", "w")) is not None
+    assert _finished("x.h5", _settings(SimLabelConfig(shapes="fine"), 3, "m", "w")) is None
+    assert _finished("x.h5", _settings(SimLabelConfig(), 4, "m", "w")) is None
+    assert "shapes" in dataclasses.asdict(SimLabelConfig())

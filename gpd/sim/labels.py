@@ -62,6 +62,12 @@ ADVANCES = ("success", "planner")
 #: makes the same labels.
 LABEL_PHYSICS = ObjectPhysics(vhacd_resolution=VHACD_DEFAULT_RESOLUTION, vhacd_concavity=VHACD_DEFAULT_CONCAVITY)
 
+#: The objects' collision shapes in labelled scenes (:attr:`SimLabelConfig.shapes`): "pybullet",
+#: :data:`LABEL_PHYSICS` (the shipped model's labels); "fine", the benchmark's default
+#: :class:`gpd.sim.world.ObjectPhysics` (finer V-HACD pieces), so labels come from the shapes the
+#: benchmark executes on.
+SHAPES = ("pybullet", "fine")
+
 
 @dataclass(frozen=True)
 class SimLabelConfig:
@@ -80,7 +86,8 @@ class SimLabelConfig:
     label only the hard states, those where the planner's first pass (a first-tier hand
     scoring :data:`gpd.sim.planners.PREFER_SCORE` or more) leaves no grasp on one search, the
     states the benchmark's lower tiers serve; the other states are passed through unlabelled
-    (needs ``advance="planner"``).
+    (needs ``advance="planner"``); shapes: the objects' collision shapes (:data:`SHAPES`,
+    :meth:`physics`).
     """
 
     scene: str = "mixed"
@@ -94,6 +101,7 @@ class SimLabelConfig:
     planner: int = 0
     advance: str = "success"
     hard_only: bool = False
+    shapes: str = "pybullet"
 
     def __post_init__(self):
         if self.scene not in SCENE_KINDS:
@@ -110,6 +118,8 @@ class SimLabelConfig:
             raise GpdInputError("sim labels: random + top + planner must be at least 1")
         if self.advance not in ADVANCES:
             raise GpdInputError(f"sim labels: advance must be one of {', '.join(ADVANCES)}, got {self.advance!r}")
+        if self.shapes not in SHAPES:
+            raise GpdInputError(f"sim labels: shapes must be one of {', '.join(SHAPES)}, got {self.shapes!r}")
         if not isinstance(self.hard_only, bool):
             raise GpdInputError(f"sim labels: hard_only must be True or False, got {self.hard_only!r}")
         if self.hard_only and self.advance != "planner":
@@ -121,6 +131,11 @@ class SimLabelConfig:
             lo, hi = self.object_scale
             if not 0 < lo <= hi:
                 raise GpdInputError(f"sim labels: object_scale must be 0 < low <= high, got {self.object_scale}")
+
+    def physics(self) -> ObjectPhysics:
+        """The objects' physics in the labelled scenes: :data:`LABEL_PHYSICS` for shapes
+        "pybullet", the benchmark's default :class:`gpd.sim.world.ObjectPhysics` for "fine"."""
+        return LABEL_PHYSICS if self.shapes == "pybullet" else ObjectPhysics()
 
     def scene_kind(self, index: int) -> str:
         """The scene kind of scene ``index``."""
@@ -228,7 +243,7 @@ def label_scene(index: int, pool, config: SimLabelConfig, seed: int, model: str 
     parts = {k: [] for k in ("images", "labels", "T", "width", "state")}
     cams_T, points, trials = [], [], []
     objects, scales = [], []
-    with SimWorld(physics=LABEL_PHYSICS) as world:
+    with SimWorld(physics=config.physics()) as world:
         hand = PandaHand(world)
         hand.park()
         obs = scene_view(world, chosen, protocol, rng)
@@ -324,7 +339,12 @@ def _finished(path: str, settings: dict):
 
     shard = finished_shard(path)
     stored = None if shard is None else shard.attrs.get("settings")
-    return shard if stored is not None and json.loads(stored) == settings else None
+    if stored is None:
+        return None
+    stored = json.loads(stored)
+    # shards written before SimLabelConfig.shapes existed were labelled on pybullet's shapes
+    stored.get("sim_labels", {}).setdefault("shapes", "pybullet")
+    return shard if stored == settings else None
 
 
 _POOLS: dict = {}  # per process: the object pool of each mesh list, loaded once
@@ -437,5 +457,5 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
     return manifest
 
 
-__all__ = ["ADVANCES", "LABEL_PHYSICS", "SCENE_KINDS", "SceneLabels", "SimLabelConfig", "build_sim_dataset", "label_scene", "pick_hands",
+__all__ = ["ADVANCES", "LABEL_PHYSICS", "SCENE_KINDS", "SHAPES", "SceneLabels", "SimLabelConfig", "build_sim_dataset", "label_scene", "pick_hands",
            "selectable"]
