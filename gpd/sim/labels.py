@@ -65,7 +65,9 @@ LABEL_PHYSICS = ObjectPhysics(vhacd_resolution=VHACD_DEFAULT_RESOLUTION, vhacd_c
 #: The objects' collision shapes in labelled scenes (:attr:`SimLabelConfig.shapes`): "pybullet",
 #: :data:`LABEL_PHYSICS` (the shipped model's labels); "fine", the benchmark's default
 #: :class:`gpd.sim.world.ObjectPhysics` (finer V-HACD pieces), so labels come from the shapes the
-#: benchmark executes on.
+#: benchmark executes on. Fine-tuning the shipped model on 60 piles labelled on "fine" lowered the
+#: benchmark's pile GSR (74.8 against 80.7; experiments/README.md, "Labels on the finer shapes"),
+#: so "pybullet" stays the default.
 SHAPES = ("pybullet", "fine")
 
 
