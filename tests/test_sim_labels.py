@@ -336,9 +336,10 @@ def test_shards_from_before_the_shapes_option_resume_as_pybullet_shapes(monkeypa
     import dataclasses
     import gpd.dataset.shards as shards
     from gpd.sim.labels import _finished, _settings
+    from gpd.sim.world import FINE_VHACD_CONCAVITY
 
     old = _settings(SimLabelConfig(), 3, "m", "w")
-    del old["sim_labels"]["shapes"]
+    del old["sim_labels"]["shapes"], old["physics"]
 
     class Stored:
         attrs = {"settings": json.dumps(old)}
@@ -348,3 +349,11 @@ def test_shards_from_before_the_shapes_option_resume_as_pybullet_shapes(monkeypa
     assert _finished("x.h5", _settings(SimLabelConfig(shapes="fine"), 3, "m", "w")) is None
     assert _finished("x.h5", _settings(SimLabelConfig(), 4, "m", "w")) is None
     assert "shapes" in dataclasses.asdict(SimLabelConfig())
+    # the settings name the physics itself, so a later change of the fine shapes' constants relabels
+    fine = _settings(SimLabelConfig(shapes="fine"), 3, "m", "w")
+    assert fine["physics"]["vhacd_concavity"] == FINE_VHACD_CONCAVITY
+    stored = json.dumps(fine)
+    monkeypatch.setattr(shards, "finished_shard", lambda path: type("S", (), {"attrs": {"settings": stored}})())
+    assert _finished("x.h5", fine) is not None
+    fine["physics"]["vhacd_concavity"] = 0.001
+    assert _finished("x.h5", fine) is None

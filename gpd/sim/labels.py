@@ -320,8 +320,8 @@ def label_scene(index: int, pool, config: SimLabelConfig, seed: int, model: str 
 
 
 def _settings(config: SimLabelConfig, seed: int, meshes_sha: str, model_sha: str) -> dict:
-    return {"seed": int(seed), "sim_labels": dataclasses.asdict(config), "meshes_sha256": meshes_sha,
-            "model_sha256": model_sha}
+    return {"seed": int(seed), "sim_labels": dataclasses.asdict(config), "physics": dataclasses.asdict(config.physics()),
+            "meshes_sha256": meshes_sha, "model_sha256": model_sha}
 
 
 def _shard(labels: SceneLabels, settings: dict, index: int, config: SimLabelConfig, image):
@@ -346,6 +346,7 @@ def _finished(path: str, settings: dict):
     stored = json.loads(stored)
     # shards written before SimLabelConfig.shapes existed were labelled on pybullet's shapes
     stored.get("sim_labels", {}).setdefault("shapes", "pybullet")
+    stored.setdefault("physics", dataclasses.asdict(LABEL_PHYSICS))
     return shard if stored == settings else None
 
 
