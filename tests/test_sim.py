@@ -1230,6 +1230,10 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
     assert merge_results([a, {**newer_b, "thin_last": None}], ["a.json", "b.json"])["overall"] == m["overall"]
     with pytest.raises(GpdInputError, match=r"^b\.json: thin_last differs"):
         merge_results([a, {**newer_b, "thin_last": 0.008}], ["a.json", "b.json"])
+    # and far_shift: off in every earlier run
+    assert merge_results([a, {**newer_b, "far_shift": None}], ["a.json", "b.json"])["overall"] == m["overall"]
+    with pytest.raises(GpdInputError, match=r"^b\.json: far_shift differs"):
+        merge_results([a, {**newer_b, "far_shift": 0.01}], ["a.json", "b.json"])
 
 
 def test_object_pool_takes_the_objects_narrower_than_the_limit_in_any_pose(tmp_path):
@@ -1372,7 +1376,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["max_width"] == 0.065  # the CLI's default width limit (PANDA_MAX_WIDTH), in metres
     assert res["pool_width"] == 0.08 and res["pool"] == ["Amicelli", "BakingSoda"]  # vgn: the Panda's opening
     assert res["search_floor"] is None  # off unless asked for
-    assert res["first_round"] == 0 and res["thin_last"] is None  # the defaults, recorded
+    assert res["first_round"] == 0 and res["thin_last"] is None and res["far_shift"] is None  # the defaults, recorded
     assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
     assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])
     assert "| vgn packed" in r.stdout
@@ -1396,7 +1400,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
                         ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
                         ("--pool-width-mm", "0"), ("--pool-width-mm", "81"),
-                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
+                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],
@@ -1590,3 +1594,44 @@ def test_collision_file_follows_the_physics_decomposition_settings():
     collision_file(recorder, shifted, ObjectPhysics(vhacd_concavity=0.0025, vhacd_resolution=100_000))
     collision_file(recorder, shifted, ObjectPhysics())
     assert recorder.calls == [{"resolution": 100_000}, {"resolution": 1_000_000, "concavity": 0.0005}]
+
+
+def test_far_slide_moves_hands_towards_the_unseen_side_within_the_opening():
+    """A slab 40 mm across between the fingers of a top-down hand closing along world x: a
+    camera on the -x side slides the hand to +x (its far side) by far_shift, at most so far that
+    5 mm stay between the slab and the near pad (80 mm opening: (80 - 40) / 2 - 5 = 15 mm); a
+    camera on the +x side slides it the other way; one along the hand's axis, not at all; the
+    cosine scales it in between; the planner refuses a non-positive shift."""
+    from gpd.config import Config
+    from gpd.scoring.scorers import AntipodalScorer
+    from gpd.sim.planners import FAR_CLEARANCE, GpdPlanner, far_slide
+
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # approach, closing, axis
+    y, z = np.meshgrid(np.linspace(-0.02, 0.02, 21), np.linspace(-0.005, 0.005, 5))
+    slab = np.column_stack([y.ravel(), z.ravel(), np.full(y.size, -0.03)])  # world (x, y, z): 30 mm below the hand
+    assert FAR_CLEARANCE == 0.005
+    far = np.array([-1.0, 0.0, 0.0])
+    np.testing.assert_allclose(far_slide(T[None], slab, far, 0.01), [0.01], atol=1e-12)
+    np.testing.assert_allclose(far_slide(T[None], slab, far, 0.03), [0.015], atol=1e-12)
+    np.testing.assert_allclose(far_slide(T[None], slab, -far, 0.01), [-0.01], atol=1e-12)
+    np.testing.assert_allclose(far_slide(T[None], slab, [0.0, 1.0, 0.0], 0.01), [0.0], atol=1e-12)
+    c = np.cos(np.pi / 3)
+    np.testing.assert_allclose(far_slide(T[None], slab, [-c, np.sin(np.pi / 3), 0.0], 0.01), [0.01 * c], atol=1e-12)
+    wide = slab * [2.0, 1.0, 1.0]  # 80 mm: no room left
+    np.testing.assert_allclose(far_slide(T[None], wide, far, 0.01), [0.0], atol=1e-12)
+    assert far_slide(np.zeros((0, 4, 4)), slab, far, 0.01).shape == (0,)
+    for bad in (0.0, -0.01):
+        with pytest.raises(ValueError):
+            GpdPlanner(AntipodalScorer(), Config(), np.random.default_rng(0), far_shift=bad)
+    # in the Panda fit (no push, so only the centring and the slide move the hand): off, the hand
+    # stays centred on the slab; on, it moves 10 mm to the far side; no camera, no slide
+    g = Grasps(T[None], [0.04], [0.9], [[0.0, 0.0, -0.03]], [0])
+    kw = {"max_advance": 0.0}
+    off, _, _ = GpdPlanner(AntipodalScorer(), Config(), np.random.default_rng(0), **kw)._fit_panda(g, slab, None, far)
+    on = GpdPlanner(AntipodalScorer(), Config(), np.random.default_rng(0), far_shift=0.01, **kw)
+    moved, _, span = on._fit_panda(g, slab, None, far)
+    np.testing.assert_allclose(off.T_cloud_hand[0, :3, 3], [0.0, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(moved.T_cloud_hand[0, :3, 3], [0.01, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(span, [0.04], atol=1e-9)  # the slab is still all between the fingers
+    np.testing.assert_allclose(on._fit_panda(g, slab, None)[0].T_cloud_hand, off.T_cloud_hand, atol=1e-12)

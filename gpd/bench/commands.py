@@ -166,6 +166,7 @@ def cmd_bench_clutter(args) -> int:
     min_contact_depth = _mm_or_off("--min-contact-depth-mm", args.min_contact_depth_mm, 40)
     prefer_width = _mm_or_off("--prefer-width-mm", args.prefer_width_mm, 80, "the preference")
     thin_last = _mm_or_off("--thin-last-mm", args.thin_last_mm, 80, "the rule")
+    far_shift = _mm_or_off("--far-shift-mm", args.far_shift_mm, 40, "the slide")
     if not 0 <= args.prefer_level_deg < 90:
         raise GpdInputError(f"--prefer-level-deg: must be at least 0 and under 90 degrees (0 turns the preference off), "
                             f"got {args.prefer_level_deg:g}")
@@ -236,7 +237,7 @@ def cmd_bench_clutter(args) -> int:
                                  max_extra_span=max_extra_span, shadow_length=shadow_length,
                                  floor_overlap=floor_overlap, prefer_score=prefer_score,
                                  prefer_scope=args.prefer_scope, prefer_level=prefer_level,
-                                 prefer_face_unseen=prefer_face_unseen, thin_last=thin_last)
+                                 prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -264,7 +265,7 @@ def cmd_bench_clutter(args) -> int:
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
                max_extra_span=max_extra_span, shadow_length=shadow_length, prefer_width=prefer_width,
                floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
-               prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, search_floor=search_floor,
+               prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift, search_floor=search_floor,
                objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics),
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     _print_clutter(res, label)
@@ -298,7 +299,7 @@ def cmd_bench_merge(args) -> int:
 def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
-                                PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST)
+                                PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT)
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
     from .clutter import CONTINGENCIES
@@ -406,6 +407,11 @@ def _add_bench_clutter_parser(bsub) -> None:
                    help="try the grasps narrower than this many millimetres, as measured on the cloud, only when no "
                         "selection pass leaves a wider one (default " + ("0: off" if THIN_LAST is None else f"{THIN_LAST * 1000:g}")
                         + "; 8 is the VGN success test's 10%% of the Panda's opening)")
+    c.add_argument("--far-shift-mm", type=float, default=_off_mm(FAR_SHIFT),
+                   help="after centring, slide each grasp up to this many millimetres along its closing direction "
+                        "towards the side the cameras did not see, scaled by how far that direction points along "
+                        "their ray, keeping 5 mm between the seen points and the near finger (default "
+                        + ("0: off" if FAR_SHIFT is None else f"{FAR_SHIFT * 1000:g}") + ")")
     c.add_argument("--prefer-level-deg", type=float, default=0.0 if PREFER_LEVEL is None else math.degrees(PREFER_LEVEL),
                    help="within each selection pass, try first the grasps whose fingers close within this many degrees "
                         "of the table plane (default " + ("0: no preference" if PREFER_LEVEL is None

@@ -203,6 +203,16 @@ PREFER_WIDTH = None
 #: 13 of 15, GSR 92.3 against 91.7 (experiments/README.md). Within the seeds' spread: off.
 THIN_LAST = None
 
+#: Metres or None (off): after centring, slide each hand along its closing direction towards the
+#: side the cameras did not see, by up to this much (``far_shift``). The hand is centred on what
+#: the view saw, so an object's unseen far side meets the far finger first: on 5 x 10 VGN piles
+#: (YCB test objects) 23 of the 30 hands that stopped 2 mm or more short on the way in stopped on
+#: the fingertip on the camera's far side, and 12 of the 30 lifted (experiments/README.md).
+FAR_SHIFT = None
+
+#: Metres: the least room ``far_shift`` leaves between the seen points and the near finger's pad.
+FAR_CLEARANCE = 0.005
+
 #: The score under which the simulated planners drop a scored hand before selection
 #: (:func:`sim_config` ``min_score``; the LeNet's output is a probability). 0.7 (with a 10 mm
 #: span check, :data:`MAX_EXTRA_SPAN`) left the first tier's success where it was (piles 86.4%
@@ -534,6 +544,12 @@ class GpdPlanner:
             the cloud) are left out of every one of the :meth:`passes`, which then run again with
             them only when none left a grasp; a thin hand so chosen is not the first pass's, so
             the planner searches again before sending it.
+        far_shift: metres or None (:data:`FAR_SHIFT`); after centring, each hand slides along
+            its closing direction towards the cameras' far side by ``far_shift`` times the
+            cosine between its closing direction and the ray from the cameras' mean position
+            to the hand, at most so far that :data:`FAR_CLEARANCE` is left between the seen
+            points and the near finger's pad (the Panda's 0.08 m opening less what is seen
+            between the fingers).
         max_searches: how many candidate searches (fresh draws of sample points on the same
             observation, their hands pooled) may run: a further one runs while selection finds no
             grasp in the first of the :meth:`passes` (:data:`MAX_SEARCHES`).
@@ -581,7 +597,8 @@ class GpdPlanner:
                  shadow_length: float = SHADOW_LENGTH, floor_overlap: float | None = FLOOR_OVERLAP,
                  floor_reach: float = FLOOR_REACH, prefer_score: float | None = PREFER_SCORE,
                  prefer_scope: str = PREFER_SCOPE, prefer_level: float | None = PREFER_LEVEL,
-                 prefer_face_unseen: float | None = PREFER_FACE_UNSEEN, thin_last: float | None = THIN_LAST):
+                 prefer_face_unseen: float | None = PREFER_FACE_UNSEEN, thin_last: float | None = THIN_LAST,
+                 far_shift: float | None = FAR_SHIFT):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -633,6 +650,9 @@ class GpdPlanner:
         if thin_last is not None and not thin_last > 0:
             raise ValueError(f"GpdPlanner: thin_last must be positive metres, got {thin_last}")
         self.thin_last = None if thin_last is None else float(thin_last)
+        if far_shift is not None and not far_shift > 0:
+            raise ValueError(f"GpdPlanner: far_shift must be positive metres, got {far_shift}")
+        self.far_shift = None if far_shift is None else float(far_shift)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
@@ -855,7 +875,8 @@ class GpdPlanner:
         if prune:
             rows = rows[kept_anywhere]
             scored = scored[rows]
-        scored, overlap, span = self._fit_panda(scored, cand.cloud.points, cand.table_plane)
+        scored, overlap, span = self._fit_panda(scored, cand.cloud.points, cand.table_plane,
+                                                obs.T_world_cameras[:, :3, 3].mean(axis=0))
         if self.panda_check and len(scored):
             free = panda_collision_free(scored.T_cloud_hand, cand.cloud.points)
             scored, overlap, span, rows = scored[free], overlap[free], span[free], rows[free]
@@ -881,10 +902,13 @@ class GpdPlanner:
         return FeasibleHands(scored, overlap, unseen, cand.cloud, cand.table_plane, cfg, len(cand.grasps), face, depth,
                              span, tips, kept, funnel)
 
-    def _fit_panda(self, grasps: Grasps, points: np.ndarray, table_plane) -> tuple[Grasps, np.ndarray, np.ndarray]:
-        """The robot's own push (``max_advance``) and centring (``centre``) of the scored hands
-        against the cloud ``points`` (N, 3), their fingers' overlap with what is between them
-        (M,) and its span along the closing direction (M,), metres (the table left out)."""
+    def _fit_panda(self, grasps: Grasps, points: np.ndarray, table_plane,
+                   camera: np.ndarray | None = None) -> tuple[Grasps, np.ndarray, np.ndarray]:
+        """The robot's own push (``max_advance``), centring (``centre``) and slide to the far side
+        (``far_shift``, from ``camera`` (3,), the cameras' mean position, cloud frame, metres) of
+        the scored hands against the cloud ``points`` (N, 3), their fingers' overlap with what is
+        between them (M,) and its span along the closing direction (M,), metres (the table left
+        out)."""
         from .hand import advanced, panda_advance, panda_closing_region, panda_grip
 
         if not len(grasps):
@@ -899,12 +923,34 @@ class GpdPlanner:
             half_pad = float(panda_closing_region()[1][2])
             T = np.array(grasps.T_cloud_hand)
             T[:, :3, 3] += offset[:, None] * T[:, :3, 1] + np.clip(axis_offset, -half_pad, half_pad)[:, None] * T[:, :3, 2]
+            if self.far_shift is not None and camera is not None:
+                T[:, :3, 3] += far_slide(T, above, camera, self.far_shift)[:, None] * T[:, :3, 1]
             grasps = dataclasses.replace(grasps, T_cloud_hand=T)
             if self.max_advance > 0:  # what is ahead changed; the push stays within max_advance in all
                 more = np.minimum(panda_advance(grasps.T_cloud_hand, points, self.max_advance), self.max_advance - pushed)
                 grasps = advanced(grasps, more)
         _, overlap, _, _, span = panda_grip(grasps.T_cloud_hand, above)
         return grasps, overlap, span
+
+
+def far_slide(T_cloud_hand: np.ndarray, points: np.ndarray, camera: np.ndarray, far_shift: float,
+              clearance: float = FAR_CLEARANCE) -> np.ndarray:
+    """(M,) metres along each hand's closing direction (hand +y) that moves centred Panda hands
+    ``T_cloud_hand`` (M, 4, 4) towards the side a camera at ``camera`` (3,) did not see:
+    ``far_shift`` times the cosine between the closing direction and the camera's ray to the
+    hand, at most half the room the Panda's opening leaves beside the ``points`` (N, 3, cloud
+    frame) between its fingers, less ``clearance`` (never below 0)."""
+    from .hand import PANDA_MAX_OPENING, panda_grip
+
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    if not len(T):
+        return np.zeros(0)
+    ray = T[:, :3, 3] - np.asarray(camera, dtype=np.float64).reshape(1, 3)
+    ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-12)
+    cos = np.einsum("ij,ij->i", T[:, :3, 1], ray)
+    _, _, _, _, span = panda_grip(T, points)
+    room = np.maximum(0.0, (PANDA_MAX_OPENING - span) / 2 - clearance)
+    return np.sign(cos) * np.minimum(far_shift * np.abs(cos), room)
 
 
 def planner_from_name(name: str, rng: np.random.Generator, model: str | None = None, threads: int = 1,
@@ -938,4 +984,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
