@@ -207,7 +207,9 @@ THIN_LAST = None
 #: side the cameras did not see, by up to this much (``far_shift``). The hand is centred on what
 #: the view saw, so an object's unseen far side meets the far finger first: on 5 x 10 VGN piles
 #: (YCB test objects) 23 of the 30 hands that stopped 2 mm or more short on the way in stopped on
-#: the fingertip on the camera's far side, and 12 of the 30 lifted (experiments/README.md).
+#: the fingertip on the camera's far side, and 12 of the 30 lifted (experiments/README.md). At
+#: 0.01 on 2 x 10 of those piles it was level (GSR 82.6 against 81.8, DR 80.4 against 76.3) and
+#: as many hands stopped short on the far finger (10 against 9), so it is off.
 FAR_SHIFT = None
 
 #: Metres: the least room ``far_shift`` leaves between the seen points and the near finger's pad.
