@@ -334,17 +334,20 @@ def test_shards_from_before_the_shapes_option_resume_as_pybullet_shapes(monkeypa
     """A shard whose stored settings predate ``SimLabelConfig.shapes`` was labelled on pybullet's
     shapes: a rerun with those keeps it, a rerun with the fine shapes relabels it."""
     import dataclasses
+    from types import SimpleNamespace
+
     import gpd.dataset.shards as shards
     from gpd.sim.labels import _finished, _settings
     from gpd.sim.world import FINE_VHACD_CONCAVITY
 
+    def serve(settings):
+        """Every shard path reads as a finished shard holding ``settings`` (as they are now)."""
+        stored = json.dumps(settings)
+        monkeypatch.setattr(shards, "finished_shard", lambda path: SimpleNamespace(attrs={"settings": stored}))
+
     old = _settings(SimLabelConfig(), 3, "m", "w")
     del old["sim_labels"]["shapes"], old["physics"]
-
-    class Stored:
-        attrs = {"settings": json.dumps(old)}
-
-    monkeypatch.setattr(shards, "finished_shard", lambda path: Stored())
+    serve(old)
     assert _finished("x.h5", _settings(SimLabelConfig(), 3, "m", "w")) is not None
     assert _finished("x.h5", _settings(SimLabelConfig(shapes="fine"), 3, "m", "w")) is None
     assert _finished("x.h5", _settings(SimLabelConfig(), 4, "m", "w")) is None
@@ -352,8 +355,7 @@ def test_shards_from_before_the_shapes_option_resume_as_pybullet_shapes(monkeypa
     # the settings name the physics itself, so a later change of the fine shapes' constants relabels
     fine = _settings(SimLabelConfig(shapes="fine"), 3, "m", "w")
     assert fine["physics"]["vhacd_concavity"] == FINE_VHACD_CONCAVITY
-    stored = json.dumps(fine)
-    monkeypatch.setattr(shards, "finished_shard", lambda path: type("S", (), {"attrs": {"settings": stored}})())
+    serve(fine)
     assert _finished("x.h5", fine) is not None
     fine["physics"]["vhacd_concavity"] = 0.001
     assert _finished("x.h5", fine) is None
