@@ -15,7 +15,7 @@ trimesh = pytest.importorskip("trimesh")
 
 from gpd.sim import clutter  # noqa: E402
 from gpd.sim.execute import ExecutionParams, execute_grasp, target_object  # noqa: E402
-from gpd.sim.hand import FINGER_LENGTH, PALM_Z, PandaHand, T_hand_panda  # noqa: E402
+from gpd.sim.hand import FINGER_JOINT_Z, FINGER_LENGTH, PALM_Z, PandaHand, T_hand_panda  # noqa: E402
 from gpd.sim.planners import Observation  # noqa: E402
 from gpd.sim.world import SimWorld  # noqa: E402
 from gpd.types import Grasps, HandGeometry  # noqa: E402
@@ -872,6 +872,11 @@ def test_grasp_on_box_that_fits_succeeds_and_box_leaves():
         assert 0.045 < res.opening < 0.06  # the fingers stopped on the 5 cm box
         assert world.objects == []
         assert res.stop_contact is None  # it reached its pose
+        # each pad pressed flat on a side of the box, about the fingers' force, inside the tips
+        assert not res.squeezed and len(res.grip) == 2
+        for g in res.grip:
+            assert g["contacts"] >= 1 and g["force"] > 20.0
+            assert abs(g["lean"]) < np.radians(5.0) and g["tip_distance"] > 0.0
 
 
 def test_grasp_on_air_is_a_miss():
@@ -910,6 +915,59 @@ def test_box_wider_than_the_hand_is_not_lifted():
         assert stop["point"][2] == pytest.approx(0.10, abs=0.002)
         assert stop["in_hand"][0] == pytest.approx(tips, abs=0.002)
         assert 0.039 < abs(stop["in_hand"][1]) < 0.067 and np.sign(stop["in_hand"][1]) == (1 if stop["part"] == "finger+y" else -1)
+
+
+def test_finger_grip_lean_and_tip_distance_on_analytic_contacts():
+    """The push of the object on a finger, in the (approach, closing) plane: along the closing
+    direction is a lean of 0; tilted back towards the palm by a, a lean of a, on either finger."""
+    from gpd.sim.hand import finger_grip, squeezed_out
+
+    a = np.radians(30.0)
+    # the +y finger: the object pushes it towards +y; leaning back means a -x component
+    g = finger_grip([[0.040, 0.03, 0.0], [0.030, 0.03, 0.005]], [[-np.sin(a), np.cos(a), 0.0]] * 2, [10.0, 30.0],
+                    1.0, 0.046)
+    assert g["contacts"] == 2 and g["force"] == pytest.approx(40.0)
+    assert g["lean"] == pytest.approx(a, abs=1e-4)
+    assert g["tip_distance"] == pytest.approx(0.046 - (10 * 0.040 + 30 * 0.030) / 40, abs=1e-5)
+    # the -y finger, mirrored; and a surface facing the tips instead leans the other way
+    assert finger_grip([[0.04, -0.03, 0.0]], [[-np.sin(a), -np.cos(a), 0.0]], [5.0], -1.0, 0.046)["lean"] == pytest.approx(a, abs=1e-4)
+    assert finger_grip([[0.04, -0.03, 0.0]], [[np.sin(a), -np.cos(a), 0.0]], [5.0], -1.0, 0.046)["lean"] == pytest.approx(-a, abs=1e-4)
+    # the resultant decides: two equal pushes at +a and -a cancel
+    g = finger_grip([[0.04, 0.03, 0.0]] * 2, [[-np.sin(a), np.cos(a), 0.0], [np.sin(a), np.cos(a), 0.0]], [7.0, 7.0],
+                    1.0, 0.046)
+    assert g["lean"] == pytest.approx(0.0, abs=1e-9)
+    # nothing touched: no lean, no distance
+    empty = finger_grip(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), 1.0, 0.046)
+    assert empty == {"contacts": 0, "force": 0.0, "tip_distance": None, "lean": None}
+    # squeezed out beyond the friction cone's half-angle only: atan(0.8) = 38.7 degrees
+    lean = lambda deg: {"contacts": 1, "force": 1.0, "tip_distance": 0.0, "lean": np.radians(deg)}  # noqa: E731
+    assert squeezed_out([lean(40.0), empty], 0.8) and not squeezed_out([lean(38.0), lean(-60.0)], 0.8)
+    assert not squeezed_out([empty, empty], 0.8)
+
+
+@pytest.mark.parametrize("above, lifted", [(0.0, True), (0.8, False)])
+def test_ball_held_past_its_widest_section_is_squeezed_out(above, lifted):
+    """A 3 cm ball on the table, grasped from above with the fingertips ``above`` x r over its
+    centre: at its widest section (0) it is held flat and lifted; at 0.8 r the tips meet it
+    where its surface leans back by asin(0.8) = 53 degrees, beyond the friction cone (38.7), and
+    it slips out as the hand lifts."""
+    r = 0.03
+    world = SimWorld()
+    hand = PandaHand(world)
+    hand.park()
+    T = np.eye(4)
+    T[2, 3] = r
+    obj = world.add_object(trimesh.creation.icosphere(subdivisions=4, radius=r), T, "ball")
+    world.settle()
+    with world:
+        c = world.object_pose(obj)[:3, 3]
+        tips = FINGER_LENGTH + FINGER_JOINT_Z - PALM_Z
+        res = execute_grasp(world, hand, top_grasp(c[0], c[1], c[2] + above * r + tips))
+        assert res.success == lifted and res.squeezed == (not lifted)
+        assert res.failure == (None if lifted else "slipped")
+        for g in res.grip:
+            assert g["contacts"] >= 1
+            assert g["lean"] == pytest.approx(np.arcsin(above), abs=np.radians(6.0))
 
 
 def test_target_is_the_object_in_the_closing_region():
@@ -1134,8 +1192,8 @@ def test_summarise_hand_made_log():
     rounds = [
         {"objects": ["a", "b", "c"], "removed": ["a", "b"], "fell_out": ["c"], "end": "cleared", "seconds": 10.0,
          "attempts": [{"planned": True, "success": True, "failure": None, "wrong_object": False},
-                      {"planned": True, "success": False, "failure": "slipped"},
-                      {"planned": True, "success": True, "failure": None, "wrong_object": True}]},
+                      {"planned": True, "success": False, "failure": "slipped", "squeezed": True},
+                      {"planned": True, "success": True, "failure": None, "wrong_object": True, "squeezed": True}]},
         {"objects": ["d", "e"], "removed": [], "fell_out": [], "end": "no_grasp", "seconds": 20.0,
          "attempts": [{"planned": True, "success": False, "failure": "missed"},
                       {"planned": False, "success": False, "failure": "no_grasp"}]},
@@ -1157,6 +1215,7 @@ def test_summarise_hand_made_log():
     assert (s["objects"], s["attempts"], s["successes"], s["removed"]) == (5, 4, 2, 2)
     assert s["success_rate"] == 0.5 and s["cleared_rate"] == 0.4
     assert s["failures"] == {"missed": 1, "slipped": 1}
+    assert s["squeezed"] == {"slipped": 1, "success": 1}  # the attempts without the key count as not squeezed
     assert s["ends"] == {"cleared": 1, "no_grasp": 1}
     assert s["wrong_object"] == 1 and s["fell_out"] == 1 and s["seconds_per_round"] == 15.0
     assert clutter.mean_std([0.5, 1.0, None]) == (0.75, 0.25)

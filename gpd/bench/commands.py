@@ -284,6 +284,8 @@ def _print_clutter(res: dict, label: str) -> None:
           f"wrong object lifted: {o['wrong_object']}; {o['seconds_per_round']:.1f} s per round")
     if o.get("empty_plans"):
         print(f"empty plans: {o['empty_plans']}, by the stage that left none: {o.get('empty_plan_stages', {})}")
+    if o.get("squeezed"):
+        print(f"a finger pushing the object out past the tips once closed: {o['squeezed']}")
 
 
 def cmd_bench_merge(args) -> int:

@@ -287,7 +287,9 @@ def summarise(rounds: Sequence[dict]) -> dict:
     (executed grasps), successes, success rate, cleared rate (removed by grasps / objects), the
     planner's empty answers (``empty_plans``) and where each lost its last hand
     (``empty_plan_stages``, :func:`empty_plan_stage`), the failure classes, the round endings,
-    seconds per round."""
+    seconds per round, and ``squeezed``: how many attempts ended each way ("success" or the
+    failure class) with a finger pushing the object out past the tips once closed
+    (:func:`gpd.sim.hand.squeezed_out`; attempts logged before that was recorded count as not)."""
     objects = sum(len(r["objects"]) for r in rounds)
     attempts = [a for r in rounds for a in r["attempts"] if a.get("planned", True)]
     empty = [a for r in rounds for a in r["attempts"] if not a.get("planned", True)]
@@ -298,6 +300,11 @@ def summarise(rounds: Sequence[dict]) -> dict:
     successes = sum(1 for a in attempts if a["success"])
     removed = sum(len(r["removed"]) for r in rounds)
     failures = failure_counts(attempts)
+    squeezed: dict[str, int] = {}
+    for a in attempts:
+        if a.get("squeezed"):
+            k = "success" if a["success"] else a["failure"]
+            squeezed[k] = squeezed.get(k, 0) + 1
     ends: dict[str, int] = {}
     for r in rounds:
         ends[r["end"]] = ends.get(r["end"], 0) + 1
@@ -306,7 +313,8 @@ def summarise(rounds: Sequence[dict]) -> dict:
             "cleared_rate": removed / objects if objects else None, "removed": removed,
             "fell_out": sum(len(r["fell_out"]) for r in rounds),
             "wrong_object": sum(1 for a in attempts if a.get("wrong_object")),
-            "failures": failures, "ends": dict(sorted(ends.items())), "empty_plans": len(empty),
+            "failures": failures, "squeezed": dict(sorted(squeezed.items())), "ends": dict(sorted(ends.items())),
+            "empty_plans": len(empty),
             "empty_plan_stages": {k: stages[k] for k in EMPTY_PLAN_STAGES if k in stages},
             "seconds_per_round": float(np.mean([r["seconds"] for r in rounds])) if rounds else None}
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..types import HandGeometry
-from .hand import PandaHand
+from .hand import PandaHand, squeezed_out
 from .world import SimWorld
 
 FAILURES = ("no_grasp", "collision_at_pregrasp", "collision_on_approach", "missed", "slipped")
@@ -62,7 +62,12 @@ class AttemptResult:
     stop_contact: when the hand was stopped on its way in, its first contact: ``part`` ("palm",
     "finger+y" or "finger-y", the fingers by GPD's closing axis), ``body`` (the name of what it
     touched), ``point`` (3,) on that body in the world frame and ``in_hand`` (3,) in the hand
-    frame where it stopped, metres; None otherwise."""
+    frame where it stopped, metres; None otherwise. grip: how each finger pressed on the objects
+    once closed, the +y finger first (:func:`gpd.sim.hand.finger_grip`: contacts, force in N,
+    tip_distance in metres, lean in radians); None when the attempt did not get that far.
+    squeezed: a finger leaned on the object beyond the friction cone then
+    (:func:`gpd.sim.hand.squeezed_out`): it was being pushed out past the tips, as happens when
+    an object's widest section lies beyond them; such a failure is still "slipped" or "missed"."""
 
     success: bool
     failure: str | None
@@ -74,12 +79,15 @@ class AttemptResult:
     shortfall: float = 0.0
     seconds: float = 0.0
     stop_contact: dict | None = None
+    grip: list[dict] | None = None
+    squeezed: bool = False
 
     def to_dict(self) -> dict:
         return {"success": self.success, "failure": self.failure, "target": self.target, "lifted": list(self.lifted),
                 "touched_on_approach": list(self.touched_on_approach), "wrong_object": self.wrong_object,
                 "opening": round(float(self.opening), 5), "shortfall": round(float(self.shortfall), 5),
-                "seconds": round(float(self.seconds), 3), "stop_contact": self.stop_contact}
+                "seconds": round(float(self.seconds), 3), "stop_contact": self.stop_contact,
+                "grip": self.grip, "squeezed": bool(self.squeezed)}
 
 
 def _name(world: SimWorld, body: int) -> str:
@@ -142,6 +150,8 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     touched_names = sorted({_name(world, b) for b in touched})
     others = [n for n in touched_names if n != target_name]
     opening = panda.close()
+    grip = panda.grip()
+    squeezed = squeezed_out(grip, panda.params.finger_friction * world.physics.lateral_friction)
     between = opening > params.min_opening_fraction * panda.params.max_opening
     # retreat
     angle = math.acos(float(np.clip(np.dot(approach, [0.0, 0.0, -1.0]), -1.0, 1.0)))
@@ -158,7 +168,7 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
         names = [_name(world, b) for b in held]
         res = AttemptResult(True, None, target_name, lifted=names, touched_on_approach=touched_names,
                             wrong_object=target_name not in names, opening=opening, shortfall=shortfall,
-                            stop_contact=stop)
+                            stop_contact=stop, grip=grip, squeezed=squeezed)
         if remove:
             world.remove_bodies(held)
             panda.park()
@@ -172,7 +182,7 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     else:
         failure = "slipped"
     res = done(False, failure, touched_on_approach=touched_names, opening=opening, shortfall=shortfall,
-               stop_contact=stop)
+               stop_contact=stop, grip=grip, squeezed=squeezed)
     world.step(params.settle_steps)
     return res
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
@@ -392,6 +393,42 @@ def advanced(grasps, advance: np.ndarray):
     return replace(grasps, T_cloud_hand=T)
 
 
+def finger_grip(points: np.ndarray, normals: np.ndarray, forces: np.ndarray, side: float, tips: float) -> dict:
+    """One finger's grip on what it touches, from its contacts in GPD's hand frame (x approach, y
+    closing): ``points`` (K, 3) on the finger, metres; ``normals`` (K, 3) unit, from the object
+    towards the finger; ``forces`` (K,) their normal forces, newtons; ``side`` +1 for the finger
+    on the hand's +y side, -1 for the other; ``tips`` the fingertips' x, metres.
+
+    Returns a JSON-ready dict: ``contacts`` (K), ``force`` (N, the sum), ``tip_distance`` (metres
+    from the fingertips back to the contacts, weighted by force; None without force) and
+    ``lean`` (radians, None without force): the angle in the (approach, closing) plane between
+    the closing direction and the resultant push of the object on the finger, positive when
+    the object's surface there faces back towards the palm. The finger then pushes the object
+    out past the tips: beyond the friction cone's half-angle (``atan`` of the contact's friction
+    coefficient) nothing holds it there once the table no longer does. A box side held flat
+    between the pads has a lean of 0; a ball held with its widest section beyond the tips,
+    ``asin(h / r)`` for a tip ``h`` metres past its centre.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+    forces = np.asarray(forces, dtype=np.float64).reshape(-1)
+    total = float(forces.sum())
+    out = {"contacts": int(len(forces)), "force": round(total, 3), "tip_distance": None, "lean": None}
+    if total > 0:
+        push = (forces[:, None] * normals).sum(axis=0)
+        out["tip_distance"] = round(float(tips - (forces @ points[:, 0]) / total), 5)
+        out["lean"] = round(float(math.atan2(-push[0], side * push[1])), 4)
+    return out
+
+
+def squeezed_out(grip: Sequence[dict], friction: float) -> bool:
+    """True when a finger of ``grip`` (:meth:`PandaHand.grip`) leans on the object by more than
+    the friction cone's half-angle ``atan(friction)`` (the pad's and the object's coefficients
+    combined, as pybullet does: their product): that finger pushes it out past the tips."""
+    limit = math.atan(float(friction))
+    return any(f["lean"] is not None and f["lean"] > limit for f in grip)
+
+
 class PandaHand:
     """The hand in ``world``, parked far away until :meth:`reset` puts it somewhere.
 
@@ -548,5 +585,23 @@ class PandaHand:
         self.world.step(int(round(self.params.close_time / self.world.time_step)))
         return self.opening()
 
+    def grip(self) -> list[dict]:
+        """How each finger presses on the objects now (from the last step's contact points; it
+        changes nothing), the +y finger (link 0) first, as :func:`finger_grip` summarises it."""
+        tips = FINGER_LENGTH + FINGER_JOINT_Z - PALM_Z
+        T_hand_world = np.linalg.inv(self.pose())
+        R, t = T_hand_world[:3, :3], T_hand_world[:3, 3]
+        out = []
+        for link, side in ((0, 1.0), (1, -1.0)):
+            points, normals, forces = [], [], []
+            for cp in self.pb.getContactPoints(bodyA=self.body, linkIndexA=link, physicsClientId=self.client):
+                if self.world.object_by_body(int(cp[2])) is None:
+                    continue  # the table and the walls are not held
+                points.append(R @ np.asarray(cp[5], dtype=np.float64) + t)
+                normals.append(R @ np.asarray(cp[7], dtype=np.float64))
+                forces.append(float(cp[9]))
+            out.append(finger_grip(np.reshape(points, (-1, 3)), np.reshape(normals, (-1, 3)), np.asarray(forces), side, tips))
+        return out
 
-__all__ = ["advanced", "FINGER_JOINT_Z", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_gap_unseen", "panda_finger_faces", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
+
+__all__ = ["advanced", "FINGER_JOINT_Z", "finger_grip", "squeezed_out", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_gap_unseen", "panda_finger_faces", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
