@@ -269,6 +269,44 @@ def test_panda_gap_unseen_is_the_gap_behind_the_cloud_towards_the_far_pad():
     assert panda_gap_unseen(np.zeros((0, 4, 4)), points, vol).shape == (0,)
 
 
+def _seen_from(vertices: np.ndarray, normals: np.ndarray, camera) -> np.ndarray:
+    """The surface samples of a convex solid that ``camera`` (3,) sees: facing it."""
+    return vertices[np.einsum("ij,ij->i", normals, np.asarray(camera) - vertices) > 0]
+
+
+def test_panda_mirror_span_restores_a_lying_cylinders_far_side():
+    """A cylinder (r = 3 cm) lying along x, seen from the side 30 degrees above the table: its far
+    side is seen down to where the rays graze it, about r / 2 out, so the seen span is about
+    1.5 r; mirrored about its ridge it is 2 r, from either side. A box's top face is seen whole:
+    its mirror span is its width."""
+    from gpd.sim.hand import FINGER_JOINT_Z, panda_grip, panda_mirror_span
+
+    r = 0.03
+    tips = FINGER_LENGTH + FINGER_JOINT_Z - PALM_Z
+    theta = np.linspace(0.0, 2 * np.pi, 721)[:-1]
+    xs = np.linspace(-0.01, 0.01, 5)
+    th, x = np.meshgrid(theta, xs, indexing="ij")
+    normals = np.stack([np.zeros(th.size), np.cos(th).ravel(), np.sin(th).ravel()], axis=1)
+    vertices = np.stack([x.ravel(), r * normals[:, 1], r + r * normals[:, 2]], axis=1)
+    T = top_grasp(0.0, 0.0, 2 * r + 0.002)  # the palm 2 mm over the ridge, the fingertips below the equator
+    assert 2 * r + 0.002 - tips < r
+    for camera in ([0.0, -0.52, 0.3 + r], [0.0, 0.52, 0.3 + r]):
+        seen = _seen_from(vertices, normals, camera)
+        span = panda_grip(T[None], seen)[4][0]
+        mirror = panda_mirror_span(T[None], seen, np.array(camera))[0]
+        assert mirror == pytest.approx(2 * r, abs=1e-4)
+        assert 1.4 * r < span < 1.6 * r
+    # a 4 cm box lying on the table, 5 cm high: the top face is seen whole, so nothing to restore
+    gy, gz = np.meshgrid(np.linspace(-0.02, 0.02, 41), np.linspace(0.0, 0.05, 51), indexing="ij")
+    top = np.stack([np.zeros(gy.size), gy.ravel(), np.full(gy.size, 0.05)], axis=1)
+    near = np.stack([np.zeros(gz.size), np.full(gz.size, -0.02), gz.ravel()], axis=1)
+    box = np.concatenate([top, near])
+    T = top_grasp(0.0, 0.0, 0.052)
+    assert panda_mirror_span(T[None], box, np.array([0.0, -0.52, 0.3]))[0] == pytest.approx(0.04, abs=1e-9)
+    # nothing between the fingers
+    assert panda_mirror_span(T[None], box + [0.0, 0.0, 1.0], np.array([0.0, -0.52, 0.3]))[0] == 0.0
+
+
 def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_depth=None, span=None, tip_height=None,
                    **options):
     """A GpdPlanner (the antipodal scorer, sim_config without clustering) whose ``feasible()``

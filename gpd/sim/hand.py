@@ -251,6 +251,43 @@ def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float 
     return count, overlap, offset, axis_offset, span
 
 
+def panda_mirror_span(T_cloud_hand: np.ndarray, points: np.ndarray, camera: np.ndarray,
+                      top_band: float = 0.003, max_opening: float = PANDA_MAX_OPENING) -> np.ndarray:
+    """(M,) metres: how wide what lies between the open Panda's fingers would be if its far side
+    (away from ``camera``, (3,), the cameras' mean position, same frame) mirrored its near side,
+    for each GPD hand pose ``T_cloud_hand`` (M, 4, 4); 0 with no point between the fingers.
+
+    From one view, the far side of a lying cylinder or a ball is seen only down to where the
+    camera's rays graze it, above its widest section, so the ``points`` (N, 3, same frame,
+    metres; the table left out) measure it narrower than it is. The mirror is the plane along
+    the approach through the middle, along the closing direction, of the points within
+    ``top_band`` metres of the first ones the approach meets (the object's top for a grasp from
+    above: a cylinder's ridge, a box's top face, a ball's pole). The span is from the near
+    side's extreme to the farther of the far side's seen extreme and the near one's mirror
+    image, so it is never less than the seen span (:func:`panda_grip`). On a lying cylinder of
+    radius r seen from its side it is 2 r where the seen span is about 1.5 r; on a box, whose
+    top face is seen whole, it is the seen span.
+    """
+    from ..sampling.collision import hand_local_points
+
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    camera = np.asarray(camera, dtype=np.float64).reshape(3)
+    out = np.zeros(len(T))
+    lo, hi = panda_closing_region(max_opening)
+    for k, p in hand_local_points(T, points, lo, hi):
+        p = p[np.all((p >= lo) & (p <= hi), axis=1)]
+        if not len(p):
+            continue
+        cam_y = float(T[k, :3, 1] @ (camera - T[k, :3, 3]))
+        y = p[:, 1] if cam_y >= 0 else -p[:, 1]  # the camera's side is +y from here on
+        top = y[p[:, 0] <= p[:, 0].min() + top_band]
+        middle = (top.min() + top.max()) / 2
+        near, far = y.max(), y.min()
+        out[k] = near - min(far, 2 * middle - near)
+    return out
+
+
 def _hand_runs(owner: np.ndarray) -> np.ndarray:
     """(R,) int: where each hand's run of points begins in ``owner`` ((P,) hand index of each
     point from :func:`gpd.neighbours.points_in_hand_box`, which returns them grouped by hand),
@@ -604,4 +641,4 @@ class PandaHand:
         return out
 
 
-__all__ = ["advanced", "FINGER_JOINT_Z", "finger_grip", "squeezed_out", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_gap_unseen", "panda_finger_faces", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
+__all__ = ["advanced", "FINGER_JOINT_Z", "finger_grip", "squeezed_out", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_gap_unseen", "panda_finger_faces", "panda_mirror_span", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]

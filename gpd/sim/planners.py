@@ -703,13 +703,18 @@ class GpdPlanner:
         if self.strategy == "random" and len(grasps):
             grasps = grasps[[int(self.rng.integers(len(grasps)))]]
         if len(grasps):  # what the planner knew of the hand it sends first
+            from .hand import panda_mirror_span
+
             i = int(f.rows(grasps[:1])[0])
+            above = f.cloud.points[above_table(f.cloud.points, f.table_plane)]
+            mirror = panda_mirror_span(f.grasps.T_cloud_hand[i:i + 1], above, obs.T_world_cameras[:, :3, 3].mean(axis=0))
             self.last["first"] = {"overlap": round(float(f.overlap[i]), 5), "unseen": round(float(f.unseen[i]), 4),
                                   "face_unseen": None if f.face_unseen is None else round(float(f.face_unseen[i]), 4),
                                   "contact_depth": None if f.contact_depth is None else round(float(f.contact_depth[i]), 5),
                                   "span": None if f.span is None else round(float(f.span[i]), 5),
                                   "tip_height": None if f.tip_height is None else round(float(f.tip_height[i]), 5),
-                                  "tilt": round(float(closing_tilt(f.grasps.T_cloud_hand[i:i + 1], f.table_plane)[0]), 4)}
+                                  "tilt": round(float(closing_tilt(f.grasps.T_cloud_hand[i:i + 1], f.table_plane)[0]), 4),
+                                  "mirror_span": round(float(mirror[0]), 5)}
         return grasps
 
     def select(self, f: FeasibleHands, obs: Observation) -> tuple[Grasps, bool]:
