@@ -76,6 +76,7 @@ RUN_KEYS = ("per_seed", "overall", "seeds", "objects", "skipped_meshes", "model"
 #: earlier run had (:class:`gpd.sim.world.ObjectPhysics` as it was then, written out here so that a
 #: later change of its defaults does not change what an old file is taken to hold).
 ADDED_KEYS = {"pool_width": PANDA_MAX_OPENING, "search_floor": None, "first_round": 0, "thin_last": None, "far_shift": None,
+              "max_mirror_span": None,
               "physics": {"mass": 0.1, "lateral_friction": 0.8, "rolling_friction": 0.005, "spinning_friction": 0.005,
                           "restitution": 0.0, "collision": "auto", "convex_fill": 0.9, "vhacd_resolution": 100_000,
                           "vhacd_concavity": 0.0025}}

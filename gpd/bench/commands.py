@@ -167,6 +167,7 @@ def cmd_bench_clutter(args) -> int:
     prefer_width = _mm_or_off("--prefer-width-mm", args.prefer_width_mm, 80, "the preference")
     thin_last = _mm_or_off("--thin-last-mm", args.thin_last_mm, 80, "the rule")
     far_shift = _mm_or_off("--far-shift-mm", args.far_shift_mm, 40, "the slide")
+    max_mirror_span = _mm_or_off("--max-mirror-span-mm", args.max_mirror_span_mm, 80, "the limit")
     if not 0 <= args.prefer_level_deg < 90:
         raise GpdInputError(f"--prefer-level-deg: must be at least 0 and under 90 degrees (0 turns the preference off), "
                             f"got {args.prefer_level_deg:g}")
@@ -237,7 +238,8 @@ def cmd_bench_clutter(args) -> int:
                                  max_extra_span=max_extra_span, shadow_length=shadow_length,
                                  floor_overlap=floor_overlap, prefer_score=prefer_score,
                                  prefer_scope=args.prefer_scope, prefer_level=prefer_level,
-                                 prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift)
+                                 prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
+                                 max_mirror_span=max_mirror_span)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -265,7 +267,8 @@ def cmd_bench_clutter(args) -> int:
                max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
                max_extra_span=max_extra_span, shadow_length=shadow_length, prefer_width=prefer_width,
                floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
-               prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift, search_floor=search_floor,
+               prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
+               max_mirror_span=max_mirror_span, search_floor=search_floor,
                objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics),
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     _print_clutter(res, label)
@@ -301,7 +304,7 @@ def cmd_bench_merge(args) -> int:
 def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
-                                PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT)
+                                PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, MAX_MIRROR_SPAN)
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
     from .clutter import CONTINGENCIES
@@ -414,6 +417,12 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "towards the side the cameras did not see, scaled by how far that direction points along "
                         "their ray, keeping 5 mm between the seen points and the near finger (default "
                         + ("0: off" if FAR_SHIFT is None else f"{FAR_SHIFT * 1000:g}") + ")")
+    c.add_argument("--max-mirror-span-mm", type=float, default=_off_mm(MAX_MIRROR_SPAN),
+                   help="drop the grasps whose span, with the far side taken as the near side's mirror image "
+                        "(a single view sees a lying cylinder's far side only above its widest section), is wider "
+                        "than this many millimetres (default " + ("0: off" if MAX_MIRROR_SPAN is None
+                                                                  else f"{MAX_MIRROR_SPAN * 1000:g}")
+                        + "; 65 is the width limit)")
     c.add_argument("--prefer-level-deg", type=float, default=0.0 if PREFER_LEVEL is None else math.degrees(PREFER_LEVEL),
                    help="within each selection pass, try first the grasps whose fingers close within this many degrees "
                         "of the table plane (default " + ("0: no preference" if PREFER_LEVEL is None

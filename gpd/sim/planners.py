@@ -215,6 +215,16 @@ FAR_SHIFT = None
 #: Metres: the least room ``far_shift`` leaves between the seen points and the near finger's pad.
 FAR_CLEARANCE = 0.005
 
+#: Metres or None (off): drop the fitted hands whose mirror span (:func:`gpd.sim.hand.panda_mirror_span`:
+#: what lies between the fingers with its far side taken as its near side's mirror image) is
+#: wider than this (``max_mirror_span``; the width limit, :data:`PANDA_MAX_WIDTH`, is the value
+#: meant). From one view the far side of a lying cylinder or a fruit is seen only above its
+#: widest section, so the cloud measures the object narrower than the fingers find it: on 2 x 10
+#: VGN piles (YCB test objects, the default planner) the fingers closed 6.4 mm wider than the seen
+#: span (median; 10 mm or more wider in 21 of 80 attempts) and 3.4 mm wider than the mirror span
+#: (6 of 80), about the 2 mm the collision margins add (experiments/README.md).
+MAX_MIRROR_SPAN = None
+
 #: The score under which the simulated planners drop a scored hand before selection
 #: (:func:`sim_config` ``min_score``; the LeNet's output is a probability). 0.7 (with a 10 mm
 #: span check, :data:`MAX_EXTRA_SPAN`) left the first tier's success where it was (piles 86.4%
@@ -552,6 +562,9 @@ class GpdPlanner:
             to the hand, at most so far that :data:`FAR_CLEARANCE` is left between the seen
             points and the near finger's pad (the Panda's 0.08 m opening less what is seen
             between the fingers).
+        max_mirror_span: metres or None (:data:`MAX_MIRROR_SPAN`); the fitted, collision-free
+            hands whose mirror span (:func:`gpd.sim.hand.panda_mirror_span`, far side from the
+            cameras' mean position) is wider than this are dropped before selection.
         max_searches: how many candidate searches (fresh draws of sample points on the same
             observation, their hands pooled) may run: a further one runs while selection finds no
             grasp in the first of the :meth:`passes` (:data:`MAX_SEARCHES`).
@@ -600,7 +613,7 @@ class GpdPlanner:
                  floor_reach: float = FLOOR_REACH, prefer_score: float | None = PREFER_SCORE,
                  prefer_scope: str = PREFER_SCOPE, prefer_level: float | None = PREFER_LEVEL,
                  prefer_face_unseen: float | None = PREFER_FACE_UNSEEN, thin_last: float | None = THIN_LAST,
-                 far_shift: float | None = FAR_SHIFT):
+                 far_shift: float | None = FAR_SHIFT, max_mirror_span: float | None = MAX_MIRROR_SPAN):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -655,6 +668,9 @@ class GpdPlanner:
         if far_shift is not None and not far_shift > 0:
             raise ValueError(f"GpdPlanner: far_shift must be positive metres, got {far_shift}")
         self.far_shift = None if far_shift is None else float(far_shift)
+        if max_mirror_span is not None and not max_mirror_span > 0:
+            raise ValueError(f"GpdPlanner: max_mirror_span must be positive metres, got {max_mirror_span}")
+        self.max_mirror_span = None if max_mirror_span is None else float(max_mirror_span)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
@@ -888,6 +904,13 @@ class GpdPlanner:
             free = panda_collision_free(scored.T_cloud_hand, cand.cloud.points)
             scored, overlap, span, rows = scored[free], overlap[free], span[free], rows[free]
         funnel["panda_free"] = int(kept_anywhere[rows].sum())
+        if self.max_mirror_span is not None and len(scored):
+            from .hand import panda_mirror_span
+
+            above = cand.cloud.points[above_table(cand.cloud.points, cand.table_plane)]
+            narrow = panda_mirror_span(scored.T_cloud_hand, above,
+                                       obs.T_world_cameras[:, :3, 3].mean(axis=0)) <= self.max_mirror_span
+            scored, overlap, span, rows = scored[narrow], overlap[narrow], span[narrow], rows[narrow]
         unseen, face = np.zeros(len(scored)), None
         if self.max_unseen is not None and len(scored):
             volume = workspace_unobserved(cand.cloud, obs.workspace, length=self.shadow_length)
@@ -991,4 +1014,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "MAX_MIRROR_SPAN", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
