@@ -1331,6 +1331,10 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
     assert merge_results([a, {**newer_b, "far_shift": None}], ["a.json", "b.json"])["overall"] == m["overall"]
     with pytest.raises(GpdInputError, match=r"^b\.json: far_shift differs"):
         merge_results([a, {**newer_b, "far_shift": 0.01}], ["a.json", "b.json"])
+    # and max_mirror_span: off in every earlier run
+    assert merge_results([a, {**newer_b, "max_mirror_span": None}], ["a.json", "b.json"])["overall"] == m["overall"]
+    with pytest.raises(GpdInputError, match=r"^b\.json: max_mirror_span differs"):
+        merge_results([a, {**newer_b, "max_mirror_span": 0.065}], ["a.json", "b.json"])
 
 
 def test_object_pool_takes_the_objects_narrower_than_the_limit_in_any_pose(tmp_path):
@@ -1474,6 +1478,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["pool_width"] == 0.08 and res["pool"] == ["Amicelli", "BakingSoda"]  # vgn: the Panda's opening
     assert res["search_floor"] is None  # off unless asked for
     assert res["first_round"] == 0 and res["thin_last"] is None and res["far_shift"] is None  # the defaults, recorded
+    assert res["max_mirror_span"] is None
     assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
     assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])
     assert "| vgn packed" in r.stdout
@@ -1497,7 +1502,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
                         ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
                         ("--pool-width-mm", "0"), ("--pool-width-mm", "81"),
-                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
+                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],
@@ -1598,6 +1603,23 @@ def test_gpd_planner_with_its_default_model_respects_the_panda_limits():
     (_, tier_full, _, sel_full, _, _), (_, tier, _, sel, _, _) = planner._select(full, obs), planner._select(pruned, obs)
     assert tier_full == tier
     np.testing.assert_array_equal(sel_full.grasps.T_cloud_hand, sel.grasps.T_cloud_hand)
+    # the mirror span of the hand sent is recorded, never under its seen span; with a limit, the
+    # same search keeps exactly the fitted hands whose mirror span is within it
+    from gpd.sim.hand import panda_mirror_span
+    from gpd.sim.planners import above_table
+
+    first = planner.last["first"]
+    assert first["mirror_span"] >= first["span"] - 1e-5
+    above = pruned.cloud.points[above_table(pruned.cloud.points, pruned.table_plane)]
+    mirror = panda_mirror_span(pruned.grasps.T_cloud_hand, above, cams[:, :3, 3].mean(axis=0))
+    limit = float(np.median(mirror))
+    limited = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1,
+                                max_mirror_span=limit).feasible(obs, prune=True)
+    np.testing.assert_array_equal(limited.grasps.T_cloud_hand, pruned.grasps.T_cloud_hand[mirror <= limit])
+    assert 0 < len(limited.grasps) < len(pruned.grasps)
+    for bad in (0.0, -0.01):
+        with pytest.raises(ValueError, match="max_mirror_span"):
+            planner_from_name("antipodal", np.random.default_rng(0), max_mirror_span=bad)
     np.testing.assert_array_equal(sel.grasps.T_cloud_hand, grasps.T_cloud_hand)
 
 
