@@ -935,6 +935,28 @@ def test_hand_spawned_inside_object_fails():
         assert len(world.objects) == 1
 
 
+@pytest.mark.parametrize("thickness, lifted", [(0.004, False), (0.012, True)])
+def test_thin_plate_held_under_the_opening_threshold_is_a_held_failure(thickness, lifted):
+    """A plate standing on the table, 50 x 40 mm, grasped across its thickness from above: at
+    12 mm the fingers end about 14 mm apart and it is a success; at 4 mm they end about 6 mm apart,
+    under VGN's 8 mm test, so it counts as missed although both fingers still press on it after
+    the retreat (held_thin)."""
+    world = SimWorld()
+    hand = PandaHand(world)
+    hand.park()
+    T = np.eye(4)
+    T[2, 3] = 0.02
+    obj = world.add_object(trimesh.creation.box(extents=(0.05, thickness, 0.04)), T, "plate")
+    world.settle()
+    with world:
+        p = world.object_pose(obj)[:3, 3]
+        res = execute_grasp(world, hand, top_grasp(p[0], p[1], 0.06))  # the palm 2 cm over the plate
+        assert res.success == lifted and res.held_thin == (not lifted)
+        assert res.failure == (None if lifted else "missed")
+        assert res.final_opening == pytest.approx(thickness + 0.0025, abs=0.0015)  # the collision margins
+        assert all(g["force"] > 30.0 and abs(g["lean"]) < np.radians(5.0) for g in res.grip)
+
+
 def test_box_wider_than_the_hand_is_not_lifted():
     """The open fingers (0.08 m apart) come down on the top of a box 0.12 m wide: the hand stops
     when its fingertips (0.0463 m past the base) meet the top at z = 0.10, 0.041 m short of a
@@ -1239,6 +1261,7 @@ def test_summarise_hand_made_log():
     # empty plans: each counted at the first funnel stage that held none
     funnel = {"candidates": 40, "clear_of_obstacles": 38, "width": 30, "approach": 20, "score": 0, "panda_free": 0,
               "best_score": 0.31}
+    rounds[1]["attempts"][0]["held_thin"] = True
     rounds[1]["attempts"] += [
         {"planned": False, "success": False, "failure": "no_grasp", "planner": {"funnel": funnel}},
         {"planned": False, "success": False, "failure": "no_grasp", "planner": {"funnel": funnel | {"score": 5, "panda_free": 0}}},
@@ -1254,6 +1277,7 @@ def test_summarise_hand_made_log():
     assert s["success_rate"] == 0.5 and s["cleared_rate"] == 0.4
     assert s["failures"] == {"missed": 1, "slipped": 1}
     assert s["squeezed"] == {"slipped": 1, "success": 1}  # the attempts without the key count as not squeezed
+    assert s["held_thin"] == {"missed": 1}
     assert s["ends"] == {"cleared": 1, "no_grasp": 1}
     assert s["wrong_object"] == 1 and s["fell_out"] == 1 and s["seconds_per_round"] == 15.0
     assert clutter.mean_std([0.5, 1.0, None]) == (0.75, 0.25)

@@ -289,6 +289,8 @@ def _print_clutter(res: dict, label: str) -> None:
         print(f"empty plans: {o['empty_plans']}, by the stage that left none: {o.get('empty_plan_stages', {})}")
     if o.get("squeezed"):
         print(f"a finger pushing the object out past the tips once closed: {o['squeezed']}")
+    if o.get("held_thin"):
+        print(f"failures still holding an object after the retreat, closed to the success threshold or less: {o['held_thin']}")
 
 
 def cmd_bench_merge(args) -> int:

@@ -289,7 +289,9 @@ def summarise(rounds: Sequence[dict]) -> dict:
     (``empty_plan_stages``, :func:`empty_plan_stage`), the failure classes, the round endings,
     seconds per round, and ``squeezed``: how many attempts ended each way ("success" or the
     failure class) with a finger pushing the object out past the tips once closed
-    (:func:`gpd.sim.hand.squeezed_out`; attempts logged before that was recorded count as not)."""
+    (:func:`gpd.sim.hand.squeezed_out`; attempts logged before that was recorded count as not),
+    and ``held_thin``: the failures by class after which an object was still held, closed to the
+    success threshold or less (:class:`gpd.sim.execute.AttemptResult`; the same for old logs)."""
     objects = sum(len(r["objects"]) for r in rounds)
     attempts = [a for r in rounds for a in r["attempts"] if a.get("planned", True)]
     empty = [a for r in rounds for a in r["attempts"] if not a.get("planned", True)]
@@ -305,6 +307,7 @@ def summarise(rounds: Sequence[dict]) -> dict:
         if a.get("squeezed"):
             k = "success" if a["success"] else a["failure"]
             squeezed[k] = squeezed.get(k, 0) + 1
+    held_thin = failure_counts([a for a in attempts if a.get("held_thin")])
     ends: dict[str, int] = {}
     for r in rounds:
         ends[r["end"]] = ends.get(r["end"], 0) + 1
@@ -313,7 +316,8 @@ def summarise(rounds: Sequence[dict]) -> dict:
             "cleared_rate": removed / objects if objects else None, "removed": removed,
             "fell_out": sum(len(r["fell_out"]) for r in rounds),
             "wrong_object": sum(1 for a in attempts if a.get("wrong_object")),
-            "failures": failures, "squeezed": dict(sorted(squeezed.items())), "ends": dict(sorted(ends.items())),
+            "failures": failures, "squeezed": dict(sorted(squeezed.items())), "held_thin": held_thin,
+            "ends": dict(sorted(ends.items())),
             "empty_plans": len(empty),
             "empty_plan_stages": {k: stages[k] for k in EMPTY_PLAN_STAGES if k in stages},
             "seconds_per_round": float(np.mean([r["seconds"] for r in rounds])) if rounds else None}

@@ -67,7 +67,11 @@ class AttemptResult:
     tip_distance in metres, lean in radians); None when the attempt did not get that far.
     squeezed: a finger leaned on the object beyond the friction cone then
     (:func:`gpd.sim.hand.squeezed_out`): it was being pushed out past the tips, as happens when
-    an object's widest section lies beyond them; such a failure is still "slipped" or "missed"."""
+    an object's widest section lies beyond them; such a failure is still "slipped" or "missed".
+    held_thin: a failure after which the fingers still touched an object at the end of the
+    retreat, closed to the success threshold or less (a thin object may be held so: the opening
+    test is VGN's, made for a simulator that does not report contacts); False otherwise.
+    final_opening: metres between the fingers at the end of the retreat."""
 
     success: bool
     failure: str | None
@@ -81,13 +85,16 @@ class AttemptResult:
     stop_contact: dict | None = None
     grip: list[dict] | None = None
     squeezed: bool = False
+    held_thin: bool = False
+    final_opening: float = 0.0
 
     def to_dict(self) -> dict:
         return {"success": self.success, "failure": self.failure, "target": self.target, "lifted": list(self.lifted),
                 "touched_on_approach": list(self.touched_on_approach), "wrong_object": self.wrong_object,
                 "opening": round(float(self.opening), 5), "shortfall": round(float(self.shortfall), 5),
                 "seconds": round(float(self.seconds), 3), "stop_contact": self.stop_contact,
-                "grip": self.grip, "squeezed": bool(self.squeezed)}
+                "grip": self.grip, "squeezed": bool(self.squeezed), "held_thin": bool(self.held_thin),
+                "final_opening": round(float(self.final_opening), 5)}
 
 
 def _name(world: SimWorld, body: int) -> str:
@@ -168,7 +175,7 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
         names = [_name(world, b) for b in held]
         res = AttemptResult(True, None, target_name, lifted=names, touched_on_approach=touched_names,
                             wrong_object=target_name not in names, opening=opening, shortfall=shortfall,
-                            stop_contact=stop, grip=grip, squeezed=squeezed)
+                            stop_contact=stop, grip=grip, squeezed=squeezed, final_opening=final)
         if remove:
             world.remove_bodies(held)
             panda.park()
@@ -182,7 +189,7 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     else:
         failure = "slipped"
     res = done(False, failure, touched_on_approach=touched_names, opening=opening, shortfall=shortfall,
-               stop_contact=stop, grip=grip, squeezed=squeezed)
+               stop_contact=stop, grip=grip, squeezed=squeezed, held_thin=bool(held), final_opening=final)
     world.step(params.settle_steps)
     return res
 
