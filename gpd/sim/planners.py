@@ -222,7 +222,8 @@ FAR_CLEARANCE = 0.005
 #: widest section, so the cloud measures the object narrower than the fingers find it: on 2 x 10
 #: VGN piles (YCB test objects, the default planner) the fingers closed 6.4 mm wider than the seen
 #: span (median; 10 mm or more wider in 21 of 80 attempts) and 3.4 mm wider than the mirror span
-#: (6 of 80), about the 2 mm the collision margins add (experiments/README.md).
+#: (6 of 80), about the 2 mm the collision margins add (experiments/README.md). Off: at 0.065 the
+#: same 2 x 10 piles gave GSR 79.8 (75 of 94) and DR 79.4 against 81.8 (72 of 88) and 76.3.
 MAX_MIRROR_SPAN = None
 
 #: The score under which the simulated planners drop a scored hand before selection
