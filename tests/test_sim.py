@@ -385,6 +385,17 @@ def test_gpd_planner_prefers_hands_whose_pads_meet_the_object_inside_the_tips():
     assert shallow.last["max_unseen"] is None and shallow.last["min_contact_depth"] is None
     off = _fixed_planner(g, overlap, unseen, face, contact_depth=depth, min_contact_depth=None)
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
+    # depth_every_tier: the lower tiers ask for the depth too, so the shallow hand is never sent
+    every = _fixed_planner(g, overlap, unseen, face, keep=(0, 2), contact_depth=depth, depth_every_tier=True)
+    np.testing.assert_allclose(every(obs).T_cloud_hand[0], T[2])
+    assert every.last["max_unseen"] is None and every.last["min_contact_depth"] == MIN_CONTACT_DEPTH
+    assert len(_fixed_planner(g, overlap, unseen, face, keep=(0,), contact_depth=depth, depth_every_tier=True)(obs)) == 0
+    np.testing.assert_allclose(_fixed_planner(g, overlap, unseen, face, keep=(0,), contact_depth=depth)(obs).T_cloud_hand[0],
+                               T[0])
+    # without a contact depth it sets no limit anywhere
+    none = _fixed_planner(g, overlap, unseen, face, keep=(0,), contact_depth=depth, depth_every_tier=True,
+                          min_contact_depth=None)
+    np.testing.assert_allclose(none(obs).T_cloud_hand[0], T[0])
 
 
 def _leaning_grasp(x: float, lean: float, spin: float) -> np.ndarray:
@@ -1359,6 +1370,10 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
     assert merge_results([a, {**newer_b, "max_mirror_span": None}], ["a.json", "b.json"])["overall"] == m["overall"]
     with pytest.raises(GpdInputError, match=r"^b\.json: max_mirror_span differs"):
         merge_results([a, {**newer_b, "max_mirror_span": 0.065}], ["a.json", "b.json"])
+    # and depth_every_tier: off in every earlier run
+    assert merge_results([a, {**newer_b, "depth_every_tier": False}], ["a.json", "b.json"])["overall"] == m["overall"]
+    with pytest.raises(GpdInputError, match=r"^b\.json: depth_every_tier differs"):
+        merge_results([a, {**newer_b, "depth_every_tier": True}], ["a.json", "b.json"])
 
 
 def test_object_pool_takes_the_objects_narrower_than_the_limit_in_any_pose(tmp_path):
@@ -1502,7 +1517,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["pool_width"] == 0.08 and res["pool"] == ["Amicelli", "BakingSoda"]  # vgn: the Panda's opening
     assert res["search_floor"] is None  # off unless asked for
     assert res["first_round"] == 0 and res["thin_last"] is None and res["far_shift"] is None  # the defaults, recorded
-    assert res["max_mirror_span"] is None
+    assert res["max_mirror_span"] is None and res["depth_every_tier"] is False
     assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
     assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])
     assert "| vgn packed" in r.stdout

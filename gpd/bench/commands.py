@@ -239,7 +239,7 @@ def cmd_bench_clutter(args) -> int:
                                  floor_overlap=floor_overlap, prefer_score=prefer_score,
                                  prefer_scope=args.prefer_scope, prefer_level=prefer_level,
                                  prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
-                                 max_mirror_span=max_mirror_span)
+                                 max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -268,7 +268,7 @@ def cmd_bench_clutter(args) -> int:
                max_extra_span=max_extra_span, shadow_length=shadow_length, prefer_width=prefer_width,
                floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
                prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
-               max_mirror_span=max_mirror_span, search_floor=search_floor,
+               max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier, search_floor=search_floor,
                objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics),
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     _print_clutter(res, label)
@@ -306,7 +306,8 @@ def cmd_bench_merge(args) -> int:
 def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
-                                PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, MAX_MIRROR_SPAN)
+                                PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, MAX_MIRROR_SPAN,
+                                DEPTH_EVERY_TIER)
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
     from .clutter import CONTINGENCIES
@@ -425,6 +426,10 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "than this many millimetres (default " + ("0: off" if MAX_MIRROR_SPAN is None
                                                                   else f"{MAX_MIRROR_SPAN * 1000:g}")
                         + "; 65 is the width limit)")
+    c.add_argument("--depth-every-tier", action=argparse.BooleanOptionalAction, default=DEPTH_EVERY_TIER,
+                   help="ask every selection tier, not only the first, for the pads to meet the object at least "
+                        "--min-contact-depth-mm inside the fingertips: an object with only tip grasps ends in an "
+                        f"empty plan instead of failed attempts (default: {'on' if DEPTH_EVERY_TIER else 'off'})")
     c.add_argument("--prefer-level-deg", type=float, default=0.0 if PREFER_LEVEL is None else math.degrees(PREFER_LEVEL),
                    help="within each selection pass, try first the grasps whose fingers close within this many degrees "
                         "of the table plane (default " + ("0: no preference" if PREFER_LEVEL is None

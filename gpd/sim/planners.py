@@ -106,6 +106,12 @@ MAX_FACE_UNSEEN = 0.02
 #: runs (the train piles' 3-5 mm bin, 5 of 7, was barely better). 3 mm is also the band's width.
 MIN_CONTACT_DEPTH = 0.003
 
+#: Whether every selection tier, not only the first, asks that the pads meet the object at least
+#: :data:`MIN_CONTACT_DEPTH` inside the fingertips (:class:`GpdPlanner` ``depth_every_tier``), so
+#: that an object the planner finds only tip grasps on ends in an empty plan rather than in failed
+#: attempts. Off: see experiments/README.md for what it did on the paper's tray and VGN piles.
+DEPTH_EVERY_TIER = False
+
 #: The middle selection tier, off (None). With a share (``fallback_unseen``), it holds the hands
 #: with at most that share of a finger's way in unobserved, tried when no hand is in the first
 #: tier (:data:`MAX_UNSEEN`, :data:`MAX_FACE_UNSEEN`, :data:`MIN_CONTACT_DEPTH`) and before any
@@ -566,6 +572,8 @@ class GpdPlanner:
         max_mirror_span: metres or None (:data:`MAX_MIRROR_SPAN`); the fitted, collision-free
             hands whose mirror span (:func:`gpd.sim.hand.panda_mirror_span`, far side from the
             cameras' mean position) is wider than this are dropped before selection.
+        depth_every_tier: whether every tier, not only the first, asks for ``min_contact_depth``
+            (:data:`DEPTH_EVERY_TIER`; nothing without ``min_contact_depth``).
         max_searches: how many candidate searches (fresh draws of sample points on the same
             observation, their hands pooled) may run: a further one runs while selection finds no
             grasp in the first of the :meth:`passes` (:data:`MAX_SEARCHES`).
@@ -614,7 +622,8 @@ class GpdPlanner:
                  floor_reach: float = FLOOR_REACH, prefer_score: float | None = PREFER_SCORE,
                  prefer_scope: str = PREFER_SCOPE, prefer_level: float | None = PREFER_LEVEL,
                  prefer_face_unseen: float | None = PREFER_FACE_UNSEEN, thin_last: float | None = THIN_LAST,
-                 far_shift: float | None = FAR_SHIFT, max_mirror_span: float | None = MAX_MIRROR_SPAN):
+                 far_shift: float | None = FAR_SHIFT, max_mirror_span: float | None = MAX_MIRROR_SPAN,
+                 depth_every_tier: bool = DEPTH_EVERY_TIER):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -672,6 +681,7 @@ class GpdPlanner:
         if max_mirror_span is not None and not max_mirror_span > 0:
             raise ValueError(f"GpdPlanner: max_mirror_span must be positive metres, got {max_mirror_span}")
         self.max_mirror_span = None if max_mirror_span is None else float(max_mirror_span)
+        self.depth_every_tier = bool(depth_every_tier)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
@@ -780,7 +790,7 @@ class GpdPlanner:
                 overlap, unseen, width = tiers[tier]
                 first_tier = self._is_first(unseen)
                 face = self.max_face_unseen if first_tier else None
-                depth = self.min_contact_depth if first_tier else None
+                depth = self.min_contact_depth if first_tier or self.depth_every_tier else None
                 scored = np.ones(len(f.grasps), dtype=bool) if score_floor is None else f.grasps.score >= score_floor
                 admitted = (scored & (f.overlap >= overlap) & f.seen(unseen, face) & f.held_by_pads(depth) & fits
                             & (f.grasps.width <= (np.inf if width is None else width)) & wide)
@@ -1015,4 +1025,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "MAX_MIRROR_SPAN", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "MAX_MIRROR_SPAN", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
