@@ -109,7 +109,10 @@ MIN_CONTACT_DEPTH = 0.003
 #: Whether every selection tier, not only the first, asks that the pads meet the object at least
 #: :data:`MIN_CONTACT_DEPTH` inside the fingertips (:class:`GpdPlanner` ``depth_every_tier``), so
 #: that an object the planner finds only tip grasps on ends in an empty plan rather than in failed
-#: attempts. Off: see experiments/README.md for what it did on the paper's tray and VGN piles.
+#: attempts. Off: on the paper's tray (active cloud, YCB test objects, seeds 0-4 x 5 rounds) it
+#: gave 85.2% success and 90.7% cleared against 82.5% and 92.9% (14 fewer attempts, 5 fewer objects
+#: removed, nearly all in seed 4), and VGN piles (seeds 0-1) GSR 80.9 and DR 76.3 against 81.8 and
+#: 76.3 (experiments/README.md).
 DEPTH_EVERY_TIER = False
 
 #: The middle selection tier, off (None). With a share (``fallback_unseen``), it holds the hands
