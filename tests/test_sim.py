@@ -946,12 +946,8 @@ def test_hand_spawned_inside_object_fails():
         assert len(world.objects) == 1
 
 
-@pytest.mark.parametrize("thickness, lifted", [(0.004, False), (0.012, True)])
-def test_thin_plate_held_under_the_opening_threshold_is_a_held_failure(thickness, lifted):
-    """A plate standing on the table, 50 x 40 mm, grasped across its thickness from above: at
-    12 mm the fingers end about 14 mm apart and it is a success; at 4 mm they end about 6 mm apart,
-    under VGN's 8 mm test, so it counts as missed although both fingers still press on it after
-    the retreat (held_thin)."""
+def _plate_attempt(thickness: float, params: ExecutionParams = ExecutionParams()):
+    """One top grasp across a 50 x 40 mm plate of ``thickness`` metres standing on the table."""
     world = SimWorld()
     hand = PandaHand(world)
     hand.park()
@@ -961,11 +957,22 @@ def test_thin_plate_held_under_the_opening_threshold_is_a_held_failure(thickness
     world.settle()
     with world:
         p = world.object_pose(obj)[:3, 3]
-        res = execute_grasp(world, hand, top_grasp(p[0], p[1], 0.06))  # the palm 2 cm over the plate
-        assert res.success == lifted and res.held_thin == (not lifted)
-        assert res.failure == (None if lifted else "missed")
-        assert res.final_opening == pytest.approx(thickness + 0.0025, abs=0.0015)  # the collision margins
-        assert all(g["force"] > 30.0 and abs(g["lean"]) < np.radians(5.0) for g in res.grip)
+        return execute_grasp(world, hand, top_grasp(p[0], p[1], 0.06), params)  # the palm 2 cm over the plate
+
+
+@pytest.mark.parametrize("thickness, lifted", [(0.004, False), (0.012, True)])
+def test_thin_plate_held_under_the_opening_threshold_is_a_held_failure(thickness, lifted):
+    """A plate standing on the table, 50 x 40 mm, grasped across its thickness from above: at
+    12 mm the fingers end about 14 mm apart and it is a success; at 4 mm they end about 6 mm apart,
+    under VGN's 8 mm test, so it counts as missed although both fingers still press on it after
+    the retreat (held_thin). A success test that asks only for an object held lifts both."""
+    res = _plate_attempt(thickness)
+    assert res.success == lifted and res.held_thin == (not lifted)
+    assert res.failure == (None if lifted else "missed")
+    assert res.final_opening == pytest.approx(thickness + 0.0025, abs=0.0015)  # the collision margins
+    assert all(g["force"] > 30.0 and abs(g["lean"]) < np.radians(5.0) for g in res.grip)
+    anyheld = _plate_attempt(thickness, ExecutionParams(min_opening_fraction=0.0))
+    assert anyheld.success and anyheld.lifted == ["plate"] and not anyheld.held_thin and anyheld.failure is None
 
 
 def test_box_wider_than_the_hand_is_not_lifted():
@@ -1374,6 +1381,10 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
     assert merge_results([a, {**newer_b, "depth_every_tier": False}], ["a.json", "b.json"])["overall"] == m["overall"]
     with pytest.raises(GpdInputError, match=r"^b\.json: depth_every_tier differs"):
         merge_results([a, {**newer_b, "depth_every_tier": True}], ["a.json", "b.json"])
+    # and success_opening: VGN's 8 mm in every earlier run
+    assert merge_results([a, {**newer_b, "success_opening": 0.008}], ["a.json", "b.json"])["overall"] == m["overall"]
+    with pytest.raises(GpdInputError, match=r"^b\.json: success_opening differs"):
+        merge_results([a, {**newer_b, "success_opening": 0.0}], ["a.json", "b.json"])
 
 
 def test_object_pool_takes_the_objects_narrower_than_the_limit_in_any_pose(tmp_path):
@@ -1518,6 +1529,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["search_floor"] is None  # off unless asked for
     assert res["first_round"] == 0 and res["thin_last"] is None and res["far_shift"] is None  # the defaults, recorded
     assert res["max_mirror_span"] is None and res["depth_every_tier"] is False
+    assert res["success_opening"] == 0.008  # VGN's 10% of the Panda's opening, in metres
     assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
     assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])
     assert "| vgn packed" in r.stdout
@@ -1541,7 +1553,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
                         ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
                         ("--pool-width-mm", "0"), ("--pool-width-mm", "81"),
-                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
+                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],

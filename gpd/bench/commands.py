@@ -135,6 +135,7 @@ def cmd_bench_clutter(args) -> int:
     from ..dataset.meshes import mesh_list
     from .clutter import CONTINGENCIES, object_pool, pool_width
     from ..sim.clutter import paper_protocol, run_benchmark, vgn_protocol
+    from ..sim.execute import ExecutionParams
     from ..shipped import sim_model_path
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.planners import effective_prefer_score, planner_from_name
@@ -181,6 +182,11 @@ def cmd_bench_clutter(args) -> int:
     floor_overlap = _mm_or_off("--floor-overlap-mm", args.floor_overlap_mm, 9, "the floor tier")
     search_floor = _mm_or_off("--search-floor-mm", args.search_floor_mm, 20, "the search's floor")
     max_width = _positive_mm("--max-width-mm", args.max_width_mm, PANDA_MAX_OPENING * 1000, " (the Panda's opening)")
+    if not 0 <= args.success_opening_mm < PANDA_MAX_OPENING * 1000:
+        raise GpdInputError(f"--success-opening-mm: must be at least 0 and under the Panda's {PANDA_MAX_OPENING * 1000:g} mm "
+                            f"opening, got {args.success_opening_mm:g}")
+    success_opening = round(args.success_opening_mm / 1000.0, 6)  # metres, as the results record it
+    execution = ExecutionParams(min_opening_fraction=success_opening / PANDA_MAX_OPENING)
     if args.seen_only and max_unseen is None:
         raise GpdInputError("--seen-only: needs the first tier (--max-unseen below 1)")
     try:  # ObjectPhysics holds the limits
@@ -256,7 +262,7 @@ def cmd_bench_clutter(args) -> int:
 
     on_attempt = _snapshot_writer(args.video, HandGeometry()) if args.video else None
     seeds = list(range(args.seed, args.seed + args.seeds))
-    res = run_benchmark(factory, pool, protocol, args.rounds, seeds, physics=physics, on_round=on_round,
+    res = run_benchmark(factory, pool, protocol, args.rounds, seeds, physics=physics, execution=execution, on_round=on_round,
                         on_attempt=on_attempt, first_round=args.first_round)
     model = None if planner_name == "antipodal" else os.path.abspath(args.model or sim_model_path())
     res.update(planner=planner_name, model=model, samples=args.samples, min_score=args.min_score,
@@ -269,7 +275,7 @@ def cmd_bench_clutter(args) -> int:
                floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
                prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
                max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier, search_floor=search_floor,
-               objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics),
+               objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     _print_clutter(res, label)
     write_results(args.json, res)
@@ -308,6 +314,7 @@ def _add_bench_clutter_parser(bsub) -> None:
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, MAX_MIRROR_SPAN,
                                 DEPTH_EVERY_TIER)
+    from ..sim.execute import SUCCESS_OPENING
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
     from .clutter import CONTINGENCIES
@@ -426,6 +433,10 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "than this many millimetres (default " + ("0: off" if MAX_MIRROR_SPAN is None
                                                                   else f"{MAX_MIRROR_SPAN * 1000:g}")
                         + "; 65 is the width limit)")
+    c.add_argument("--success-opening-mm", type=float, default=SUCCESS_OPENING * 1000,
+                   help="the success test: an object still held after the retreat with the fingers more than this many "
+                        f"millimetres apart (default {SUCCESS_OPENING * 1000:g}: VGN's 10%% of the Panda's opening; 0 counts "
+                        "any object held, thin tools included, as a robot carrying it out would)")
     c.add_argument("--depth-every-tier", action=argparse.BooleanOptionalAction, default=DEPTH_EVERY_TIER,
                    help="ask every selection tier, not only the first, for the pads to meet the object at least "
                         "--min-contact-depth-mm inside the fingertips: an object with only tip grasps ends in an "

@@ -36,6 +36,11 @@ from .world import SimWorld
 FAILURES = ("no_grasp", "collision_at_pregrasp", "collision_on_approach", "missed", "slipped")
 
 
+#: Metres: the success test's default, an object held after the retreat with the fingers more than
+#: this far apart (VGN's 10% of the Panda's 0.08 m opening, :attr:`ExecutionParams.min_opening_fraction`).
+SUCCESS_OPENING = 0.008
+
+
 @dataclass(frozen=True)
 class ExecutionParams:
     """pregrasp, retreat: metres (VGN: 0.05, 0.10). side_angle_deg: degrees from straight down
@@ -194,4 +199,4 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     return res
 
 
-__all__ = ["AttemptResult", "ExecutionParams", "FAILURES", "execute_grasp", "target_object"]
+__all__ = ["AttemptResult", "ExecutionParams", "FAILURES", "SUCCESS_OPENING", "execute_grasp", "target_object"]
