@@ -14,7 +14,7 @@ pytest.importorskip("pybullet", reason="the sim extra is part of the test instal
 trimesh = pytest.importorskip("trimesh")
 
 from gpd.sim import clutter  # noqa: E402
-from gpd.sim.execute import ExecutionParams, execute_grasp, target_object  # noqa: E402
+from gpd.sim.execute import EMPTY_OPENING, ExecutionParams, execute_grasp, target_object  # noqa: E402
 from gpd.sim.hand import FINGER_JOINT_Z, FINGER_LENGTH, PALM_Z, PandaHand, T_hand_panda  # noqa: E402
 from gpd.sim.planners import Observation  # noqa: E402
 from gpd.sim.world import SimWorld  # noqa: E402
@@ -935,6 +935,9 @@ def test_grasp_on_air_is_a_miss():
         assert not res.success and res.failure == "missed" and res.target is None
         assert res.opening < 0.1 * hand.params.max_opening
         assert len(world.objects) == 1
+        # a success test without the opening threshold still calls closing on nothing a miss
+        anyheld = execute_grasp(world, hand, top_grasp(0.25, 0.25, 0.105), ExecutionParams(min_opening_fraction=0.0))
+        assert not anyheld.success and anyheld.failure == "missed" and anyheld.opening <= EMPTY_OPENING
 
 
 def test_hand_spawned_inside_object_fails():

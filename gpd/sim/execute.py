@@ -14,8 +14,8 @@ Steps, for a grasp ``T_world_hand`` (GPD hand frame, :mod:`gpd.types`):
 A failure is classified by what went wrong first: "collision_at_pregrasp"; "collision_on_approach"
 (the hand touched the table, a wall or an object other than the target before reaching the grasp,
 and the grasp then failed); "missed" (nothing was between the fingers: they closed to the
-success threshold or less, on air, or the object was pushed away or squeezed out while they
-closed); "slipped" (an object was between the fingers after closing, but after the retreat
+success threshold or :data:`EMPTY_OPENING`, whichever is larger, or less: on air, or the
+object was pushed away or squeezed out while they closed); "slipped" (an object was between the fingers after closing, but after the retreat
 nothing was held with the fingers opened more than the threshold). A success that lifts another
 object than the target is flagged ``wrong_object`` (it still counts as a success, as in VGN's
 protocol).
@@ -39,6 +39,11 @@ FAILURES = ("no_grasp", "collision_at_pregrasp", "collision_on_approach", "misse
 #: Metres: the success test's default, an object held after the retreat with the fingers more than
 #: this far apart (VGN's 10% of the Panda's 0.08 m opening, :attr:`ExecutionParams.min_opening_fraction`).
 SUCCESS_OPENING = 0.008
+
+#: Metres: fingers closed to this or less held nothing between them (closing on air leaves the
+#: Panda's fingers about 0.2 mm apart), so a failure then is "missed" whatever the success test's
+#: opening; over it and under that opening, an object dropped on the way up is "missed" too.
+EMPTY_OPENING = 0.002
 
 
 @dataclass(frozen=True)
@@ -164,7 +169,7 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     opening = panda.close()
     grip = panda.grip()
     squeezed = squeezed_out(grip, panda.params.finger_friction * world.physics.lateral_friction)
-    between = opening > params.min_opening_fraction * panda.params.max_opening
+    between = opening > max(params.min_opening_fraction * panda.params.max_opening, EMPTY_OPENING)
     # retreat
     angle = math.acos(float(np.clip(np.dot(approach, [0.0, 0.0, -1.0]), -1.0, 1.0)))
     T_ret = panda.pose()
@@ -199,4 +204,4 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     return res
 
 
-__all__ = ["AttemptResult", "ExecutionParams", "FAILURES", "SUCCESS_OPENING", "execute_grasp", "target_object"]
+__all__ = ["AttemptResult", "ExecutionParams", "EMPTY_OPENING", "FAILURES", "SUCCESS_OPENING", "execute_grasp", "target_object"]
