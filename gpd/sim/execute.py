@@ -15,8 +15,9 @@ A failure is classified by what went wrong first: "collision_at_pregrasp"; "coll
 (the hand touched the table, a wall or an object other than the target before reaching the grasp,
 and the grasp then failed); "missed" (nothing was between the fingers: they closed to the
 success threshold or :data:`EMPTY_OPENING`, whichever is larger, or less: on air, or the
-object was pushed away or squeezed out while they closed); "slipped" (an object was between the fingers after closing, but after the retreat
-nothing was held with the fingers opened more than the threshold). A success that lifts another
+object was pushed away or squeezed out while they closed); "slipped" (an object was between
+the fingers after closing, but after the retreat nothing was held with the fingers opened more
+than the threshold). A success that lifts another
 object than the target is flagged ``wrong_object`` (it still counts as a success, as in VGN's
 protocol).
 
@@ -30,15 +31,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..types import HandGeometry
-from .hand import PandaHand, squeezed_out
+from .hand import PANDA_MAX_OPENING, PandaHand, squeezed_out
 from .world import SimWorld
 
 FAILURES = ("no_grasp", "collision_at_pregrasp", "collision_on_approach", "missed", "slipped")
 
-
-#: Metres: the success test's default, an object held after the retreat with the fingers more than
-#: this far apart (VGN's 10% of the Panda's 0.08 m opening, :attr:`ExecutionParams.min_opening_fraction`).
-SUCCESS_OPENING = 0.008
 
 #: Metres: fingers closed to this or less held nothing between them (closing on air leaves the
 #: Panda's fingers about 0.2 mm apart), so a failure then is "missed" whatever the success test's
@@ -62,6 +59,11 @@ class ExecutionParams:
     @property
     def side_angle(self) -> float:
         return math.radians(self.side_angle_deg)
+
+
+#: Metres: the success test's default, an object held after the retreat with the fingers more than
+#: this far apart (:attr:`ExecutionParams.min_opening_fraction`, VGN's 10%, of the Panda's 0.08 m).
+SUCCESS_OPENING = round(ExecutionParams.min_opening_fraction * PANDA_MAX_OPENING, 6)
 
 
 @dataclass
