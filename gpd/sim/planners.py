@@ -912,18 +912,19 @@ class GpdPlanner:
         if prune:
             rows = rows[kept_anywhere]
             scored = scored[rows]
-        scored, overlap, span = self._fit_panda(scored, cand.cloud.points, cand.table_plane,
-                                                obs.T_world_cameras[:, :3, 3].mean(axis=0))
+        camera = obs.T_world_cameras[:, :3, 3].mean(axis=0)
+        scored, overlap, span = self._fit_panda(scored, cand.cloud.points, cand.table_plane, camera)
         if self.panda_check and len(scored):
             free = panda_collision_free(scored.T_cloud_hand, cand.cloud.points)
             scored, overlap, span, rows = scored[free], overlap[free], span[free], rows[free]
         funnel["panda_free"] = int(kept_anywhere[rows].sum())
+        above = None  # the points over the table, for the steps that measure what is between the fingers
+        if self.max_mirror_span is not None or self.min_contact_depth is not None:
+            above = cand.cloud.points[above_table(cand.cloud.points, cand.table_plane)]
         if self.max_mirror_span is not None and len(scored):
             from .hand import panda_mirror_span
 
-            above = cand.cloud.points[above_table(cand.cloud.points, cand.table_plane)]
-            narrow = panda_mirror_span(scored.T_cloud_hand, above,
-                                       obs.T_world_cameras[:, :3, 3].mean(axis=0)) <= self.max_mirror_span
+            narrow = panda_mirror_span(scored.T_cloud_hand, above, camera) <= self.max_mirror_span
             scored, overlap, span, rows = scored[narrow], overlap[narrow], span[narrow], rows[narrow]
         unseen, face = np.zeros(len(scored)), None
         if self.max_unseen is not None and len(scored):
@@ -933,7 +934,6 @@ class GpdPlanner:
                 face = panda_face_unseen(scored.T_cloud_hand, volume)
         depth = None
         if self.min_contact_depth is not None:
-            above = cand.cloud.points[above_table(cand.cloud.points, cand.table_plane)]
             depth = panda_contact_depth(scored.T_cloud_hand, above)
         tips = None
         if self.floor_overlap is not None and cand.table_plane is not None:
