@@ -1540,6 +1540,45 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert len(pngs) == len(res["per_seed"][0]["rounds"][0]["attempts"]) and all(p.endswith(".png") for p in pngs)
 
 
+def test_protocol_execution_is_each_protocols_success_test():
+    from gpd.sim.execute import SUCCESS_OPENING
+
+    vgn = clutter.protocol_execution(clutter.vgn_protocol())
+    assert vgn.min_opening_fraction == pytest.approx(0.1) and SUCCESS_OPENING == 0.008  # VGN's 10% of 0.08 m
+    assert clutter.protocol_execution(clutter.paper_protocol()).min_opening_fraction == 0.0  # any object held
+    assert clutter.protocol_execution(clutter.paper_protocol(), 0.008).min_opening_fraction == pytest.approx(0.1)
+    assert clutter.protocol_execution(clutter.vgn_protocol(), 0.0).min_opening_fraction == 0.0
+    for bad in (-0.001, 0.08):
+        with pytest.raises(ValueError, match="success opening"):
+            clutter.protocol_execution(clutter.vgn_protocol(), bad)
+
+
+def test_cli_bench_clutter_paper_round_counts_any_object_held(tmp_path):
+    """The paper's protocol end to end on a one-object tray: its success test is an object held
+    after the retreat (no opening threshold) unless --success-opening-mm says otherwise."""
+    kit = os.path.join(ROOT, "..", "shared", "data", "meshes", "kit")
+    if not os.path.isdir(kit):
+        pytest.skip("../shared/data is not beside the checkout")
+    listing = tmp_path / "objects.txt"
+    listing.write_text(os.path.join(kit, "BakingSoda.obj") + "\n")
+    runs = {}
+    for extra in ([], ["--success-opening-mm", "8"]):
+        out = tmp_path / f"res{len(runs)}.json"
+        r = subprocess.run([GPD, "bench", "clutter", "--objects", str(listing), "--protocol", "paper", "--rounds", "1",
+                            "--objects-per-round", "1", "--planner", "antipodal", "--samples", "40", "--threads", "1",
+                            "--no-progress", "--json", str(out)] + extra, capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode == 0, r.stderr
+        assert "| paper, active" in r.stdout
+        runs[tuple(extra)] = json.loads(out.read_text())
+    held, vgn_test = runs[()], runs[("--success-opening-mm", "8")]
+    assert held["success_opening"] == 0.0 and vgn_test["success_opening"] == 0.008
+    assert held["protocol"]["name"] == "paper" and held["overall"]["objects"] == 1
+    # the same tray, the same planner: only the test differs, and a box this wide passes both
+    a, b = (r["per_seed"][0]["rounds"][0]["attempts"] for r in (held, vgn_test))
+    assert [x["T_world_hand"] for x in a] == [x["T_world_hand"] for x in b]
+    assert [x["success"] for x in a] == [x["success"] for x in b]
+
+
 def test_cli_bench_clutter_errors(tmp_path):
     r = subprocess.run([GPD, "bench", "clutter", "--objects", str(tmp_path / "none.txt")],
                        capture_output=True, text=True, cwd=ROOT)

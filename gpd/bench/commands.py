@@ -134,8 +134,7 @@ def _off_mm(metres: float | None) -> float:
 def cmd_bench_clutter(args) -> int:
     from ..dataset.meshes import mesh_list
     from .clutter import CONTINGENCIES, object_pool, pool_width
-    from ..sim.clutter import paper_protocol, run_benchmark, vgn_protocol
-    from ..sim.execute import ExecutionParams
+    from ..sim.clutter import SUCCESS_OPENINGS, paper_protocol, protocol_execution, run_benchmark, vgn_protocol
     from ..shipped import sim_model_path
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.planners import effective_prefer_score, planner_from_name
@@ -182,11 +181,11 @@ def cmd_bench_clutter(args) -> int:
     floor_overlap = _mm_or_off("--floor-overlap-mm", args.floor_overlap_mm, 9, "the floor tier")
     search_floor = _mm_or_off("--search-floor-mm", args.search_floor_mm, 20, "the search's floor")
     max_width = _positive_mm("--max-width-mm", args.max_width_mm, PANDA_MAX_OPENING * 1000, " (the Panda's opening)")
-    if not 0 <= args.success_opening_mm < PANDA_MAX_OPENING * 1000:
+    if args.success_opening_mm is not None and not 0 <= args.success_opening_mm < PANDA_MAX_OPENING * 1000:
         raise GpdInputError(f"--success-opening-mm: must be at least 0 and under the Panda's {PANDA_MAX_OPENING * 1000:g} mm "
                             f"opening, got {args.success_opening_mm:g}")
-    success_opening = round(args.success_opening_mm / 1000.0, 6)  # metres, as the results record it
-    execution = ExecutionParams(min_opening_fraction=success_opening / PANDA_MAX_OPENING)
+    success_opening = round((SUCCESS_OPENINGS[args.protocol] if args.success_opening_mm is None
+                             else args.success_opening_mm / 1000.0), 6)  # metres, as the results record it
     if args.seen_only and max_unseen is None:
         raise GpdInputError("--seen-only: needs the first tier (--max-unseen below 1)")
     try:  # ObjectPhysics holds the limits
@@ -214,6 +213,7 @@ def cmd_bench_clutter(args) -> int:
         lo, hi = protocol.object_scale
         label = (f"vgn {protocol.scene}, {protocol.cameras} view(s), objects scaled {lo:g}-{hi:g}, "
                  f"planner {planner_name}")
+    execution = protocol_execution(protocol, success_opening)
     if planner_name != "gpd" and planner_name != "random" and args.model:
         raise GpdInputError("--model: only for the gpd and random planners")
     if args.pool_width_mm is None:
@@ -433,10 +433,11 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "than this many millimetres (default " + ("0: off" if MAX_MIRROR_SPAN is None
                                                                   else f"{MAX_MIRROR_SPAN * 1000:g}")
                         + "; 65 is the width limit)")
-    c.add_argument("--success-opening-mm", type=float, default=SUCCESS_OPENING * 1000,
+    c.add_argument("--success-opening-mm", type=float, metavar="MM",
                    help="the success test: an object still held after the retreat with the fingers more than this many "
-                        f"millimetres apart (default {SUCCESS_OPENING * 1000:g}: VGN's 10%% of the Panda's opening; 0 counts "
-                        "any object held, thin tools included, as a robot carrying it out would)")
+                        f"millimetres apart (default: the protocol's; {SUCCESS_OPENING * 1000:g} for vgn, VGN's 10%% of the "
+                        "Panda's opening; 0 for paper, any object held, thin tools included, as the paper's robot "
+                        "counted the objects it carried out of the tray)")
     c.add_argument("--depth-every-tier", action=argparse.BooleanOptionalAction, default=DEPTH_EVERY_TIER,
                    help="ask every selection tier, not only the first, for the pads to meet the object at least "
                         "--min-contact-depth-mm inside the fingertips: an object with only tip grasps ends in an "

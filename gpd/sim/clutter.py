@@ -12,6 +12,9 @@ until a stopping rule fires. Two protocols:
   failure happens on the same object 3 times in a row (grasps on no object count as one object).
   Reported: objects, attempts, successes, % success, % cleared.
 
+An attempt succeeds when an object is still held after the retreat; VGN's protocol also asks for
+the fingers more than 10% of the opening apart, the paper's does not (:data:`SUCCESS_OPENINGS`).
+
 Objects knocked out of the workspace (or the tray) during a round are removed and counted as not
 cleared ("fell out").
 """
@@ -24,7 +27,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .execute import AttemptResult, ExecutionParams, execute_grasp
+from .execute import SUCCESS_OPENING, AttemptResult, ExecutionParams, execute_grasp
+from .hand import PANDA_MAX_OPENING
 from .planners import Observation, workspace_box
 
 
@@ -85,6 +89,25 @@ def paper_protocol(cameras: str = "active", objects: int = 10) -> Protocol:
                     same_failure_limit=3)
 
 
+#: Metres: each protocol's success test, an object still held after the retreat with the fingers
+#: more than this far apart. VGN's is 10% of the Panda's opening (:data:`SUCCESS_OPENING`,
+#: benchmarks.md section 3), made for a simulator that reads the fingers' width. The paper's is 0,
+#: any object held: its robot counted the objects it carried out of the tray (section V: the
+#: failures were grasps that missed or collided and objects "dropping out after an initially
+#: successful grasp"), and its 3-7 cm gripper could not close below 3 cm, so the width told it
+#: nothing a hold did not. A thin tool the Panda carries out 5 mm apart is lifted by that count.
+SUCCESS_OPENINGS = {"vgn": SUCCESS_OPENING, "paper": 0.0}
+
+
+def protocol_execution(protocol: Protocol, success_opening: float | None = None) -> ExecutionParams:
+    """The execution steps for ``protocol`` with its success test (:data:`SUCCESS_OPENINGS`), or
+    with the fingers more than ``success_opening`` metres apart when that is given."""
+    opening = SUCCESS_OPENINGS[protocol.name] if success_opening is None else float(success_opening)
+    if not 0 <= opening < PANDA_MAX_OPENING:
+        raise ValueError(f"success opening must be at least 0 and under the Panda's {PANDA_MAX_OPENING} m, got {opening}")
+    return ExecutionParams(min_opening_fraction=opening / PANDA_MAX_OPENING)
+
+
 def camera_poses(kind: str, target) -> np.ndarray:
     """(K, 4, 4) the cameras of ``kind`` (see :class:`Protocol`) looking at ``target`` (3,)."""
     from .cameras import circle_views, passive_views, side_view, wrist_sweep
@@ -133,13 +156,14 @@ def cloud_has_objects(cloud, workspace, min_points: int = 50, above: float = 0.0
 
 
 def run_round(planner: Callable[[Observation], object], meshes: Sequence, names: Sequence[str], protocol: Protocol,
-              rng: np.random.Generator, index: int = 0, physics=None, execution: ExecutionParams = ExecutionParams(),
+              rng: np.random.Generator, index: int = 0, physics=None, execution: ExecutionParams | None = None,
               sensor=None, on_attempt: Callable | None = None, seed: int = 0) -> RoundLog:
     """One round of ``protocol`` with the objects ``meshes`` (trimesh, own frames) named ``names``.
 
     ``planner(observation)`` returns grasps (:class:`gpd.types.Grasps`, world frame, best first).
     ``on_attempt(round_log, attempt_dict, observation, grasps)`` is called after each planner call
-    (grasps empty when it found none), e.g. to save a snapshot.
+    (grasps empty when it found none), e.g. to save a snapshot. ``execution``: the attempts' steps
+    and success test; None: :func:`protocol_execution`, the protocol's own.
 
     A planner may also have ``begin_round()``, called once the scene is built, and
     ``outcome(T_world_hand, success)``, called after each executed grasp with what a robot would
@@ -154,6 +178,7 @@ def run_round(planner: Callable[[Observation], object], meshes: Sequence, names:
 
     t0 = time.perf_counter()
     sensor = sensor if sensor is not None else DepthSensor()
+    execution = execution if execution is not None else protocol_execution(protocol)
     params = SceneParams(workspace_half=protocol.workspace_half, object_scale=protocol.object_scale)
     ws = workspace_box(protocol.workspace_half, protocol.workspace_height)
     log = RoundLog(index, [], seed=int(seed))
@@ -338,7 +363,7 @@ def draw_objects(pool: Sequence, k: int, rng: np.random.Generator) -> list:
 
 
 def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], pool: Sequence, protocol: Protocol,
-                  rounds: int, seeds: Sequence[int], physics=None, execution: ExecutionParams = ExecutionParams(),
+                  rounds: int, seeds: Sequence[int], physics=None, execution: ExecutionParams | None = None,
                   on_round: Callable | None = None, on_attempt: Callable | None = None, first_round: int = 0) -> dict:
     """``rounds`` rounds per seed, from round ``first_round``; ``planner_factory(rng)`` makes the
     planner for a round.
@@ -348,7 +373,8 @@ def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], po
     same however many are spawned) and its planner is made with ``np.random.default_rng([s, 1,
     r])``, so a round does not depend on the ones before it: two planners that differ in one
     decision of a round still start every other round alike, and ``first_round`` replays rounds
-    of a longer run exactly as that run played them.
+    of a longer run exactly as that run played them. ``execution`` None: the protocol's success
+    test (:func:`protocol_execution`).
 
     Returns a JSON-ready dict: ``protocol``, ``per_seed`` (each seed's :func:`summarise` and its
     rounds), and ``overall``: the totals over every round plus the mean and standard deviation
@@ -409,4 +435,4 @@ def format_table(result: dict, label: str) -> str:
 
 __all__ = ["EMPTY_PLAN_STAGES", "Protocol", "RoundLog", "VGN_OBJECT_SCALE", "camera_poses", "cloud_has_objects", "draw_objects",
            "empty_plan_stage", "failure_counts", "format_table", "mean_std", "overall_summary",
-           "paper_protocol", "run_benchmark", "run_round", "summarise", "vgn_protocol"]
+           "paper_protocol", "protocol_execution", "run_benchmark", "SUCCESS_OPENINGS", "run_round", "summarise", "vgn_protocol"]
