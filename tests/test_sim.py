@@ -355,7 +355,7 @@ def test_gpd_planner_prefers_hands_whose_inner_faces_were_seen():
     np.testing.assert_allclose(planner(obs).T_cloud_hand[0], T[1])
     assert planner.last["max_face_unseen"] == MAX_FACE_UNSEEN
     assert planner.last["first"] == {"overlap": 0.03, "unseen": 0.0, "face_unseen": 0.0, "contact_depth": None,
-                                     "span": None, "tip_height": None, "tilt": 0.0, "mirror_span": 0.0}
+                                     "span": None, "tip_height": None, "tilt": 0.0, "mirror_span": 0.0, "slide": None}
     off = _fixed_planner(g, overlap, unseen, face, max_face_unseen=None)
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
     assert off.last["first"]["face_unseen"] == 0.5
@@ -586,6 +586,80 @@ def test_gpd_planner_searches_again_while_the_first_tier_is_empty():
     assert len(calls) == 2 and single.last["searches"] == 2
     grasps, chose = single.select(empty, obs)
     assert len(grasps) == 0 and chose is False
+
+
+def test_panda_axis_slide_clears_a_wall_beside_the_fingers():
+    """A wall of points 8 mm off the hand's middle along its axis, where only the fingers pass
+    (between the palm's face and the tips): the fingers are 10.5 mm thick either side, 13.5 mm
+    with the 3 mm margin, so the nearest free slide in 2.5 mm steps is 7.5 mm away from the wall;
+    +z would need 21.5 mm. A hand already free does not move; with too short a reach none is found."""
+    from gpd.sim.hand import panda_axis_slide, panda_collision_free
+
+    x, y = np.meshgrid(np.linspace(0.01, 0.04, 7), np.linspace(-0.15, 0.15, 61))
+    wall = np.stack([x.ravel(), y.ravel(), np.full(x.size, 0.008)], axis=1)
+    T = np.stack([np.eye(4), np.eye(4)])
+    T[1, :3, 3] = [0.0, 0.0, -0.05]  # clear of the wall already
+    assert panda_collision_free(T, wall).tolist() == [False, True]
+    slide, found = panda_axis_slide(T, wall, 0.01)
+    assert found.tolist() == [True, True]
+    assert slide[0] == pytest.approx(-0.0075, abs=1e-12) and slide[1] == 0.0
+    moved = T[:1].copy()
+    moved[0, :3, 3] += slide[0] * moved[0, :3, 2]
+    assert panda_collision_free(moved, wall)[0]
+    short, found = panda_axis_slide(T[:1], wall, 0.005)
+    assert found.tolist() == [False] and short[0] == 0.0
+    # the same in any frame: the wall and the hand moved together
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.random(random_state=np.random.default_rng(3)).as_matrix()
+    M = np.eye(4)
+    M[:3, :3], M[:3, 3] = R, [0.3, -0.2, 0.5]
+    slid, found = panda_axis_slide(M @ T[:1], wall @ R.T + M[:3, 3], 0.01)
+    assert found[0] and slid[0] == pytest.approx(-0.0075, abs=1e-12)
+    with pytest.raises(ValueError, match="step"):
+        panda_axis_slide(T, wall, 0.01, step=0.0)
+
+
+def test_gpd_planner_slides_hands_only_when_the_searches_leave_nothing():
+    """``slide_when_empty``: after the searches found no grasp, one more search with slides
+    (``feasible(slide=...)``), whose hand is sent and recorded; never when a search found one,
+    and not at all when off."""
+    from gpd.sim.planners import FeasibleHands
+
+    T = top_grasp(0.0, 0.0, 0.1)[None]
+    g = Grasps(T, [0.03], [0.95], T[:, :3, 3] + [0.0, 0.0, -0.03], [0])
+    one = np.ones(1)
+    obs = _fixed_observation()
+    template = _fixed_planner(g, 0.03 * one, 0 * one, 0 * one, contact_depth=0.01 * one).feasible(obs)
+    none = np.zeros(0, dtype=int)
+    empty = FeasibleHands(template.grasps[none], np.zeros(0), np.zeros(0), template.cloud, None, template.config, 0,
+                          np.zeros(0), np.zeros(0))
+    slid = FeasibleHands(template.grasps, 0.03 * one, 0 * one, template.cloud, None, template.config, 5, 0 * one,
+                         0.01 * one, slide=np.array([-0.005]))
+
+    def planner(first_empty, **options):
+        p = _fixed_planner(g, 0.03 * one, 0 * one, 0 * one, contact_depth=0.01 * one, **options)
+        calls = []
+
+        def feasible(o, prune=False, slide=None):
+            calls.append(slide)
+            if slide is not None:
+                return slid
+            return empty if first_empty else template
+
+        p.feasible, p.calls = feasible, calls
+        return p
+
+    rescued = planner(True, slide_when_empty=0.01)
+    np.testing.assert_allclose(rescued(obs).T_cloud_hand, T)
+    assert rescued.calls == [None, None, None, 0.01]  # the 3 searches, then the one with slides
+    assert rescued.last["slid"] is True and rescued.last["searches"] == 4 and rescued.last["first"]["slide"] == -0.005
+    off = planner(True)
+    assert len(off(obs)) == 0 and off.calls == [None, None, None] and off.last["slid"] is False
+    found = planner(False, slide_when_empty=0.01)
+    assert len(found(obs)) == 1 and found.calls == [None] and found.last["first"]["slide"] is None
+    with pytest.raises(ValueError, match="slide_when_empty"):
+        _fixed_planner(g, one, one, slide_when_empty=0.001)
 
 
 def test_gpd_planner_tries_away_from_a_failed_grasp_first():
@@ -1384,6 +1458,10 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
     assert merge_results([a, {**newer_b, "depth_every_tier": False}], ["a.json", "b.json"])["overall"] == m["overall"]
     with pytest.raises(GpdInputError, match=r"^b\.json: depth_every_tier differs"):
         merge_results([a, {**newer_b, "depth_every_tier": True}], ["a.json", "b.json"])
+    # and slide_when_empty: off in every earlier run
+    assert merge_results([a, {**newer_b, "slide_when_empty": None}], ["a.json", "b.json"])["overall"] == m["overall"]
+    with pytest.raises(GpdInputError, match=r"^b\.json: slide_when_empty differs"):
+        merge_results([a, {**newer_b, "slide_when_empty": 0.01}], ["a.json", "b.json"])
     # and success_opening: VGN's 8 mm in every earlier run
     assert merge_results([a, {**newer_b, "success_opening": 0.008}], ["a.json", "b.json"])["overall"] == m["overall"]
     with pytest.raises(GpdInputError, match=r"^b\.json: success_opening differs"):
@@ -1531,7 +1609,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["pool_width"] == 0.08 and res["pool"] == ["Amicelli", "BakingSoda"]  # vgn: the Panda's opening
     assert res["search_floor"] is None  # off unless asked for
     assert res["first_round"] == 0 and res["thin_last"] is None and res["far_shift"] is None  # the defaults, recorded
-    assert res["max_mirror_span"] is None and res["depth_every_tier"] is False
+    assert res["max_mirror_span"] is None and res["depth_every_tier"] is False and res["slide_when_empty"] is None
     assert res["success_opening"] == 0.008  # VGN's 10% of the Panda's opening, in metres
     assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
     assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])
@@ -1595,7 +1673,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
                         ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
                         ("--pool-width-mm", "0"), ("--pool-width-mm", "81"),
-                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
+                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--slide-when-empty-mm", "1"), ("--slide-when-empty-mm", "41"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],

@@ -137,7 +137,7 @@ def cmd_bench_clutter(args) -> int:
     from ..sim.clutter import SUCCESS_OPENINGS, paper_protocol, protocol_execution, run_benchmark, vgn_protocol
     from ..shipped import sim_model_path
     from ..sim.hand import PANDA_MAX_OPENING
-    from ..sim.planners import effective_prefer_score, planner_from_name
+    from ..sim.planners import SLIDE_STEP, effective_prefer_score, planner_from_name
     from ..sim.world import ObjectPhysics
     from ..types import HandGeometry
 
@@ -168,6 +168,10 @@ def cmd_bench_clutter(args) -> int:
     thin_last = _mm_or_off("--thin-last-mm", args.thin_last_mm, 80, "the rule")
     far_shift = _mm_or_off("--far-shift-mm", args.far_shift_mm, 40, "the slide")
     max_mirror_span = _mm_or_off("--max-mirror-span-mm", args.max_mirror_span_mm, 80, "the limit")
+    slide_when_empty = _mm_or_off("--slide-when-empty-mm", args.slide_when_empty_mm, 40, "the slide")
+    if slide_when_empty is not None and slide_when_empty < SLIDE_STEP:
+        raise GpdInputError(f"--slide-when-empty-mm: must be 0 (off) or at least the {SLIDE_STEP * 1000:g} mm step, "
+                            f"got {args.slide_when_empty_mm:g}")
     if not 0 <= args.prefer_level_deg < 90:
         raise GpdInputError(f"--prefer-level-deg: must be at least 0 and under 90 degrees (0 turns the preference off), "
                             f"got {args.prefer_level_deg:g}")
@@ -245,7 +249,8 @@ def cmd_bench_clutter(args) -> int:
                                  floor_overlap=floor_overlap, prefer_score=prefer_score,
                                  prefer_scope=args.prefer_scope, prefer_level=prefer_level,
                                  prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
-                                 max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier)
+                                 max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier,
+                                 slide_when_empty=slide_when_empty)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -274,7 +279,8 @@ def cmd_bench_clutter(args) -> int:
                max_extra_span=max_extra_span, shadow_length=shadow_length, prefer_width=prefer_width,
                floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
                prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
-               max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier, search_floor=search_floor,
+               max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier, slide_when_empty=slide_when_empty,
+               search_floor=search_floor,
                objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     _print_clutter(res, label)
@@ -313,7 +319,7 @@ def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, MAX_MIRROR_SPAN,
-                                DEPTH_EVERY_TIER)
+                                DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY)
     from ..sim.execute import SUCCESS_OPENING
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
@@ -433,6 +439,11 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "than this many millimetres (default " + ("0: off" if MAX_MIRROR_SPAN is None
                                                                   else f"{MAX_MIRROR_SPAN * 1000:g}")
                         + "; 65 is the width limit)")
+    c.add_argument("--slide-when-empty-mm", type=float, default=_off_mm(SLIDE_WHEN_EMPTY), metavar="MM",
+                   help="when the searches leave no grasp, search once more with every hand the Panda check rejects "
+                        "slid along its hand axis, up to this many millimetres, to where it clears what it touched "
+                        "(a tray's wall beside an object; default " + ("0: off" if SLIDE_WHEN_EMPTY is None
+                                                                       else f"{SLIDE_WHEN_EMPTY * 1000:g}") + ")")
     c.add_argument("--success-opening-mm", type=float, metavar="MM",
                    help="the success test: an object still held after the retreat with the fingers more than this many "
                         f"millimetres apart (default: the protocol's; {SUCCESS_OPENING * 1000:g} for vgn, VGN's 10%% of the "

@@ -177,6 +177,36 @@ def panda_collision_free(T_cloud_hand: np.ndarray, points: np.ndarray, pregrasp:
     return ~points_in_boxes(T_cloud_hand, points, panda_boxes(pregrasp, margin))
 
 
+def panda_axis_slide(T_cloud_hand: np.ndarray, points: np.ndarray, max_slide: float, step: float = 0.0025,
+                     pregrasp: float = 0.05, margin: float = 0.003) -> tuple[np.ndarray, np.ndarray]:
+    """(M,) metres and (M,) bool: for each GPD hand pose ``T_cloud_hand`` (M, 4, 4), the nearest
+    slide along its hand axis (hand z, the fingers' thickness; multiples of ``step``, +z before -z,
+    at most ``max_slide``) at which the open Panda and its way in hold none of ``points`` (N, 3,
+    same frame, metres; :func:`panda_collision_free` with ``pregrasp`` and ``margin``), and whether
+    one was found (0 and True for a pose already free; 0 and False when none within reach).
+
+    The Panda's fingers are 21 mm thick: beside a tray's wall a hand centred on an object 10 mm
+    from the wall holds the wall in a finger, where the same hand a few millimetres further out
+    holds the object alone."""
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    if not step > 0 or max_slide < 0:
+        raise ValueError(f"panda_axis_slide: need step > 0 and max_slide >= 0, got {step}, {max_slide}")
+    slide = np.zeros(len(T))
+    found = panda_collision_free(T, points, pregrasp, margin)
+    n = int(math.floor(max_slide / step + 1e-9))
+    for k in range(1, n + 1):
+        for d in (k * step, -k * step):
+            todo = np.flatnonzero(~found)
+            if not len(todo):
+                return slide, found
+            moved = T[todo].copy()
+            moved[:, :3, 3] += d * moved[:, :3, 2]
+            ok = panda_collision_free(moved, points, pregrasp, margin)
+            slide[todo[ok]] = d
+            found[todo[ok]] = True
+    return slide, found
+
+
 def panda_advance(T_cloud_hand: np.ndarray, points: np.ndarray, max_advance: float = 0.04,
                   margin: float = 0.003) -> np.ndarray:
     """(M,) metres: how far the open Panda at each GPD hand pose ``T_cloud_hand`` (M, 4, 4) can
@@ -641,4 +671,4 @@ class PandaHand:
         return out
 
 
-__all__ = ["advanced", "FINGER_JOINT_Z", "finger_grip", "squeezed_out", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_gap_unseen", "panda_finger_faces", "panda_mirror_span", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
+__all__ = ["advanced", "FINGER_JOINT_Z", "finger_grip", "squeezed_out", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_axis_slide", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_gap_unseen", "panda_finger_faces", "panda_mirror_span", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]

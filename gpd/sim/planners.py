@@ -235,6 +235,20 @@ FAR_CLEARANCE = 0.005
 #: same 2 x 10 piles gave GSR 79.8 (75 of 94) and DR 79.4 against 81.8 (72 of 88) and 76.3.
 MAX_MIRROR_SPAN = None
 
+#: Metres or None (off): when a planner call would come back empty, it searches once more, and
+#: in that search each fitted hand that the Panda check rejects slides along its hand axis (the
+#: fingers' 21 mm thickness) to the nearest place within this reach, in steps of
+#: :data:`SLIDE_STEP`, where the open hand and its way in hold no cloud point
+#: (:func:`gpd.sim.hand.panda_axis_slide`; ``slide_when_empty``). In the paper's tray the objects
+#: that end rounds lie against its walls: in seed 0's round 2 (active cloud, the default planner)
+#: every one of the 22-26 hands scoring 0.5 or more on a sponge and a Lego brick by the wall held
+#: the wall in a finger, 7 mm from the hand's middle. A call that finds a grasp without it is
+#: unchanged, so are the rounds up to their first empty plan.
+SLIDE_WHEN_EMPTY = None
+
+#: Metres: the step of ``slide_when_empty``'s slides.
+SLIDE_STEP = 0.0025
+
 #: The score under which the simulated planners drop a scored hand before selection
 #: (:func:`sim_config` ``min_score``; the LeNet's output is a probability). 0.7 (with a 10 mm
 #: span check, :data:`MAX_EXTRA_SPAN`) left the first tier's success where it was (piles 86.4%
@@ -344,6 +358,8 @@ class FeasibleHands:
         (then no hand is on the floor).
     images: (M, C, S, S) uint8, the image each hand was scored on (at the detector's pose, before
         the Panda's push and centring), with ``feasible(keep_images=True)``; None otherwise.
+    slide: (M,) metres each hand was slid along its hand axis to clear the Panda check
+        (``feasible(slide=...)``, :func:`gpd.sim.hand.panda_axis_slide`); None without slides.
     config: the config used (this observation's workspace; for ``strategy="random"`` no ranking).
     candidates: how many candidates the search found.
     funnel: where the candidates went (:data:`FUNNEL_STAGES`, counts over all of them whether or
@@ -369,6 +385,7 @@ class FeasibleHands:
     tip_height: np.ndarray | None = None
     images: np.ndarray | None = None
     funnel: dict | None = None
+    slide: np.ndarray | None = None
 
     def seen(self, max_unseen: float | None, max_face_unseen: float | None) -> np.ndarray:
         """(M,) bool: the hands whose fingers' way in is at most ``max_unseen`` unobserved and
@@ -402,7 +419,8 @@ class FeasibleHands:
                              np.concatenate([self.unseen, other.unseen]), self.cloud, self.table_plane, self.config,
                              self.candidates + other.candidates, both(self.face_unseen, other.face_unseen),
                              both(self.contact_depth, other.contact_depth), both(self.span, other.span),
-                             both(self.tip_height, other.tip_height), both(self.images, other.images), funnel)
+                             both(self.tip_height, other.tip_height), both(self.images, other.images), funnel,
+                             both(self.slide, other.slide))
 
     def on_floor(self, max_tip_height: float) -> np.ndarray:
         """(M,) bool: the hands whose fingertips reach within ``max_tip_height`` metres of the
@@ -577,6 +595,9 @@ class GpdPlanner:
             cameras' mean position) is wider than this are dropped before selection.
         depth_every_tier: whether every tier, not only the first, asks for ``min_contact_depth``
             (:data:`DEPTH_EVERY_TIER`; nothing without ``min_contact_depth``).
+        slide_when_empty: metres or None (:data:`SLIDE_WHEN_EMPTY`); when the searches leave no
+            grasp, one more search in which the hands the Panda check rejects slide along their
+            hand axis, up to this far, to where they pass it (:meth:`feasible` ``slide``).
         max_searches: how many candidate searches (fresh draws of sample points on the same
             observation, their hands pooled) may run: a further one runs while selection finds no
             grasp in the first of the :meth:`passes` (:data:`MAX_SEARCHES`).
@@ -626,7 +647,7 @@ class GpdPlanner:
                  prefer_scope: str = PREFER_SCOPE, prefer_level: float | None = PREFER_LEVEL,
                  prefer_face_unseen: float | None = PREFER_FACE_UNSEEN, thin_last: float | None = THIN_LAST,
                  far_shift: float | None = FAR_SHIFT, max_mirror_span: float | None = MAX_MIRROR_SPAN,
-                 depth_every_tier: bool = DEPTH_EVERY_TIER):
+                 depth_every_tier: bool = DEPTH_EVERY_TIER, slide_when_empty: float | None = SLIDE_WHEN_EMPTY):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -685,6 +706,9 @@ class GpdPlanner:
             raise ValueError(f"GpdPlanner: max_mirror_span must be positive metres, got {max_mirror_span}")
         self.max_mirror_span = None if max_mirror_span is None else float(max_mirror_span)
         self.depth_every_tier = bool(depth_every_tier)
+        if slide_when_empty is not None and not slide_when_empty >= SLIDE_STEP:
+            raise ValueError(f"GpdPlanner: slide_when_empty must be at least SLIDE_STEP ({SLIDE_STEP} m), got {slide_when_empty}")
+        self.slide_when_empty = None if slide_when_empty is None else float(slide_when_empty)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
@@ -722,8 +746,14 @@ class GpdPlanner:
                 break
             f = f.merged(self.feasible(obs, prune=True))  # nothing from the first pass: a fresh draw of samples
             searches += 1
+        slid = False
+        if not len(selection.grasps) and self.slide_when_empty is not None:
+            # nothing at all: once more, with the hands the Panda check rejects slid clear along their axis
+            f = self.feasible(obs, prune=True, slide=self.slide_when_empty)
+            tier, away, keep, selection, limits, score_floor = self._select(f, obs)
+            searches, slid = searches + 1, True
         overlap, unseen, face, depth, width, min_width = limits
-        self.last = {"candidates": f.candidates, "searches": searches, "tier": tier, "score_floor": score_floor,
+        self.last = {"candidates": f.candidates, "searches": searches, "slid": slid, "tier": tier, "score_floor": score_floor,
                      "panda_feasible": int(keep.sum()),
                      "min_overlap": overlap, "max_unseen": unseen, "max_face_unseen": face, "min_contact_depth": depth,
                      "max_width": width, "min_width": min_width, "failures_avoided": len(self._failed),
@@ -744,7 +774,8 @@ class GpdPlanner:
                                   "span": None if f.span is None else round(float(f.span[i]), 5),
                                   "tip_height": None if f.tip_height is None else round(float(f.tip_height[i]), 5),
                                   "tilt": round(float(closing_tilt(f.grasps.T_cloud_hand[i:i + 1], f.table_plane)[0]), 4),
-                                  "mirror_span": round(float(mirror[0]), 5)}
+                                  "mirror_span": round(float(mirror[0]), 5),
+                                  "slide": None if f.slide is None else round(float(f.slide[i]), 5)}
         return grasps
 
     def select(self, f: FeasibleHands, obs: Observation) -> tuple[Grasps, bool]:
@@ -870,7 +901,8 @@ class GpdPlanner:
             return [(o, u, w) for u, w in prefs for o in overlaps]
         return [(o, u, w) for o in overlaps for u, w in prefs]
 
-    def feasible(self, obs: Observation, prune: bool = False, keep_images: bool = False) -> FeasibleHands:
+    def feasible(self, obs: Observation, prune: bool = False, keep_images: bool = False,
+                 slide: float | None = None) -> FeasibleHands:
         """Algorithm 1 up to selection, with the robot's own steps between scoring and selection:
         the scored hands the Panda can reach, pushed forward (``max_advance``), centred
         (``centre``) and collision-free, with their fingers' overlap and unseen shares (whole
@@ -880,10 +912,14 @@ class GpdPlanner:
         config's ``min_score``, width or approach out of its limits:
         :func:`gpd.selection.kept_wherever`) are dropped before those steps, which leaves the
         selection unchanged and skips most of their cost. With ``keep_images``, each hand's scored
-        image is kept (:attr:`FeasibleHands.images`; with a scorer that needs images)."""
+        image is kept (:attr:`FeasibleHands.images`; with a scorer that needs images). With
+        ``slide`` (metres), a fitted hand the Panda check rejects slides along its hand axis to the
+        nearest pose within that reach that passes it (:func:`gpd.sim.hand.panda_axis_slide`,
+        :data:`SLIDE_STEP`; :attr:`FeasibleHands.slide`), and is dropped only when none does."""
         from ..pipeline import find_candidates, score_candidates
         from ..selection import pose_free_tests
-        from .hand import panda_collision_free, panda_contact_depth, panda_face_unseen, panda_tip_height, panda_unseen
+        from .hand import (panda_axis_slide, panda_collision_free, panda_contact_depth, panda_face_unseen, panda_grip,
+                           panda_tip_height, panda_unseen)
 
         if keep_images and not self.scorer.needs_images:
             raise ValueError("GpdPlanner.feasible: keep_images needs a scorer that scores images")
@@ -914,8 +950,20 @@ class GpdPlanner:
             scored = scored[rows]
         camera = obs.T_world_cameras[:, :3, 3].mean(axis=0)
         scored, overlap, span = self._fit_panda(scored, cand.cloud.points, cand.table_plane, camera)
+        slid = None
         if self.panda_check and len(scored):
-            free = panda_collision_free(scored.T_cloud_hand, cand.cloud.points)
+            if slide is None:
+                free = panda_collision_free(scored.T_cloud_hand, cand.cloud.points)
+            else:
+                slid, free = panda_axis_slide(scored.T_cloud_hand, cand.cloud.points, slide, SLIDE_STEP)
+                moved = free & (slid != 0)
+                if moved.any():  # the slid hands hold something else between their fingers now
+                    T = np.array(scored.T_cloud_hand)
+                    T[moved, :3, 3] += slid[moved, None] * T[moved, :3, 2]
+                    scored = dataclasses.replace(scored, T_cloud_hand=T)
+                    _, overlap[moved], _, _, span[moved] = panda_grip(
+                        T[moved], cand.cloud.points[above_table(cand.cloud.points, cand.table_plane)])
+                slid = slid[free]
             scored, overlap, span, rows = scored[free], overlap[free], span[free], rows[free]
         funnel["panda_free"] = int(kept_anywhere[rows].sum())
         above = None  # the points over the table, for the steps that measure what is between the fingers
@@ -926,6 +974,7 @@ class GpdPlanner:
 
             narrow = panda_mirror_span(scored.T_cloud_hand, above, camera) <= self.max_mirror_span
             scored, overlap, span, rows = scored[narrow], overlap[narrow], span[narrow], rows[narrow]
+            slid = None if slid is None else slid[narrow]
         unseen, face = np.zeros(len(scored)), None
         if self.max_unseen is not None and len(scored):
             volume = workspace_unobserved(cand.cloud, obs.workspace, length=self.shadow_length)
@@ -944,7 +993,7 @@ class GpdPlanner:
         elif keep_images:
             kept = np.zeros((0, cfg.image.channels, cfg.image.size, cfg.image.size), np.uint8)
         return FeasibleHands(scored, overlap, unseen, cand.cloud, cand.table_plane, cfg, len(cand.grasps), face, depth,
-                             span, tips, kept, funnel)
+                             span, tips, kept, funnel, slid)
 
     def _fit_panda(self, grasps: Grasps, points: np.ndarray, table_plane,
                    camera: np.ndarray | None = None) -> tuple[Grasps, np.ndarray, np.ndarray]:
@@ -1028,4 +1077,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "MAX_MIRROR_SPAN", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "MAX_MIRROR_SPAN", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
