@@ -239,11 +239,11 @@ MAX_MIRROR_SPAN = None
 #: in that search each fitted hand that the Panda check rejects slides along its hand axis (the
 #: fingers' 21 mm thickness) to the nearest place within this reach, in steps of
 #: :data:`SLIDE_STEP`, where the open hand and its way in hold no cloud point
-#: (:func:`gpd.sim.hand.panda_axis_slide`; ``slide_when_empty``). In the paper's tray the objects
-#: that end rounds lie against its walls: in seed 0's round 2 (active cloud, the default planner)
-#: every one of the 22-26 hands scoring 0.5 or more on a sponge and a Lego brick by the wall held
-#: the wall in a finger, 7 mm from the hand's middle. A call that finds a grasp without it is
-#: unchanged, so are the rounds up to their first empty plan.
+#: (:func:`gpd.sim.hand.panda_axis_slide`; ``slide_when_empty``). In the paper's tray, seed 0's
+#: round 2 (active cloud, the default planner) ended on three empty plans with a sponge and a Lego
+#: brick against the wall: their hands scoring 0.5 or more (22-26 a call) held the wall in a
+#: finger, the hands' middles 7-10 mm from it (experiments/README.md). A call that finds a grasp
+#: without it is unchanged, so are the rounds up to their first empty plan.
 SLIDE_WHEN_EMPTY = None
 
 #: Metres: the step of ``slide_when_empty``'s slides.
