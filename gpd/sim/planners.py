@@ -243,7 +243,9 @@ MAX_MIRROR_SPAN = None
 #: round 2 (active cloud, the default planner) ended on three empty plans with a sponge and a Lego
 #: brick against the wall: their hands scoring 0.5 or more (22-26 a call) held the wall in a
 #: finger, the hands' middles 7-10 mm from it (experiments/README.md). A call that finds a grasp
-#: without it is unchanged, so are the rounds up to their first empty plan.
+#: without it is unchanged, so are the rounds up to their first empty plan. Off: at 0.01 the
+#: tray (seeds 0-4 x 5 rounds, the paper's success test) gave 90.5% success and 94.2% cleared
+#: against 91.2% and 93.3%, and the 3 slid hands it sent all missed.
 SLIDE_WHEN_EMPTY = None
 
 #: Metres: the step of ``slide_when_empty``'s slides.
