@@ -951,7 +951,9 @@ class GpdPlanner:
             rows = rows[kept_anywhere]
             scored = scored[rows]
         camera = obs.T_world_cameras[:, :3, 3].mean(axis=0)
-        scored, overlap, span = self._fit_panda(scored, cand.cloud.points, cand.table_plane, camera)
+        # the points over the table, for every step that measures what is between the fingers
+        above = cand.cloud.points[above_table(cand.cloud.points, cand.table_plane)]
+        scored, overlap, span = self._fit_panda(scored, cand.cloud.points, cand.table_plane, camera, above)
         slid = None
         if self.panda_check and len(scored):
             if slide is None:
@@ -963,14 +965,10 @@ class GpdPlanner:
                     T = np.array(scored.T_cloud_hand)
                     T[moved, :3, 3] += slid[moved, None] * T[moved, :3, 2]
                     scored = dataclasses.replace(scored, T_cloud_hand=T)
-                    _, overlap[moved], _, _, span[moved] = panda_grip(
-                        T[moved], cand.cloud.points[above_table(cand.cloud.points, cand.table_plane)])
+                    _, overlap[moved], _, _, span[moved] = panda_grip(T[moved], above)
                 slid = slid[free]
             scored, overlap, span, rows = scored[free], overlap[free], span[free], rows[free]
         funnel["panda_free"] = int(kept_anywhere[rows].sum())
-        above = None  # the points over the table, for the steps that measure what is between the fingers
-        if self.max_mirror_span is not None or self.min_contact_depth is not None:
-            above = cand.cloud.points[above_table(cand.cloud.points, cand.table_plane)]
         if self.max_mirror_span is not None and len(scored):
             from .hand import panda_mirror_span
 
@@ -998,12 +996,13 @@ class GpdPlanner:
                              span, tips, kept, funnel, slid)
 
     def _fit_panda(self, grasps: Grasps, points: np.ndarray, table_plane,
-                   camera: np.ndarray | None = None) -> tuple[Grasps, np.ndarray, np.ndarray]:
+                   camera: np.ndarray | None = None, above: np.ndarray | None = None) -> tuple[Grasps, np.ndarray, np.ndarray]:
         """The robot's own push (``max_advance``), centring (``centre``) and slide to the far side
         (``far_shift``, from ``camera`` (3,), the cameras' mean position, cloud frame, metres) of
         the scored hands against the cloud ``points`` (N, 3), their fingers' overlap with what is
         between them (M,) and its span along the closing direction (M,), metres (the table left
-        out)."""
+        out: ``above``, the points over ``table_plane`` (:func:`above_table`), found here when not
+        given)."""
         from .hand import advanced, panda_advance, panda_closing_region, panda_grip
 
         if not len(grasps):
@@ -1012,7 +1011,8 @@ class GpdPlanner:
         if self.max_advance > 0:
             pushed = panda_advance(grasps.T_cloud_hand, points, self.max_advance)
             grasps = advanced(grasps, pushed)
-        above = points[above_table(points, table_plane)]  # the table is not something to hold
+        if above is None:  # the table is not something to hold
+            above = points[above_table(points, table_plane)]
         if self.centre:
             _, _, offset, axis_offset, _ = panda_grip(grasps.T_cloud_hand, above)
             half_pad = float(panda_closing_region()[1][2])
