@@ -307,6 +307,57 @@ def test_panda_mirror_span_restores_a_lying_cylinders_far_side():
     assert panda_mirror_span(T[None], box + [0.0, 0.0, 1.0], np.array([0.0, -0.52, 0.3]))[0] == 0.0
 
 
+def test_fit_circle_is_exact_on_a_circle_and_refuses_a_line():
+    from gpd.sim.hand import fit_circle
+
+    t = np.linspace(-0.3, 2.0, 50)  # an arc of 2.3 rad
+    x, y, r = fit_circle(np.c_[0.01 + 0.025 * np.cos(t), -0.02 + 0.025 * np.sin(t)])
+    assert (x, y, r) == pytest.approx((0.01, -0.02, 0.025), abs=1e-12)
+    assert np.isnan(fit_circle(np.c_[np.linspace(0, 1, 10), np.linspace(0, 2, 10)])[2])
+
+
+def test_panda_round_fit_predicts_the_pads_lean_and_the_far_fingers_room():
+    """A cylinder (r = 3 cm) lying along x, seen from one side 30 degrees over the table: the
+    circle through its seen side is the whole section. With the fingertips below its centre the
+    pads meet it at its widest (lean 0) and each finger has 4 cm - |offset| - r of room; with the
+    tips 0.3 r and 0.5 r over the centre they meet it on its shoulder, asin 0.3 and asin 0.5 back
+    towards the palm. The same under a random rigid transform of cloud and hands. A box's two
+    seen faces fit no circle; nor does a hand with nothing between its fingers."""
+    from gpd.sim.hand import FINGER_JOINT_Z, panda_round_fit
+    from gpd.transforms import random_rigid, transform_points
+
+    r, y = 0.03, 0.004
+    tips = FINGER_LENGTH + FINGER_JOINT_Z - PALM_Z
+    theta = np.linspace(0.0, 2 * np.pi, 721)[:-1]
+    th, x = np.meshgrid(theta, np.linspace(-0.01, 0.01, 5), indexing="ij")
+    normals = np.stack([np.zeros(th.size), np.cos(th).ravel(), np.sin(th).ravel()], axis=1)
+    vertices = np.stack([x.ravel(), r * normals[:, 1], r + r * normals[:, 2]], axis=1)
+    seen = _seen_from(vertices, normals, [0.0, -0.52, 0.3 + r])
+    T = np.stack([top_grasp(0.0, y, 2 * r + 0.002), top_grasp(0.0, y, r + tips + 0.3 * r),
+                  top_grasp(0.0, y, r + tips + 0.5 * r), top_grasp(0.0, y, 1.0)])
+    T_rigid = random_rigid(np.random.default_rng(11), 0.5)
+    for cloud, hands in ((seen, T), (transform_points(T_rigid, seen), T_rigid @ T)):
+        fit = panda_round_fit(hands, cloud)
+        np.testing.assert_array_equal(fit.fitted, [True, True, True, False])
+        np.testing.assert_allclose(fit.radius[:3], r, atol=1e-9)
+        np.testing.assert_allclose(fit.centre_y[:3], -y, atol=1e-9)  # the hand's +y is the world's +y
+        np.testing.assert_allclose(fit.centre_x[:3] - tips, [2 * r + 0.002 - r - tips, 0.3 * r, 0.5 * r], atol=1e-9)
+        np.testing.assert_allclose(fit.lean[:3], [0.0, np.arcsin(0.3), np.arcsin(0.5)], atol=1e-9)
+        np.testing.assert_allclose(fit.clearance[:3], [0.04 - y - r, 0.04 - y - r * np.sqrt(1 - 0.09),
+                                                       0.04 - y - r * np.sqrt(0.75)], atol=1e-9)
+        assert np.isnan(fit.lean[3]) and np.isnan(fit.clearance[3])
+    # a cylinder of 3.9 cm, 4 mm off the hand's middle: the far finger meets it on the way in
+    wide = panda_round_fit(top_grasp(0.0, y, 0.078 + 0.002)[None], seen * (0.039 / r))
+    assert wide.fitted[0] and wide.lean[0] == 0.0
+    assert wide.clearance[0] == pytest.approx(0.04 - y - 0.039, abs=1e-9) and wide.clearance[0] < 0
+    # a 4 cm box lying on the table, 5 cm high, seen on its top and near faces: no circle
+    gy, gz = np.meshgrid(np.linspace(-0.02, 0.02, 41), np.linspace(0.0, 0.05, 51), indexing="ij")
+    box = np.concatenate([np.stack([np.zeros(gy.size), gy.ravel(), np.full(gy.size, 0.05)], axis=1),
+                          np.stack([np.zeros(gz.size), np.full(gz.size, -0.02), gz.ravel()], axis=1)])
+    assert not panda_round_fit(top_grasp(0.0, 0.0, 0.052)[None], box).fitted[0]
+    assert not panda_round_fit(np.zeros((0, 4, 4)), box).fitted.size
+
+
 def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_depth=None, span=None, tip_height=None,
                    **options):
     """A GpdPlanner (the antipodal scorer, sim_config without clustering) whose ``feasible()``
@@ -355,7 +406,7 @@ def test_gpd_planner_prefers_hands_whose_inner_faces_were_seen():
     np.testing.assert_allclose(planner(obs).T_cloud_hand[0], T[1])
     assert planner.last["max_face_unseen"] == MAX_FACE_UNSEEN
     assert planner.last["first"] == {"overlap": 0.03, "unseen": 0.0, "face_unseen": 0.0, "contact_depth": None,
-                                     "span": None, "tip_height": None, "tilt": 0.0, "mirror_span": 0.0, "slide": None}
+                                     "span": None, "tip_height": None, "tilt": 0.0, "mirror_span": 0.0, "round": None, "slide": None}
     off = _fixed_planner(g, overlap, unseen, face, max_face_unseen=None)
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
     assert off.last["first"]["face_unseen"] == 0.5
@@ -1462,6 +1513,10 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
     assert merge_results([a, {**newer_b, "slide_when_empty": None}], ["a.json", "b.json"])["overall"] == m["overall"]
     with pytest.raises(GpdInputError, match=r"^b\.json: slide_when_empty differs"):
         merge_results([a, {**newer_b, "slide_when_empty": 0.01}], ["a.json", "b.json"])
+    # and max_round_lean: off in every earlier run
+    assert merge_results([a, {**newer_b, "max_round_lean": None}], ["a.json", "b.json"])["overall"] == m["overall"]
+    with pytest.raises(GpdInputError, match=r"^b\.json: max_round_lean differs"):
+        merge_results([a, {**newer_b, "max_round_lean": 0.35}], ["a.json", "b.json"])
     # and success_opening: VGN's 8 mm in every earlier run
     assert merge_results([a, {**newer_b, "success_opening": 0.008}], ["a.json", "b.json"])["overall"] == m["overall"]
     with pytest.raises(GpdInputError, match=r"^b\.json: success_opening differs"):
@@ -1610,6 +1665,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["search_floor"] is None  # off unless asked for
     assert res["first_round"] == 0 and res["thin_last"] is None and res["far_shift"] is None  # the defaults, recorded
     assert res["max_mirror_span"] is None and res["depth_every_tier"] is False and res["slide_when_empty"] is None
+    assert res["max_round_lean"] is None
     assert res["success_opening"] == 0.008  # VGN's 10% of the Panda's opening, in metres
     assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
     assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])
@@ -1673,7 +1729,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
                         ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
                         ("--pool-width-mm", "0"), ("--pool-width-mm", "81"),
-                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--slide-when-empty-mm", "1"), ("--slide-when-empty-mm", "41"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
+                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--slide-when-empty-mm", "1"), ("--slide-when-empty-mm", "41"), ("--max-round-lean-deg", "-1"), ("--max-round-lean-deg", "90"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],
@@ -1791,6 +1847,20 @@ def test_gpd_planner_with_its_default_model_respects_the_panda_limits():
     for bad in (0.0, -0.01):
         with pytest.raises(ValueError, match="max_mirror_span"):
             planner_from_name("antipodal", np.random.default_rng(0), max_mirror_span=bad)
+    # the round fit of the hand sent is recorded; with a lean limit, the same search keeps exactly
+    # the fitted hands whose circle (if any) predicts a lean within it and room for both fingers
+    from gpd.sim.hand import panda_round_fit
+
+    fit = panda_round_fit(pruned.grasps.T_cloud_hand, above)
+    assert first["round"] is None or (first["round"]["radius"] > 0 and first["round"]["lean"] >= 0)
+    for lean in (0.0, 0.35):
+        ok = ~(fit.fitted & ((fit.lean > lean) | (fit.clearance < 0)))
+        limited = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1,
+                                    max_round_lean=lean).feasible(obs, prune=True)
+        np.testing.assert_array_equal(limited.grasps.T_cloud_hand, pruned.grasps.T_cloud_hand[ok])
+    for bad in (-0.1, np.pi / 2):
+        with pytest.raises(ValueError, match="max_round_lean"):
+            planner_from_name("antipodal", np.random.default_rng(0), max_round_lean=bad)
     np.testing.assert_array_equal(sel.grasps.T_cloud_hand, grasps.T_cloud_hand)
 
 

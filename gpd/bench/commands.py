@@ -176,6 +176,9 @@ def cmd_bench_clutter(args) -> int:
         raise GpdInputError(f"--prefer-level-deg: must be at least 0 and under 90 degrees (0 turns the preference off), "
                             f"got {args.prefer_level_deg:g}")
     prefer_level = None if args.prefer_level_deg == 0 else math.radians(args.prefer_level_deg)
+    if args.max_round_lean_deg is not None and not 0 <= args.max_round_lean_deg < 90:
+        raise GpdInputError(f"--max-round-lean-deg: must be at least 0 and under 90 degrees, got {args.max_round_lean_deg:g}")
+    max_round_lean = None if args.max_round_lean_deg is None else math.radians(args.max_round_lean_deg)
     prefer_face_unseen = _share_or_off("--prefer-face-unseen", args.prefer_face_unseen, "the preference")
     if prefer_face_unseen is not None and max_face_unseen is None:
         raise GpdInputError("--prefer-face-unseen: needs --max-face-unseen below 1 (the faces' shares are measured with it)")
@@ -250,7 +253,7 @@ def cmd_bench_clutter(args) -> int:
                                  prefer_scope=args.prefer_scope, prefer_level=prefer_level,
                                  prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
                                  max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier,
-                                 slide_when_empty=slide_when_empty)
+                                 slide_when_empty=slide_when_empty, max_round_lean=max_round_lean)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -280,7 +283,7 @@ def cmd_bench_clutter(args) -> int:
                floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
                prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
                max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier, slide_when_empty=slide_when_empty,
-               search_floor=search_floor,
+               max_round_lean=max_round_lean, search_floor=search_floor,
                objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     _print_clutter(res, label)
@@ -319,7 +322,7 @@ def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, MAX_MIRROR_SPAN,
-                                DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY)
+                                DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN)
     from ..sim.execute import SUCCESS_OPENING
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
@@ -444,6 +447,12 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "slid along its hand axis, up to this many millimetres, to where it clears what it touched "
                         "(a tray's wall beside an object; default " + ("0: off" if SLIDE_WHEN_EMPTY is None
                                                                        else f"{SLIDE_WHEN_EMPTY * 1000:g}") + ")")
+    c.add_argument("--max-round-lean-deg", type=float, metavar="DEG",
+                   default=None if MAX_ROUND_LEAN is None else math.degrees(MAX_ROUND_LEAN),
+                   help="drop the grasps for which a circle fits the cloud in the closing plane (a ball, a fruit, a "
+                        "lying can) and predicts the pads meeting it on its shoulder, leaning back towards the palm by "
+                        "more than this many degrees, or a finger meeting it on the way in (default "
+                        + ("off" if MAX_ROUND_LEAN is None else f"{math.degrees(MAX_ROUND_LEAN):g}") + ")")
     c.add_argument("--success-opening-mm", type=float, metavar="MM",
                    help="the success test: an object still held after the retreat with the fingers more than this many "
                         f"millimetres apart (default: the protocol's; {SUCCESS_OPENING * 1000:g} for vgn, VGN's 10%% of the "

@@ -318,6 +318,115 @@ def panda_mirror_span(T_cloud_hand: np.ndarray, points: np.ndarray, camera: np.n
     return out
 
 
+@dataclass(frozen=True)
+class RoundFit:
+    """A circle fitted, for each of M hands, to the cloud's points in the Panda's closing plane
+    (:func:`panda_round_fit`), and what it predicts for the fingers. GPD's hand frame, metres and
+    radians; every array (M,), NaN where no circle fits (``fitted`` False).
+
+    fitted: bool, a circle fits (few enough outliers, small residual, radius and arc in range).
+    centre_x: the circle's centre along the approach (hand x; the fingertips are at
+        :func:`panda_closing_region`'s high x).
+    centre_y: its centre along the closing direction (hand y; the open pads at +/- half the opening).
+    radius: its radius.
+    rms: the inliers' root mean square distance from it.
+    lean: where a pad closing on the circle would meet it: 0 when the centre lies within the
+        fingers' reach, otherwise the angle (asin of the centre's distance beyond the tips over the
+        radius) by which the surface there faces back towards the palm, so that the squeeze pushes
+        the object out past the tips (:func:`finger_grip`'s ``lean``, predicted).
+    clearance: the least room between the circle and either open pad over the fingers' reach
+        (negative: a finger meets the circle on its way in, which the seen points alone may not show).
+    """
+
+    fitted: np.ndarray
+    centre_x: np.ndarray
+    centre_y: np.ndarray
+    radius: np.ndarray
+    rms: np.ndarray
+    lean: np.ndarray
+    clearance: np.ndarray
+
+
+def fit_circle(xy: np.ndarray) -> tuple[float, float, float]:
+    """The least-squares circle (algebraic, Kasa's) through points ``xy`` (K, 2), K >= 3:
+    ``(centre x, centre y, radius)``, same unit; all NaN for collinear points."""
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    mean = xy.mean(axis=0)
+    q = xy - mean  # centred, for conditioning
+    a = np.c_[q, np.ones(len(q))]
+    (d, e, f), _, rank, _ = np.linalg.lstsq(a, -(q ** 2).sum(axis=1), rcond=None)
+    if rank < 3:  # collinear (or fewer than 3 distinct points): no circle
+        return float("nan"), float("nan"), float("nan")
+    cx, cy = -d / 2, -e / 2
+    r2 = cx * cx + cy * cy - f
+    return float(cx + mean[0]), float(cy + mean[1]), float(math.sqrt(r2)) if r2 > 0 else float("nan")
+
+
+def panda_round_fit(T_cloud_hand: np.ndarray, points: np.ndarray, beyond: float = 0.03,
+                    min_points: int = 20, max_rms: float = 0.002, min_arc: float = math.pi / 2,
+                    radius_range: tuple[float, float] = (0.01, 0.05), min_inliers: float = 0.85,
+                    max_opening: float = PANDA_MAX_OPENING) -> RoundFit:
+    """A circle in the closing plane (GPD hand x, y) of each Panda hand ``T_cloud_hand`` (M, 4, 4),
+    fitted to the ``points`` (N, 3, same frame, metres; the table left out) within the pads'
+    thickness of that plane (:func:`panda_closing_region`'s z), between the open fingers'
+    planes, from the palm's face to ``beyond`` metres past the fingertips, and what it predicts
+    for the fingers (:class:`RoundFit`).
+
+    From one view a ball, a fruit or a lying can is seen on its near side only, down to where the
+    rays graze it; where its widest section lies and how wide it is are then guesses from the
+    seen points (:func:`panda_contact_depth`, :func:`panda_mirror_span`). The circle through
+    those points is a model of the whole section: it says whether the pads would close beyond
+    its widest section (lean 0) or on its shoulder near the tips, and whether a finger coming
+    down the unseen side would meet it. A circle fits when at least ``min_points`` points lie
+    in that slab, at least ``min_inliers`` of them within 3 ``max_rms`` of the circle fitted to
+    all, the circle refitted to those has a root mean square residual of at most ``max_rms``
+    metres, a radius within ``radius_range`` metres, and those points cover at least
+    ``min_arc`` radians of it (a box's faces or a flat object fit no such circle).
+    """
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    m = len(T)
+    nan = np.full(m, np.nan)
+    fitted = np.zeros(m, dtype=bool)
+    cx, cy, rad, rms = nan.copy(), nan.copy(), nan.copy(), nan.copy()
+    lo, hi = panda_closing_region(max_opening)
+    tip, half = float(hi[0]), max_opening / 2
+    box_hi = hi.copy()
+    box_hi[0] += beyond
+    from ..neighbours import points_in_hand_box
+
+    if m and len(points):
+        owner, _, p = points_in_hand_box(T, points, lo, box_hi)
+        starts = _hand_runs(owner) if len(owner) else np.zeros(0, dtype=np.int64)
+        for k, q in zip(owner[starts], np.split(p, starts[1:]) if len(owner) else []):
+            if len(q) < min_points:
+                continue
+            xy = q[:, :2]
+            x0, y0, r0 = fit_circle(xy)
+            if not np.isfinite(r0):
+                continue
+            inl = np.abs(np.hypot(xy[:, 0] - x0, xy[:, 1] - y0) - r0) <= 3 * max_rms
+            if inl.sum() < max(min_points, min_inliers * len(xy)):
+                continue
+            x1, y1, r1 = fit_circle(xy[inl])
+            if not (np.isfinite(r1) and radius_range[0] <= r1 <= radius_range[1]):
+                continue
+            res = np.hypot(xy[inl, 0] - x1, xy[inl, 1] - y1) - r1
+            e = float(np.sqrt(np.mean(res ** 2)))
+            ang = np.sort(np.arctan2(xy[inl, 1] - y1, xy[inl, 0] - x1))
+            gaps = np.diff(np.r_[ang, ang[0] + 2 * math.pi])
+            if e > max_rms or 2 * math.pi - gaps.max() < min_arc:
+                continue
+            fitted[k] = True
+            cx[k], cy[k], rad[k], rms[k] = x1, y1, r1, e
+    beyond_tips = np.where(fitted, cx - tip, np.nan)
+    with np.errstate(invalid="ignore"):
+        lean = np.where(beyond_tips > 0, np.arcsin(np.clip(beyond_tips / rad, 0.0, 1.0)), 0.0)
+        chord = np.where(beyond_tips > 0, np.sqrt(np.maximum(rad ** 2 - beyond_tips ** 2, 0.0)), rad)
+    lean, clearance = np.where(fitted, lean, np.nan), np.where(fitted, half - np.abs(cy) - chord, np.nan)
+    return RoundFit(fitted, cx, cy, rad, rms, lean, clearance)
+
+
 def _hand_runs(owner: np.ndarray) -> np.ndarray:
     """(R,) int: where each hand's run of points begins in ``owner`` ((P,) hand index of each
     point from :func:`gpd.neighbours.points_in_hand_box`, which returns them grouped by hand),
@@ -671,4 +780,4 @@ class PandaHand:
         return out
 
 
-__all__ = ["advanced", "FINGER_JOINT_Z", "finger_grip", "squeezed_out", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_axis_slide", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_gap_unseen", "panda_finger_faces", "panda_mirror_span", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
+__all__ = ["advanced", "FINGER_JOINT_Z", "finger_grip", "squeezed_out", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_axis_slide", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_gap_unseen", "panda_finger_faces", "panda_mirror_span", "panda_round_fit", "fit_circle", "RoundFit", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]

@@ -235,6 +235,18 @@ FAR_CLEARANCE = 0.005
 #: same 2 x 10 piles gave GSR 79.8 (75 of 94) and DR 79.4 against 81.8 (72 of 88) and 76.3.
 MAX_MIRROR_SPAN = None
 
+#: Radians or None (off): drop the fitted hands for which a circle fits the cloud in their
+#: closing plane (:func:`gpd.sim.hand.panda_round_fit`: a ball, a fruit, a lying can seen on its
+#: near side) and predicts that the pads would meet it on its shoulder, leaning back towards the
+#: palm by more than this, or that a finger would meet it on its way in down the unseen side
+#: (``max_round_lean``). Why: in the default's 5 x 10 VGN piles on the YCB test objects 30 of
+#: the 44 failures slipped, most of them round or rounded objects (the apple, the cups, the
+#: mustard bottle, the bleach cleanser) whose fingers closed with leans of 24-46 degrees, and
+#: 18 failures were hands that stopped 2 mm or more short on the way in. 20 degrees is set from
+#: the analytic ball (tests/test_sim.py): held at the leans of the tips 0.3 r over its centre
+#: (17.5 degrees), slipped from 0.5 r (26-31).
+MAX_ROUND_LEAN = None
+
 #: Metres or None (off): when a planner call would come back empty, it searches once more, and
 #: in that search each fitted hand that the Panda check rejects slides along its hand axis (the
 #: fingers' 21 mm thickness) to the nearest place within this reach, in steps of
@@ -595,6 +607,9 @@ class GpdPlanner:
         max_mirror_span: metres or None (:data:`MAX_MIRROR_SPAN`); the fitted, collision-free
             hands whose mirror span (:func:`gpd.sim.hand.panda_mirror_span`, far side from the
             cameras' mean position) is wider than this are dropped before selection.
+        max_round_lean: radians or None (:data:`MAX_ROUND_LEAN`); the fitted, collision-free
+            hands whose closing plane's circle (:func:`gpd.sim.hand.panda_round_fit`) predicts a
+            pad lean beyond this or a finger meeting it on the way in are dropped before selection.
         depth_every_tier: whether every tier, not only the first, asks for ``min_contact_depth``
             (:data:`DEPTH_EVERY_TIER`; nothing without ``min_contact_depth``).
         slide_when_empty: metres or None (:data:`SLIDE_WHEN_EMPTY`); when the searches leave no
@@ -649,7 +664,8 @@ class GpdPlanner:
                  prefer_scope: str = PREFER_SCOPE, prefer_level: float | None = PREFER_LEVEL,
                  prefer_face_unseen: float | None = PREFER_FACE_UNSEEN, thin_last: float | None = THIN_LAST,
                  far_shift: float | None = FAR_SHIFT, max_mirror_span: float | None = MAX_MIRROR_SPAN,
-                 depth_every_tier: bool = DEPTH_EVERY_TIER, slide_when_empty: float | None = SLIDE_WHEN_EMPTY):
+                 depth_every_tier: bool = DEPTH_EVERY_TIER, slide_when_empty: float | None = SLIDE_WHEN_EMPTY,
+                 max_round_lean: float | None = MAX_ROUND_LEAN):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -707,6 +723,9 @@ class GpdPlanner:
         if max_mirror_span is not None and not max_mirror_span > 0:
             raise ValueError(f"GpdPlanner: max_mirror_span must be positive metres, got {max_mirror_span}")
         self.max_mirror_span = None if max_mirror_span is None else float(max_mirror_span)
+        if max_round_lean is not None and not 0 <= max_round_lean < math.pi / 2:
+            raise ValueError(f"GpdPlanner: max_round_lean must lie within [0, pi/2) radians, got {max_round_lean}")
+        self.max_round_lean = None if max_round_lean is None else float(max_round_lean)
         self.depth_every_tier = bool(depth_every_tier)
         if slide_when_empty is not None and not slide_when_empty >= SLIDE_STEP:
             raise ValueError(f"GpdPlanner: slide_when_empty must be at least SLIDE_STEP ({SLIDE_STEP} m), got {slide_when_empty}")
@@ -765,11 +784,13 @@ class GpdPlanner:
         if self.strategy == "random" and len(grasps):
             grasps = grasps[[int(self.rng.integers(len(grasps)))]]
         if len(grasps):  # what the planner knew of the hand it sends first
-            from .hand import panda_mirror_span
+            from .hand import panda_closing_region, panda_mirror_span, panda_round_fit
 
             i = int(f.rows(grasps[:1])[0])
             above = f.cloud.points[above_table(f.cloud.points, f.table_plane)]
             mirror = panda_mirror_span(f.grasps.T_cloud_hand[i:i + 1], above, obs.T_world_cameras[:, :3, 3].mean(axis=0))
+            fit = panda_round_fit(f.grasps.T_cloud_hand[i:i + 1], above)
+            tip = float(panda_closing_region()[1][0])
             self.last["first"] = {"overlap": round(float(f.overlap[i]), 5), "unseen": round(float(f.unseen[i]), 4),
                                   "face_unseen": None if f.face_unseen is None else round(float(f.face_unseen[i]), 4),
                                   "contact_depth": None if f.contact_depth is None else round(float(f.contact_depth[i]), 5),
@@ -777,6 +798,11 @@ class GpdPlanner:
                                   "tip_height": None if f.tip_height is None else round(float(f.tip_height[i]), 5),
                                   "tilt": round(float(closing_tilt(f.grasps.T_cloud_hand[i:i + 1], f.table_plane)[0]), 4),
                                   "mirror_span": round(float(mirror[0]), 5),
+                                  "round": None if not fit.fitted[0] else {
+                                      "radius": round(float(fit.radius[0]), 5),
+                                      "beyond_tips": round(float(fit.centre_x[0]) - tip, 5),
+                                      "centre_y": round(float(fit.centre_y[0]), 5), "rms": round(float(fit.rms[0]), 5),
+                                      "lean": round(float(fit.lean[0]), 4), "clearance": round(float(fit.clearance[0]), 5)},
                                   "slide": None if f.slide is None else round(float(f.slide[i]), 5)}
         return grasps
 
@@ -975,6 +1001,13 @@ class GpdPlanner:
             narrow = panda_mirror_span(scored.T_cloud_hand, above, camera) <= self.max_mirror_span
             scored, overlap, span, rows = scored[narrow], overlap[narrow], span[narrow], rows[narrow]
             slid = None if slid is None else slid[narrow]
+        if self.max_round_lean is not None and len(scored):
+            from .hand import panda_round_fit
+
+            fit = panda_round_fit(scored.T_cloud_hand, above)
+            ok = ~(fit.fitted & ((fit.lean > self.max_round_lean) | (fit.clearance < 0)))
+            scored, overlap, span, rows = scored[ok], overlap[ok], span[ok], rows[ok]
+            slid = None if slid is None else slid[ok]
         unseen, face = np.zeros(len(scored)), None
         if self.max_unseen is not None and len(scored):
             volume = workspace_unobserved(cand.cloud, obs.workspace, length=self.shadow_length)
@@ -1079,4 +1112,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "MAX_MIRROR_SPAN", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "MAX_MIRROR_SPAN", "MAX_ROUND_LEAN", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
