@@ -1847,21 +1847,40 @@ def test_gpd_planner_with_its_default_model_respects_the_panda_limits():
     for bad in (0.0, -0.01):
         with pytest.raises(ValueError, match="max_mirror_span"):
             planner_from_name("antipodal", np.random.default_rng(0), max_mirror_span=bad)
-    # the round fit of the hand sent is recorded; with a lean limit, the same search keeps exactly
-    # the fitted hands whose circle (if any) predicts a lean within it and room for both fingers
-    from gpd.sim.hand import panda_round_fit
-
-    fit = panda_round_fit(pruned.grasps.T_cloud_hand, above)
+    # the round fit of the hand sent is recorded (None: no circle fits what is between its fingers)
     assert first["round"] is None or (first["round"]["radius"] > 0 and first["round"]["lean"] >= 0)
-    for lean in (0.0, 0.35):
-        ok = ~(fit.fitted & ((fit.lean > lean) | (fit.clearance < 0)))
-        limited = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1,
-                                    max_round_lean=lean).feasible(obs, prune=True)
-        np.testing.assert_array_equal(limited.grasps.T_cloud_hand, pruned.grasps.T_cloud_hand[ok])
     for bad in (-0.1, np.pi / 2):
         with pytest.raises(ValueError, match="max_round_lean"):
             planner_from_name("antipodal", np.random.default_rng(0), max_round_lean=bad)
     np.testing.assert_array_equal(sel.grasps.T_cloud_hand, grasps.T_cloud_hand)
+
+
+def test_round_lean_limit_drops_exactly_the_hands_its_circles_predict_on_a_can_and_a_ball():
+    """A lying can (r = 3 cm) and a ball in a pile, one side view: circles fit most of the hands'
+    closing planes, with the radius seen; a lean limit keeps exactly the hands whose circle
+    predicts a lean within it and room for both fingers, and drops some."""
+    from gpd.sim.cameras import capture_world
+    from gpd.sim.clutter import camera_poses
+    from gpd.sim.hand import panda_round_fit
+    from gpd.sim.planners import above_table, planner_from_name
+    from gpd.sim.scenes import pile_scene
+
+    meshes = [trimesh.creation.cylinder(radius=0.03, height=0.1, sections=64), trimesh.creation.icosphere(3, radius=0.032)]
+    with SimWorld() as world:
+        pile_scene(world, meshes, ["can", "ball"], np.random.default_rng(5))
+        cams = camera_poses("side", [0.0, 0.0, 0.05])
+        obs = Observation(capture_world(world, cams, np.random.default_rng(6)), (-0.15, 0.15, -0.15, 0.15, 0.0, 0.3), cams)
+    plain = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1).feasible(obs, prune=True)
+    above = plain.cloud.points[above_table(plain.cloud.points, plain.table_plane)]
+    fit = panda_round_fit(plain.grasps.T_cloud_hand, above)
+    assert fit.fitted.sum() > len(fit.fitted) / 2
+    assert np.all((fit.radius[fit.fitted] > 0.027) & (fit.radius[fit.fitted] < 0.034))
+    for lean in (0.0, np.radians(20)):
+        ok = ~(fit.fitted & ((fit.lean > lean) | (fit.clearance < 0)))
+        assert 0 < ok.sum() < len(ok)
+        limited = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1,
+                                    max_round_lean=lean).feasible(obs, prune=True)
+        np.testing.assert_array_equal(limited.grasps.T_cloud_hand, plain.grasps.T_cloud_hand[ok])
 
 
 def test_sim_modules_and_the_parser_load_neither_pybullet_nor_torch():
