@@ -337,7 +337,7 @@ def test_panda_round_fit_predicts_the_pads_lean_and_the_far_fingers_room():
                   top_grasp(0.0, y, r + tips + 0.5 * r), top_grasp(0.0, y, 1.0)])
     T_rigid = random_rigid(np.random.default_rng(11), 0.5)
     for cloud, hands in ((seen, T), (transform_points(T_rigid, seen), T_rigid @ T)):
-        fit = panda_round_fit(hands, cloud)
+        fit = panda_round_fit(hands, cloud, np.random.default_rng(0))
         np.testing.assert_array_equal(fit.fitted, [True, True, True, False])
         np.testing.assert_allclose(fit.radius[:3], r, atol=1e-9)
         np.testing.assert_allclose(fit.centre_y[:3], -y, atol=1e-9)  # the hand's +y is the world's +y
@@ -347,15 +347,15 @@ def test_panda_round_fit_predicts_the_pads_lean_and_the_far_fingers_room():
                                                        0.04 - y - r * np.sqrt(0.75)], atol=1e-9)
         assert np.isnan(fit.lean[3]) and np.isnan(fit.clearance[3])
     # a cylinder of 3.9 cm, 4 mm off the hand's middle: the far finger meets it on the way in
-    wide = panda_round_fit(top_grasp(0.0, y, 0.078 + 0.002)[None], seen * (0.039 / r))
+    wide = panda_round_fit(top_grasp(0.0, y, 0.078 + 0.002)[None], seen * (0.039 / r), np.random.default_rng(1))
     assert wide.fitted[0] and wide.lean[0] == 0.0
     assert wide.clearance[0] == pytest.approx(0.04 - y - 0.039, abs=1e-9) and wide.clearance[0] < 0
     # a 4 cm box lying on the table, 5 cm high, seen on its top and near faces: no circle
     gy, gz = np.meshgrid(np.linspace(-0.02, 0.02, 41), np.linspace(0.0, 0.05, 51), indexing="ij")
     box = np.concatenate([np.stack([np.zeros(gy.size), gy.ravel(), np.full(gy.size, 0.05)], axis=1),
                           np.stack([np.zeros(gz.size), np.full(gz.size, -0.02), gz.ravel()], axis=1)])
-    assert not panda_round_fit(top_grasp(0.0, 0.0, 0.052)[None], box).fitted[0]
-    assert not panda_round_fit(np.zeros((0, 4, 4)), box).fitted.size
+    assert not panda_round_fit(top_grasp(0.0, 0.0, 0.052)[None], box, np.random.default_rng(2)).fitted[0]
+    assert not panda_round_fit(np.zeros((0, 4, 4)), box, np.random.default_rng(3)).fitted.size
 
 
 def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_depth=None, span=None, tip_height=None,
@@ -1862,7 +1862,7 @@ def test_round_lean_limit_drops_exactly_the_hands_its_circles_predict_on_a_can_a
     from gpd.sim.cameras import capture_world
     from gpd.sim.clutter import camera_poses
     from gpd.sim.hand import panda_round_fit
-    from gpd.sim.planners import above_table, planner_from_name
+    from gpd.sim.planners import ROUND_CLEARANCE, ROUND_FIT_SEED, above_table, planner_from_name
     from gpd.sim.scenes import pile_scene
 
     meshes = [trimesh.creation.cylinder(radius=0.03, height=0.1, sections=64), trimesh.creation.icosphere(3, radius=0.032)]
@@ -1872,11 +1872,11 @@ def test_round_lean_limit_drops_exactly_the_hands_its_circles_predict_on_a_can_a
         obs = Observation(capture_world(world, cams, np.random.default_rng(6)), (-0.15, 0.15, -0.15, 0.15, 0.0, 0.3), cams)
     plain = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1).feasible(obs, prune=True)
     above = plain.cloud.points[above_table(plain.cloud.points, plain.table_plane)]
-    fit = panda_round_fit(plain.grasps.T_cloud_hand, above)
+    fit = panda_round_fit(plain.grasps.T_cloud_hand, above, np.random.default_rng(ROUND_FIT_SEED))
     assert fit.fitted.sum() > len(fit.fitted) / 2
     assert np.all((fit.radius[fit.fitted] > 0.027) & (fit.radius[fit.fitted] < 0.034))
     for lean in (0.0, np.radians(20)):
-        ok = ~(fit.fitted & ((fit.lean > lean) | (fit.clearance < 0)))
+        ok = ~(fit.fitted & ((fit.lean > lean) | (fit.clearance < ROUND_CLEARANCE)))
         assert 0 < ok.sum() < len(ok)
         limited = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1,
                                     max_round_lean=lean).feasible(obs, prune=True)

@@ -324,7 +324,7 @@ class RoundFit:
     (:func:`panda_round_fit`), and what it predicts for the fingers. GPD's hand frame, metres and
     radians; every array (M,), NaN where no circle fits (``fitted`` False).
 
-    fitted: bool, a circle fits (few enough outliers, small residual, radius and arc in range).
+    fitted: bool, a circle fits (enough inliers, small residual, radius and arc in range).
     centre_x: the circle's centre along the approach (hand x; the fingertips are at
         :func:`panda_closing_region`'s high x).
     centre_y: its centre along the closing direction (hand y; the open pads at +/- half the opening).
@@ -362,9 +362,22 @@ def fit_circle(xy: np.ndarray) -> tuple[float, float, float]:
     return float(cx + mean[0]), float(cy + mean[1]), float(math.sqrt(r2)) if r2 > 0 else float("nan")
 
 
-def panda_round_fit(T_cloud_hand: np.ndarray, points: np.ndarray, beyond: float = 0.03,
+def circles_through(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(T, 3): the circle ``(centre x, centre y, radius)`` through each triple of points ``a``,
+    ``b``, ``c`` (T, 2 each); NaN for collinear triples."""
+    a, b, c = (np.asarray(v, dtype=np.float64).reshape(-1, 2) for v in (a, b, c))
+    ab, ac = b - a, c - a
+    det = 2 * (ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0])
+    sab, sac = (ab ** 2).sum(axis=1), (ac ** 2).sum(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ux = np.where(det != 0, (ac[:, 1] * sab - ab[:, 1] * sac) / det, np.nan)
+        uy = np.where(det != 0, (ab[:, 0] * sac - ac[:, 0] * sab) / det, np.nan)
+    return np.c_[a[:, 0] + ux, a[:, 1] + uy, np.hypot(ux, uy)]
+
+
+def panda_round_fit(T_cloud_hand: np.ndarray, points: np.ndarray, rng: np.random.Generator, beyond: float = 0.03,
                     min_points: int = 20, max_rms: float = 0.002, min_arc: float = math.pi / 2,
-                    radius_range: tuple[float, float] = (0.01, 0.05), min_inliers: float = 0.85,
+                    radius_range: tuple[float, float] = (0.01, 0.05), min_inliers: float = 0.4, trials: int = 64,
                     max_opening: float = PANDA_MAX_OPENING) -> RoundFit:
     """A circle in the closing plane (GPD hand x, y) of each Panda hand ``T_cloud_hand`` (M, 4, 4),
     fitted to the ``points`` (N, 3, same frame, metres; the table left out) within the pads'
@@ -372,16 +385,20 @@ def panda_round_fit(T_cloud_hand: np.ndarray, points: np.ndarray, beyond: float 
     planes, from the palm's face to ``beyond`` metres past the fingertips, and what it predicts
     for the fingers (:class:`RoundFit`).
 
-    From one view a ball, a fruit or a lying can is seen on its near side only, down to where the
-    rays graze it; where its widest section lies and how wide it is are then guesses from the
-    seen points (:func:`panda_contact_depth`, :func:`panda_mirror_span`). The circle through
-    those points is a model of the whole section: it says whether the pads would close beyond
-    its widest section (lean 0) or on its shoulder near the tips, and whether a finger coming
-    down the unseen side would meet it. A circle fits when at least ``min_points`` points lie
-    in that slab, at least ``min_inliers`` of them within 3 ``max_rms`` of the circle fitted to
-    all, the circle refitted to those has a root mean square residual of at most ``max_rms``
-    metres, a radius within ``radius_range`` metres, and those points cover at least
-    ``min_arc`` radians of it (a box's faces or a flat object fit no such circle).
+    From one view a ball, a fruit, a lying can or cup is seen on its near side only, down to
+    where the rays graze it; where its widest section lies and how wide it is are then guesses
+    from the seen points (:func:`panda_contact_depth`, :func:`panda_mirror_span`). The circle
+    through its seen outline is a model of the whole section: it says whether the pads would
+    close beyond its widest section (lean 0) or on its shoulder near the tips, and whether a
+    finger coming down the unseen side would meet it. The circle is found by RANSAC (``trials``
+    circles through three points drawn with ``rng``, the same shares of every hand's points, so
+    that a hand's circle does not depend on the others in the batch; the one with the most points within 3
+    ``max_rms`` metres of it kept), then refitted by least squares (:func:`fit_circle`) to those
+    points twice; a cup's inside seen through its mouth is then left out. It fits when at least
+    ``min_points`` of the slab's points, and ``min_inliers`` of them, are within 3 ``max_rms``
+    of it, their root mean square residual is at most ``max_rms``, its radius is within
+    ``radius_range`` metres, and they cover at least ``min_arc`` radians of it (a box's faces
+    or a flat object fit no such circle).
     """
     T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
@@ -390,7 +407,7 @@ def panda_round_fit(T_cloud_hand: np.ndarray, points: np.ndarray, beyond: float 
     fitted = np.zeros(m, dtype=bool)
     cx, cy, rad, rms = nan.copy(), nan.copy(), nan.copy(), nan.copy()
     lo, hi = panda_closing_region(max_opening)
-    tip, half = float(hi[0]), max_opening / 2
+    tip, half, band = float(hi[0]), max_opening / 2, 3 * max_rms
     box_hi = hi.copy()
     box_hi[0] += beyond
     from ..neighbours import points_in_hand_box
@@ -398,34 +415,44 @@ def panda_round_fit(T_cloud_hand: np.ndarray, points: np.ndarray, beyond: float 
     if m and len(points):
         owner, _, p = points_in_hand_box(T, points, lo, box_hi)
         starts = _hand_runs(owner) if len(owner) else np.zeros(0, dtype=np.int64)
+        draw = rng.random((trials, 3))  # the same triples (as shares of each hand's points) for every hand
         for k, q in zip(owner[starts], np.split(p, starts[1:]) if len(owner) else []):
             if len(q) < min_points:
                 continue
             xy = q[:, :2]
-            x0, y0, r0 = fit_circle(xy)
-            if not np.isfinite(r0):
+            pick = np.minimum((draw * len(xy)).astype(np.int64), len(xy) - 1)
+            circles = circles_through(xy[pick[:, 0]], xy[pick[:, 1]], xy[pick[:, 2]])
+            circles = circles[np.isfinite(circles[:, 2]) & (circles[:, 2] <= 2 * radius_range[1])]
+            if not len(circles):
                 continue
-            inl = np.abs(np.hypot(xy[:, 0] - x0, xy[:, 1] - y0) - r0) <= 3 * max_rms
+            dist = np.abs(np.hypot(xy[None, :, 0] - circles[:, :1], xy[None, :, 1] - circles[:, 1:2]) - circles[:, 2:])
+            c = circles[int(np.argmax((dist <= band).sum(axis=1)))]
+            for _ in range(2):  # least squares on the inliers, then on the new circle's
+                inl = np.abs(np.hypot(xy[:, 0] - c[0], xy[:, 1] - c[1]) - c[2]) <= band
+                if inl.sum() < 3:
+                    break
+                c = np.array(fit_circle(xy[inl]))
+                if not np.isfinite(c[2]):
+                    break
+            if not np.isfinite(c[2]) or not radius_range[0] <= c[2] <= radius_range[1]:
+                continue
+            res = np.hypot(xy[:, 0] - c[0], xy[:, 1] - c[1]) - c[2]
+            inl = np.abs(res) <= band
             if inl.sum() < max(min_points, min_inliers * len(xy)):
                 continue
-            x1, y1, r1 = fit_circle(xy[inl])
-            if not (np.isfinite(r1) and radius_range[0] <= r1 <= radius_range[1]):
-                continue
-            res = np.hypot(xy[inl, 0] - x1, xy[inl, 1] - y1) - r1
-            e = float(np.sqrt(np.mean(res ** 2)))
-            ang = np.sort(np.arctan2(xy[inl, 1] - y1, xy[inl, 0] - x1))
+            e = float(np.sqrt(np.mean(res[inl] ** 2)))
+            ang = np.sort(np.arctan2(xy[inl, 1] - c[1], xy[inl, 0] - c[0]))
             gaps = np.diff(np.r_[ang, ang[0] + 2 * math.pi])
             if e > max_rms or 2 * math.pi - gaps.max() < min_arc:
                 continue
             fitted[k] = True
-            cx[k], cy[k], rad[k], rms[k] = x1, y1, r1, e
+            cx[k], cy[k], rad[k], rms[k] = c[0], c[1], c[2], e
     beyond_tips = np.where(fitted, cx - tip, np.nan)
     with np.errstate(invalid="ignore"):
         lean = np.where(beyond_tips > 0, np.arcsin(np.clip(beyond_tips / rad, 0.0, 1.0)), 0.0)
         chord = np.where(beyond_tips > 0, np.sqrt(np.maximum(rad ** 2 - beyond_tips ** 2, 0.0)), rad)
     lean, clearance = np.where(fitted, lean, np.nan), np.where(fitted, half - np.abs(cy) - chord, np.nan)
     return RoundFit(fitted, cx, cy, rad, rms, lean, clearance)
-
 
 def _hand_runs(owner: np.ndarray) -> np.ndarray:
     """(R,) int: where each hand's run of points begins in ``owner`` ((P,) hand index of each
@@ -780,4 +807,4 @@ class PandaHand:
         return out
 
 
-__all__ = ["advanced", "FINGER_JOINT_Z", "finger_grip", "squeezed_out", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_axis_slide", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_gap_unseen", "panda_finger_faces", "panda_mirror_span", "panda_round_fit", "fit_circle", "RoundFit", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
+__all__ = ["advanced", "FINGER_JOINT_Z", "finger_grip", "squeezed_out", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_axis_slide", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_gap_unseen", "panda_finger_faces", "panda_mirror_span", "panda_round_fit", "fit_circle", "circles_through", "RoundFit", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]

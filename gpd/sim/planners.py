@@ -238,14 +238,25 @@ MAX_MIRROR_SPAN = None
 #: Radians or None (off): drop the fitted hands for which a circle fits the cloud in their
 #: closing plane (:func:`gpd.sim.hand.panda_round_fit`: a ball, a fruit, a lying can seen on its
 #: near side) and predicts that the pads would meet it on its shoulder, leaning back towards the
-#: palm by more than this, or that a finger would meet it on its way in down the unseen side
-#: (``max_round_lean``). Why: in the default's 5 x 10 VGN piles on the YCB test objects 30 of
+#: palm by more than this, or that a finger would pass it on its way in down the unseen side
+#: with less than :data:`ROUND_CLEARANCE` to spare (``max_round_lean``). Why: in the default's 5 x 10 VGN piles on the YCB test objects 30 of
 #: the 44 failures slipped, most of them round or rounded objects (the apple, the cups, the
 #: mustard bottle, the bleach cleanser) whose fingers closed with leans of 24-46 degrees, and
 #: 18 failures were hands that stopped 2 mm or more short on the way in. 20 degrees is set from
 #: the analytic ball (tests/test_sim.py): held at the leans of the tips 0.3 r over its centre
 #: (17.5 degrees), slipped from 0.5 r (26-31).
 MAX_ROUND_LEAN = None
+
+#: Metres: the least room ``max_round_lean`` asks between a hand's fitted circle and each open
+#: pad, the margin the Panda check (:func:`gpd.sim.hand.panda_collision_free`) asks of the seen
+#: points, here asked of the circle's unseen side.
+ROUND_CLEARANCE = 0.003
+
+#: The seed of the generator each call of :func:`gpd.sim.hand.panda_round_fit` gets from the
+#: planner: its own, so that the circles neither draw from nor change the planner's ``rng`` (a
+#: planner with the option off draws the same samples as one with it on), and the same hand
+#: gets the same circle in every call.
+ROUND_FIT_SEED = 0
 
 #: Metres or None (off): when a planner call would come back empty, it searches once more, and
 #: in that search each fitted hand that the Panda check rejects slides along its hand axis (the
@@ -609,7 +620,8 @@ class GpdPlanner:
             cameras' mean position) is wider than this are dropped before selection.
         max_round_lean: radians or None (:data:`MAX_ROUND_LEAN`); the fitted, collision-free
             hands whose closing plane's circle (:func:`gpd.sim.hand.panda_round_fit`) predicts a
-            pad lean beyond this or a finger meeting it on the way in are dropped before selection.
+            pad lean beyond this or less than :data:`ROUND_CLEARANCE` of room for a finger on its
+            way in are dropped before selection.
         depth_every_tier: whether every tier, not only the first, asks for ``min_contact_depth``
             (:data:`DEPTH_EVERY_TIER`; nothing without ``min_contact_depth``).
         slide_when_empty: metres or None (:data:`SLIDE_WHEN_EMPTY`); when the searches leave no
@@ -789,7 +801,7 @@ class GpdPlanner:
             i = int(f.rows(grasps[:1])[0])
             above = f.cloud.points[above_table(f.cloud.points, f.table_plane)]
             mirror = panda_mirror_span(f.grasps.T_cloud_hand[i:i + 1], above, obs.T_world_cameras[:, :3, 3].mean(axis=0))
-            fit = panda_round_fit(f.grasps.T_cloud_hand[i:i + 1], above)
+            fit = panda_round_fit(f.grasps.T_cloud_hand[i:i + 1], above, np.random.default_rng(ROUND_FIT_SEED))
             tip = float(panda_closing_region()[1][0])
             self.last["first"] = {"overlap": round(float(f.overlap[i]), 5), "unseen": round(float(f.unseen[i]), 4),
                                   "face_unseen": None if f.face_unseen is None else round(float(f.face_unseen[i]), 4),
@@ -1004,8 +1016,8 @@ class GpdPlanner:
         if self.max_round_lean is not None and len(scored):
             from .hand import panda_round_fit
 
-            fit = panda_round_fit(scored.T_cloud_hand, above)
-            ok = ~(fit.fitted & ((fit.lean > self.max_round_lean) | (fit.clearance < 0)))
+            fit = panda_round_fit(scored.T_cloud_hand, above, np.random.default_rng(ROUND_FIT_SEED))
+            ok = ~(fit.fitted & ((fit.lean > self.max_round_lean) | (fit.clearance < ROUND_CLEARANCE)))
             scored, overlap, span, rows = scored[ok], overlap[ok], span[ok], rows[ok]
             slid = None if slid is None else slid[ok]
         unseen, face = np.zeros(len(scored)), None
@@ -1112,4 +1124,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "MAX_MIRROR_SPAN", "MAX_ROUND_LEAN", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "MAX_MIRROR_SPAN", "MAX_ROUND_LEAN", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
