@@ -1517,6 +1517,10 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
     assert merge_results([a, {**newer_b, "max_round_lean": None}], ["a.json", "b.json"])["overall"] == m["overall"]
     with pytest.raises(GpdInputError, match=r"^b\.json: max_round_lean differs"):
         merge_results([a, {**newer_b, "max_round_lean": 0.35}], ["a.json", "b.json"])
+    # and min_span: off in every earlier run
+    assert merge_results([a, {**newer_b, "min_span": None}], ["a.json", "b.json"])["overall"] == m["overall"]
+    with pytest.raises(GpdInputError, match=r"^b\.json: min_span differs"):
+        merge_results([a, {**newer_b, "min_span": 0.004}], ["a.json", "b.json"])
     # and success_opening: VGN's 8 mm in every earlier run
     assert merge_results([a, {**newer_b, "success_opening": 0.008}], ["a.json", "b.json"])["overall"] == m["overall"]
     with pytest.raises(GpdInputError, match=r"^b\.json: success_opening differs"):
@@ -1665,7 +1669,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["search_floor"] is None  # off unless asked for
     assert res["first_round"] == 0 and res["thin_last"] is None and res["far_shift"] is None  # the defaults, recorded
     assert res["max_mirror_span"] is None and res["depth_every_tier"] is False and res["slide_when_empty"] is None
-    assert res["max_round_lean"] is None
+    assert res["max_round_lean"] is None and res["min_span"] is None
     assert res["success_opening"] == 0.008  # VGN's 10% of the Panda's opening, in metres
     assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
     assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])
@@ -1729,7 +1733,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
                         ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
                         ("--pool-width-mm", "0"), ("--pool-width-mm", "81"),
-                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--slide-when-empty-mm", "1"), ("--slide-when-empty-mm", "41"), ("--max-round-lean-deg", "-1"), ("--max-round-lean-deg", "90"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
+                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--slide-when-empty-mm", "1"), ("--slide-when-empty-mm", "41"), ("--max-round-lean-deg", "-1"), ("--max-round-lean-deg", "90"), ("--min-span-mm", "-1"), ("--min-span-mm", "81"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],
@@ -1881,6 +1885,14 @@ def test_round_lean_limit_drops_exactly_the_hands_its_circles_predict_on_a_can_a
         limited = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1,
                                     max_round_lean=lean).feasible(obs, prune=True)
         np.testing.assert_array_equal(limited.grasps.T_cloud_hand, plain.grasps.T_cloud_hand[ok])
+    # a span floor keeps exactly the hands closing on at least that much of the cloud
+    floor = float(np.median(plain.span))
+    thick = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1, min_span=floor).feasible(obs, prune=True)
+    np.testing.assert_array_equal(thick.grasps.T_cloud_hand, plain.grasps.T_cloud_hand[plain.span >= floor])
+    assert 0 < len(thick.grasps) < len(plain.grasps)
+    for bad in (0.0, -0.001):
+        with pytest.raises(ValueError, match="min_span"):
+            planner_from_name("antipodal", np.random.default_rng(0), min_span=bad)
 
 
 def test_sim_modules_and_the_parser_load_neither_pybullet_nor_torch():
