@@ -244,10 +244,11 @@ MAX_MIRROR_SPAN = None
 #: mustard bottle, the bleach cleanser) whose fingers closed with leans of 24-46 degrees, and
 #: 18 failures were hands that stopped 2 mm or more short on the way in. 20 degrees is set from
 #: the analytic ball (tests/test_sim.py): held at the leans of the tips 0.3 r over its centre
-#: (17.5 degrees), slipped from 0.5 r (26-31). Off: at 20 degrees, on seeds 0-1 of those piles,
-#: GSR 80.0 and 85.1 (76 of 92) against 79.5 and 84.1 (72 of 88), 17 of the 20 rounds as the
-#: default's; the sent hands with a circle lifted 26 of 29, and most failures are on objects no
-#: circle fits (boxes edge-on, thin tools, the mustard bottle's oval) (experiments/README.md).
+#: (17.5 degrees), slipped from 0.5 r (26-31). Off: at 20 degrees the same 5 x 10 piles gave
+#: GSR 80.7 +/- 5.9 (192 of 237) and DR 81.4 against 80.7 +/- 5.9 (187 of 231) and 79.4, 41 of
+#: the 50 rounds as the default's; the sent hands with a circle lifted 48 of 52, and most
+#: failures are on objects no circle fits (boxes edge-on, thin tools, the mustard bottle's
+#: oval) (experiments/README.md).
 MAX_ROUND_LEAN = None
 
 #: Metres or None (off): drop the fitted hands whose span between the fingers at the fitted pose
