@@ -73,7 +73,8 @@ RUN_KEYS = ("per_seed", "overall", "seeds", "objects", "skipped_meshes", "model"
 #: benchmark begun before the key existed still merges with the seeds run after.
 #: ``pool_width``: every earlier pool took what the Panda's opening spans; ``search_floor``: off;
 #: ``first_round``: every earlier run began at round 0; ``thin_last``, ``far_shift``, ``max_mirror_span``,
-#: ``depth_every_tier``, ``slide_when_empty``, ``max_round_lean`` and ``min_span``: off; ``success_opening``: VGN's 8 mm; ``physics``: the objects' physics every
+#: ``depth_every_tier``, ``slide_when_empty``, ``max_round_lean`` and ``min_span``: off;
+#: ``success_opening``: VGN's 8 mm; ``physics``: the objects' physics every
 #: earlier run had (:class:`gpd.sim.world.ObjectPhysics` as it was then, written out here so that a
 #: later change of its defaults does not change what an old file is taken to hold).
 ADDED_KEYS = {"pool_width": PANDA_MAX_OPENING, "search_floor": None, "first_round": 0, "thin_last": None, "far_shift": None,

@@ -392,9 +392,9 @@ def panda_round_fit(T_cloud_hand: np.ndarray, points: np.ndarray, rng: np.random
     close beyond its widest section (lean 0) or on its shoulder near the tips, and whether a
     finger coming down the unseen side would meet it. The circle is found by RANSAC (``trials``
     circles through three points drawn with ``rng``, the same shares of every hand's points, so
-    that a hand's circle does not depend on the others in the batch; the one with the most points within 3
-    ``max_rms`` metres of it kept), then refitted by least squares (:func:`fit_circle`) to those
-    points twice; a cup's inside seen through its mouth is then left out. It fits when at least
+    that a hand's circle does not depend on the others in the batch; the one with the most
+    points within 3 ``max_rms`` metres of it kept), then refitted by least squares
+    (:func:`fit_circle`) to those points twice; a cup's inside seen through its mouth is then left out. It fits when at least
     ``min_points`` of the slab's points, and ``min_inliers`` of them, are within 3 ``max_rms``
     of it, their root mean square residual is at most ``max_rms``, its radius is within
     ``radius_range`` metres, and they cover at least ``min_arc`` radians of it (a box's faces

@@ -240,9 +240,10 @@ MAX_MIRROR_SPAN = None
 #: near side) and predicts that the pads would meet it on its shoulder, leaning back towards the
 #: palm by more than this, or that a finger would pass it on its way in down the unseen side
 #: with less than :data:`ROUND_CLEARANCE` to spare (``max_round_lean``). Why: in the default's
-#: 5 x 10 VGN piles on the YCB test objects 30 of the 44 failures slipped, most of them round or rounded objects (the apple, the cups, the
-#: mustard bottle, the bleach cleanser) whose fingers closed with leans of 24-46 degrees, and
-#: 18 failures were hands that stopped 2 mm or more short on the way in. 20 degrees is set from
+#: 5 x 10 VGN piles on the YCB test objects 30 of the 44 failures slipped, most of them round or
+#: rounded objects (the apple, the cups, the mustard bottle, the bleach cleanser) whose fingers
+#: closed with leans of 24-46 degrees, and 18 failures were hands that stopped 2 mm or more short
+#: on the way in. 20 degrees is set from
 #: the analytic ball (tests/test_sim.py): held at the leans of the tips 0.3 r over its centre
 #: (17.5 degrees), slipped from 0.5 r (26-31). Off: at 20 degrees the same 5 x 10 piles gave
 #: GSR 80.7 +/- 5.9 (192 of 237) and DR 81.4 against 80.7 +/- 5.9 (187 of 231) and 79.4, 41 of
