@@ -1493,38 +1493,15 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
         merge_results([a, {**newer_b, "physics": dataclasses.asdict(ObjectPhysics())}], ["a.json", "b.json"])
     with pytest.raises(GpdInputError, match=r"^b\.json: first_round differs"):
         merge_results([a, {**newer_b, "first_round": 2}], ["a.json", "b.json"])
-    # and thin_last: every earlier run had it off
-    assert merge_results([a, {**newer_b, "thin_last": None}], ["a.json", "b.json"])["overall"] == m["overall"]
-    with pytest.raises(GpdInputError, match=r"^b\.json: thin_last differs"):
-        merge_results([a, {**newer_b, "thin_last": 0.008}], ["a.json", "b.json"])
-    # and far_shift: off in every earlier run
-    assert merge_results([a, {**newer_b, "far_shift": None}], ["a.json", "b.json"])["overall"] == m["overall"]
-    with pytest.raises(GpdInputError, match=r"^b\.json: far_shift differs"):
-        merge_results([a, {**newer_b, "far_shift": 0.01}], ["a.json", "b.json"])
-    # and max_mirror_span: off in every earlier run
-    assert merge_results([a, {**newer_b, "max_mirror_span": None}], ["a.json", "b.json"])["overall"] == m["overall"]
-    with pytest.raises(GpdInputError, match=r"^b\.json: max_mirror_span differs"):
-        merge_results([a, {**newer_b, "max_mirror_span": 0.065}], ["a.json", "b.json"])
-    # and depth_every_tier: off in every earlier run
-    assert merge_results([a, {**newer_b, "depth_every_tier": False}], ["a.json", "b.json"])["overall"] == m["overall"]
-    with pytest.raises(GpdInputError, match=r"^b\.json: depth_every_tier differs"):
-        merge_results([a, {**newer_b, "depth_every_tier": True}], ["a.json", "b.json"])
-    # and slide_when_empty: off in every earlier run
-    assert merge_results([a, {**newer_b, "slide_when_empty": None}], ["a.json", "b.json"])["overall"] == m["overall"]
-    with pytest.raises(GpdInputError, match=r"^b\.json: slide_when_empty differs"):
-        merge_results([a, {**newer_b, "slide_when_empty": 0.01}], ["a.json", "b.json"])
-    # and max_round_lean: off in every earlier run
-    assert merge_results([a, {**newer_b, "max_round_lean": None}], ["a.json", "b.json"])["overall"] == m["overall"]
-    with pytest.raises(GpdInputError, match=r"^b\.json: max_round_lean differs"):
-        merge_results([a, {**newer_b, "max_round_lean": 0.35}], ["a.json", "b.json"])
-    # and min_span: off in every earlier run
-    assert merge_results([a, {**newer_b, "min_span": None}], ["a.json", "b.json"])["overall"] == m["overall"]
-    with pytest.raises(GpdInputError, match=r"^b\.json: min_span differs"):
-        merge_results([a, {**newer_b, "min_span": 0.004}], ["a.json", "b.json"])
-    # and success_opening: VGN's 8 mm in every earlier run
-    assert merge_results([a, {**newer_b, "success_opening": 0.008}], ["a.json", "b.json"])["overall"] == m["overall"]
-    with pytest.raises(GpdInputError, match=r"^b\.json: success_opening differs"):
-        merge_results([a, {**newer_b, "success_opening": 0.0}], ["a.json", "b.json"])
+    # and each setting recorded since: a file without it holds the value every earlier run had
+    # (ADDED_KEYS), so it merges with one that states that value and not with another
+    for key, earlier_value, other in (("thin_last", None, 0.008), ("far_shift", None, 0.01),
+                                      ("max_mirror_span", None, 0.065), ("depth_every_tier", False, True),
+                                      ("slide_when_empty", None, 0.01), ("max_round_lean", None, 0.35),
+                                      ("min_span", None, 0.004), ("success_opening", 0.008, 0.0)):
+        assert merge_results([a, {**newer_b, key: earlier_value}], ["a.json", "b.json"])["overall"] == m["overall"]
+        with pytest.raises(GpdInputError, match=rf"^b\.json: {key} differs"):
+            merge_results([a, {**newer_b, key: other}], ["a.json", "b.json"])
 
 
 def test_object_pool_takes_the_objects_narrower_than_the_limit_in_any_pose(tmp_path):
