@@ -258,7 +258,10 @@ MAX_ROUND_LEAN = None
 #: margins add about 2.5 mm: in the default's 5 x 10 VGN piles on the YCB test objects the 4
 #: hands sent with a span under 4 mm (the spatula 3 times, the potted meat can's rim) all held
 #: their object after the retreat 5.9-6.7 mm apart and failed; the 3 at 4-8 mm lifted. Meant for
-#: the VGN protocol only (the paper's test counts any object held).
+#: the VGN protocol only (the paper's test counts any object held). Off: at 4 mm the same piles
+#: gave GSR 80.8 +/- 5.7 (188 of 232) and DR 79.8 against 80.7 +/- 5.9 (187 of 231) and 79.4;
+#: 3 rounds changed, and a thin hand's miss moved the spatula so that the next hand lifted it as
+#: often as it wasted an attempt (experiments/README.md).
 MIN_SPAN = None
 
 #: Metres: the least room ``max_round_lean`` asks between a hand's fitted circle and each open
