@@ -1862,6 +1862,19 @@ def test_round_lean_limit_drops_exactly_the_hands_its_circles_predict_on_a_can_a
         limited = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1,
                                     max_round_lean=lean).feasible(obs, prune=True)
         np.testing.assert_array_equal(limited.grasps.T_cloud_hand, plain.grasps.T_cloud_hand[ok])
+    # the hand a planner call sends records its circle: the same fit, its centre from the tips
+    from gpd.sim.hand import panda_closing_region
+
+    planner = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1)
+    sent = planner(obs)
+    assert len(sent)
+    one = panda_round_fit(sent.T_cloud_hand[:1], above, np.random.default_rng(ROUND_FIT_SEED))
+    record = planner.last["first"]["round"]
+    assert one.fitted[0] and record is not None  # this scene's sent hand closes on the can or the ball
+    assert record["radius"] == pytest.approx(one.radius[0], abs=1e-5) and 0.027 < record["radius"] < 0.034
+    assert record["beyond_tips"] == pytest.approx(one.centre_x[0] - panda_closing_region()[1][0], abs=1e-5)
+    assert record["lean"] == pytest.approx(one.lean[0], abs=1e-4)
+    assert record["clearance"] == pytest.approx(one.clearance[0], abs=1e-5)
     # a span floor keeps exactly the hands closing on at least that much of the cloud
     floor = float(np.median(plain.span))
     thick = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1, min_span=floor).feasible(obs, prune=True)

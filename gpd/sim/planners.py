@@ -243,13 +243,12 @@ MAX_MIRROR_SPAN = None
 #: 5 x 10 VGN piles on the YCB test objects 30 of the 44 failures slipped, most of them round or
 #: rounded objects (the apple, the cups, the mustard bottle, the bleach cleanser) whose fingers
 #: closed with leans of 24-46 degrees, and 18 failures were hands that stopped 2 mm or more short
-#: on the way in. 20 degrees is set from
-#: the analytic ball (tests/test_sim.py): held at the leans of the tips 0.3 r over its centre
-#: (17.5 degrees), slipped from 0.5 r (26-31). Off: at 20 degrees the same 5 x 10 piles gave
-#: GSR 80.7 +/- 5.9 (192 of 237) and DR 81.4 against 80.7 +/- 5.9 (187 of 231) and 79.4, 41 of
-#: the 50 rounds as the default's; the sent hands with a circle lifted 48 of 52, and most
-#: failures are on objects no circle fits (boxes edge-on, thin tools, the mustard bottle's
-#: oval) (experiments/README.md).
+#: on the way in. 20 degrees is set from the analytic ball (tests/test_sim.py): held at the
+#: leans of the tips 0.3 r over its centre (17.5 degrees), slipped from 0.5 r (26-31). Off: at
+#: 20 degrees the same 5 x 10 piles gave GSR 80.7 +/- 5.9 (192 of 237) and DR 81.4 against
+#: 80.7 +/- 5.9 (187 of 231) and 79.4, 41 of the 50 rounds as the default's; the sent hands
+#: with a circle lifted 48 of 52, and most failures are on objects no circle fits (boxes
+#: edge-on, thin tools, the mustard bottle's oval) (experiments/README.md).
 MAX_ROUND_LEAN = None
 
 #: Metres or None (off): drop the fitted hands whose span between the fingers at the fitted pose
@@ -1027,25 +1026,21 @@ class GpdPlanner:
                     scored = dataclasses.replace(scored, T_cloud_hand=T)
                     _, overlap[moved], _, _, span[moved] = panda_grip(T[moved], above)
                 slid = slid[free]
-            scored, overlap, span, rows = scored[free], overlap[free], span[free], rows[free]
+            scored, overlap, span, rows = _masked(free, scored, overlap, span, rows)
         funnel["panda_free"] = int(kept_anywhere[rows].sum())
         if self.max_mirror_span is not None and len(scored):
             from .hand import panda_mirror_span
 
             narrow = panda_mirror_span(scored.T_cloud_hand, above, camera) <= self.max_mirror_span
-            scored, overlap, span, rows = scored[narrow], overlap[narrow], span[narrow], rows[narrow]
-            slid = None if slid is None else slid[narrow]
+            scored, overlap, span, rows, slid = _masked(narrow, scored, overlap, span, rows, slid)
         if self.max_round_lean is not None and len(scored):
             from .hand import panda_round_fit
 
             fit = panda_round_fit(scored.T_cloud_hand, above, np.random.default_rng(ROUND_FIT_SEED))
             ok = ~(fit.fitted & ((fit.lean > self.max_round_lean) | (fit.clearance < ROUND_CLEARANCE)))
-            scored, overlap, span, rows = scored[ok], overlap[ok], span[ok], rows[ok]
-            slid = None if slid is None else slid[ok]
+            scored, overlap, span, rows, slid = _masked(ok, scored, overlap, span, rows, slid)
         if self.min_span is not None and len(scored):
-            thick = span >= self.min_span
-            scored, overlap, span, rows = scored[thick], overlap[thick], span[thick], rows[thick]
-            slid = None if slid is None else slid[thick]
+            scored, overlap, span, rows, slid = _masked(span >= self.min_span, scored, overlap, span, rows, slid)
         unseen, face = np.zeros(len(scored)), None
         if self.max_unseen is not None and len(scored):
             volume = workspace_unobserved(cand.cloud, obs.workspace, length=self.shadow_length)
@@ -1097,6 +1092,12 @@ class GpdPlanner:
                 grasps = advanced(grasps, more)
         _, overlap, _, _, span = panda_grip(grasps.T_cloud_hand, above)
         return grasps, overlap, span
+
+
+def _masked(keep: np.ndarray, *arrays):
+    """Each of ``arrays`` (the hands' Grasps and their parallel per-hand arrays) cut to the hands
+    where ``keep`` ((M,) bool) holds; a None stays None."""
+    return tuple(None if a is None else a[keep] for a in arrays)
 
 
 def far_slide(T_cloud_hand: np.ndarray, points: np.ndarray, camera: np.ndarray, far_shift: float,
