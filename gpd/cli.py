@@ -230,11 +230,14 @@ def scorer_from_args(args, cfg):
     """The scorer and the config it needs: a model adopts its own image settings unless the
     config chose other ones (then they must match, or the model is refused)."""
     from .config import ImageConfig
-    from .scoring.scorers import AntipodalScorer, LeNetScorer
+    from .scoring.scorers import AntipodalScorer, LeNetScorer, parse_reflections
 
+    reflections = parse_reflections("--reflect", getattr(args, "reflect", None) or "none")
     if args.scorer == "antipodal":
         if args.model:
             raise GpdInputError("--model and --scorer antipodal: choose one")
+        if reflections:
+            raise GpdInputError("--reflect and --scorer antipodal: the antipodal test scores no images")
         return AntipodalScorer(), cfg, "antipodal test"
     path = args.model
     if path is None:
@@ -242,14 +245,16 @@ def scorer_from_args(args, cfg):
         if not os.path.isfile(path):
             if args.scorer == "lenet":
                 raise GpdInputError(f"--scorer lenet: no model given and none shipped at {path}")
+            if reflections:
+                raise GpdInputError(f"--reflect: no model given and none shipped at {path}")
             print("note: no model is shipped in models/ yet; scoring with the antipodal test "
                   "(give --model PATH to use a network)", file=sys.stderr)
             return AntipodalScorer(), cfg, "antipodal test"
-    scorer = LeNetScorer.from_path(path, threads=args.threads)
+    scorer = LeNetScorer.from_path(path, threads=args.threads, reflections=reflections)
     if cfg.image == ImageConfig():
         cfg = cfg.replace(image=scorer.image_config)
     scorer.check_compatible(cfg.image, cfg.hand)
-    return scorer, cfg, f"model {path}"
+    return scorer, cfg, f"model {path}" + (f" averaged over reflections {','.join(reflections)}" if reflections else "")
 
 
 def _selection_from_args(args, cfg):
@@ -402,6 +407,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", metavar="PATH", help="LeNet checkpoint (default: the model shipped in models/)")
     p.add_argument("--scorer", choices=("lenet", "antipodal"),
                    help="antipodal: score by the geometric test alone, no network")
+    p.add_argument("--reflect", metavar="NAMES",
+                   help="also score each hand on the images of its frame reflected across its closing plane "
+                        "(closing), its fingers' middle plane (axis) or both (closing+axis), comma separated, and "
+                        "average the network's probabilities (default none: each hand's own image)")
     p.add_argument("--top", type=int, help="grasps to keep (default 10)")
     p.add_argument("--threads", type=int, help="CPU threads for the network (default: all)")
     p.add_argument("--html", metavar="FILE", help="write an interactive 3-D view (self-contained HTML)")

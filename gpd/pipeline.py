@@ -165,10 +165,15 @@ def score_candidates(grasps: Grasps, cloud: Cloud, config: Config, scorer, chunk
     """Steps 4-5: encode (when the scorer needs images) and score ``grasps``, ``chunk`` hands at a
     time so that memory stays bounded; the unobserved volume is built once for all of them.
 
+    A scorer with ``reflections`` (:attr:`gpd.scoring.scorers.LeNetScorer.reflections`) scores
+    each hand as the mean of its probabilities over its own image and the images of its frame
+    reflected so (:func:`gpd.encoding.images.reflected`): one more encoding and scoring per
+    reflection. The images kept are the hands' own.
+
     Returns ``(scored grasps, images or None, {"images": s, "score": s})``; images are kept only
     with ``keep_images``.
     """
-    from .encoding.images import encode_images, unobserved_for
+    from .encoding.images import encode_images, reflected, unobserved_for
     from .encoding.layout import needs_unobserved
 
     timing = {"images": 0.0, "score": 0.0}
@@ -184,6 +189,7 @@ def score_candidates(grasps: Grasps, cloud: Cloud, config: Config, scorer, chunk
     tree = tree if tree is not None else cKDTree(cloud.points)
     unobserved = unobserved_for(grasps, cloud, config.image) if needs_unobserved(config.image.channels) else None
     timing["images"] += time.perf_counter() - t
+    reflections = tuple(getattr(scorer, "reflections", ()))
     scores, kept = [], []
     for c0 in range(0, len(grasps), chunk):
         part = grasps[c0:c0 + chunk]
@@ -191,8 +197,17 @@ def score_candidates(grasps: Grasps, cloud: Cloud, config: Config, scorer, chunk
         images = encode_images(part, cloud, config.image, tree, unobserved)
         timing["images"] += time.perf_counter() - t
         t = time.perf_counter()
-        scores.append(scorer.score(part, images).score)
+        total = scorer.score(part, images).score
         timing["score"] += time.perf_counter() - t
+        for name in reflections:
+            mirrored = reflected(part, name)
+            t = time.perf_counter()
+            mirrored_images = encode_images(mirrored, cloud, config.image, tree, unobserved)
+            timing["images"] += time.perf_counter() - t
+            t = time.perf_counter()
+            total = total + scorer.score(mirrored, mirrored_images).score
+            timing["score"] += time.perf_counter() - t
+        scores.append(total / (1 + len(reflections)))
         if keep_images:
             kept.append(images)
     return grasps.with_scores(np.concatenate(scores)), (np.concatenate(kept) if keep_images else None), timing

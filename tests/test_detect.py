@@ -86,6 +86,12 @@ def test_detect_table_mug_end_to_end(small_model, tmp_path):
     b = json.loads((tmp_path / "b.json").read_text())
     assert [x["pose"] for x in a["grasps"]] == [x["pose"] for x in b["grasps"]]
     assert [x["score"] for x in a["grasps"]] == [x["score"] for x in b["grasps"]]
+    # scored also in the mirror: the same candidates, other scores, and the scorer says so
+    r3 = _gpd(*args, "--reflect", "closing", "-o", "c.json", cwd=tmp_path)
+    assert r3.returncode == 0, r3.stderr
+    c = json.loads((tmp_path / "c.json").read_text())
+    assert c["scorer"].endswith("averaged over reflections closing") and len(c["grasps"]) == 8
+    assert [x["score"] for x in c["grasps"]] != scores
     html = (tmp_path / "view.html").read_text()
     assert "<canvas" in html and "https://" not in html
     png = read_png(tmp_path / "view.png")
@@ -164,6 +170,8 @@ def test_bad_models_and_configs_fail_cleanly(small_model, tmp_path):
         (["--model", str(tmp_path / "missing.pt")], ["missing.pt"]),
         (["--model", str(three), "--config", _table_config(tmp_path, image={"channels": 12})], [str(three), "3-channel"]),
         (["--model", str(small_model), "--scorer", "antipodal"], ["--model"]),
+        (["--scorer", "antipodal", "--reflect", "closing"], ["--reflect", "antipodal"]),
+        (["--model", str(small_model), "--reflect", "closing,approach"], ["--reflect", "closing,approach"]),
         (["--config", str(tmp_path / "nope.yaml")], ["nope.yaml"]),
         (["--config", _table_config(tmp_path, selection={"top_kk": 3})], ["top_kk"]),
         (["--config", _table_config(tmp_path, selection={"top_k": 0})], ["top_k"]),

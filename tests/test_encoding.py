@@ -279,3 +279,53 @@ def test_golden_images():
     # exact on the machine that wrote it; elsewhere a mean may round the other way (1 grey level)
     diff = np.abs(gold["images"].astype(int) - images)
     assert diff.max() <= 1 and np.mean(diff > 0) <= 1e-3
+
+
+def _scattered_hands(rng, m=12):
+    """Random points with random unit normals, seen by a camera, and ``m`` hands in random frames
+    centred near them: no point lies on a cell border (almost surely)."""
+    pts = rng.uniform(-0.04, 0.04, (4000, 3))
+    n = rng.normal(size=(4000, 3))
+    cloud = Cloud.from_points(pts, camera_position=(0.0, 0.0, 0.5), normals=n / np.linalg.norm(n, axis=1, keepdims=True))
+    T = np.tile(np.eye(4), (m, 1, 1))
+    T[:, :3, :3] = [random_rigid(rng)[:3, :3] for _ in range(m)]
+    T[:, :3, 3] = rng.uniform(-0.01, 0.01, (m, 3)) - 0.03 * T[:, :3, 0]  # the base 3 cm behind, along the approach
+    return cloud, _hands(T)
+
+
+def test_reflected_frames_image_the_same_region_in_the_mirror():
+    """Under the closing reflection (y -> -y) the projections that do not look along the closing
+    direction (p0 along the hand axis, p1 along the approach) are the originals with their columns
+    mirrored, normals included; p2, which looks along the closing direction from +y, sees the same
+    cells from the other side: the same occupied cells, heights turned over (256 - v, within the
+    rounding of one step). Under the axis reflection (z -> -z) p1 and p2 have their rows mirrored
+    and p0 its heights turned over. The input is untouched, and reflecting twice is the identity."""
+    from gpd.encoding.images import REFLECTIONS, reflected
+
+    cloud, hands = _scattered_hands(np.random.default_rng(5))
+    before = hands.T_cloud_hand.copy()
+    cfg = ImageConfig(dilate=False)
+    img = encode_images(hands, cloud, cfg).astype(int)
+    assert (img[:, C15["p1_occupied"]] > 0).any(axis=(1, 2)).all()  # every hand images some points
+    for name, flipped_view, mirrored_views, mirror in (("closing", "p2", ("p0", "p1"), np.s_[..., ::-1]),
+                                                        ("axis", "p0", ("p1", "p2"), np.s_[..., ::-1, :])):
+        m = reflected(hands, name)
+        assert np.array_equal(hands.T_cloud_hand, before)  # a new batch; the input is unchanged
+        assert np.allclose(np.linalg.det(m.T_cloud_hand[:, :3, :3]), -1.0)
+        assert np.array_equal(m.T_cloud_hand[:, :3, 0], before[:, :3, 0])  # the approach is kept
+        assert np.array_equal(reflected(m, name).T_cloud_hand, before)
+        out = encode_images(m, cloud, cfg).astype(int)
+        for view in mirrored_views:
+            for c in ("n_u", "n_v", "n_w", "occupied"):
+                assert np.array_equal(out[:, C15[f"{view}_{c}"]], img[:, C15[f"{view}_{c}"]][mirror]), (name, view, c)
+        occ, occ_m = img[:, C15[f"{flipped_view}_occupied"]], out[:, C15[f"{flipped_view}_occupied"]]
+        assert np.array_equal(occ_m > 0, occ > 0)
+        assert np.abs(np.where(occ > 0, 256 - occ, 0) - occ_m).max() <= 1
+        for c in ("n_u", "n_v", "n_w"):
+            assert np.array_equal(out[:, C15[f"{flipped_view}_{c}"]], img[:, C15[f"{flipped_view}_{c}"]])
+    both = reflected(reflected(hands, "closing"), "axis").T_cloud_hand
+    assert np.array_equal(reflected(hands, "closing+axis").T_cloud_hand, both)
+    assert np.allclose(np.linalg.det(both[:, :3, :3]), 1.0)  # a rotation by pi about the approach
+    assert set(REFLECTIONS) == {"closing", "axis", "closing+axis"}
+    with pytest.raises(ValueError, match="unknown reflection 'approach'"):
+        reflected(hands, "approach")

@@ -408,3 +408,40 @@ def test_train_lenet_rejects_bad_input():
         train_lenet(_images(rng, 4, 3), np.array([0, 1, 2, 0]), image)
     with pytest.raises(GpdInputError, match="optimizer"):
         TrainConfig(optimizer="rmsprop")
+
+
+def test_reflections_average_the_mirror_images_and_make_the_score_symmetric():
+    """A scorer with reflections scores a hand as the mean of the network's probabilities over
+    its own image and its reflected frames' images (computed here by hand). With the whole group
+    (closing, axis, both), a hand and each of its reflections get the same score: they are one
+    physical grasp. A random network is not symmetric by itself, so the plain scores differ."""
+    from test_encoding import _cylinder_candidates
+
+    from gpd.config import Config
+    from gpd.encoding.images import encode_images, reflected
+    from gpd.pipeline import score_candidates
+
+    cloud, grasps = _cylinder_candidates()
+    grasps = grasps[:20]
+    ck = Checkpoint(_model(seed=3), ImageConfig(), HandGeometry(), 1 / 255)
+    plain = LeNetScorer(ck, threads=1)
+    one = LeNetScorer(ck, threads=1, reflections=("closing",))
+    group = LeNetScorer(ck, threads=1, reflections=("closing", "axis", "closing+axis"))
+    cfg = Config()
+
+    def p(g):
+        return plain.score_images(encode_images(g, cloud, cfg.image))
+
+    s_plain, images, _ = score_candidates(grasps, cloud, cfg, plain, chunk=9, keep_images=True)
+    s_one, images_one, _ = score_candidates(grasps, cloud, cfg, one, chunk=9, keep_images=True)
+    assert np.array_equal(images_one, images)  # the hands' own images are kept
+    assert np.array_equal(s_plain.score, p(grasps))
+    assert np.allclose(s_one.score, (p(grasps) + p(reflected(grasps, "closing"))) / 2, rtol=0, atol=1e-12)
+    assert np.abs(s_plain.score - s_one.score).max() > 1e-4
+    s_group = score_candidates(grasps, cloud, cfg, group, chunk=9)[0].score
+    for name in ("closing", "axis", "closing+axis"):
+        other = score_candidates(reflected(grasps, name), cloud, cfg, group, chunk=9)[0].score
+        assert np.allclose(other, s_group, rtol=0, atol=1e-12)
+    for bad in (("approach",), ("closing", "closing")):
+        with pytest.raises(GpdInputError, match="reflections: need distinct names"):
+            LeNetScorer(ck, reflections=bad)

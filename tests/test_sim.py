@@ -1498,7 +1498,8 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
     for key, earlier_value, other in (("thin_last", None, 0.008), ("far_shift", None, 0.01),
                                       ("max_mirror_span", None, 0.065), ("depth_every_tier", False, True),
                                       ("slide_when_empty", None, 0.01), ("max_round_lean", None, 0.35),
-                                      ("min_span", None, 0.004), ("success_opening", 0.008, 0.0)):
+                                      ("min_span", None, 0.004), ("reflections", [], ["closing"]),
+                                      ("success_opening", 0.008, 0.0)):
         assert merge_results([a, {**newer_b, key: earlier_value}], ["a.json", "b.json"])["overall"] == m["overall"]
         with pytest.raises(GpdInputError, match=rf"^b\.json: {key} differs"):
             merge_results([a, {**newer_b, key: other}], ["a.json", "b.json"])
@@ -1646,7 +1647,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["search_floor"] is None  # off unless asked for
     assert res["first_round"] == 0 and res["thin_last"] is None and res["far_shift"] is None  # the defaults, recorded
     assert res["max_mirror_span"] is None and res["depth_every_tier"] is False and res["slide_when_empty"] is None
-    assert res["max_round_lean"] is None and res["min_span"] is None
+    assert res["max_round_lean"] is None and res["min_span"] is None and res["reflections"] == []
     assert res["success_opening"] == 0.008  # VGN's 10% of the Panda's opening, in metres
     assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
     assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])
@@ -1710,7 +1711,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
                         ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
                         ("--pool-width-mm", "0"), ("--pool-width-mm", "81"),
-                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--slide-when-empty-mm", "1"), ("--slide-when-empty-mm", "41"), ("--max-round-lean-deg", "-1"), ("--max-round-lean-deg", "90"), ("--min-span-mm", "-1"), ("--min-span-mm", "81"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000")):
+                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--slide-when-empty-mm", "1"), ("--slide-when-empty-mm", "41"), ("--max-round-lean-deg", "-1"), ("--max-round-lean-deg", "90"), ("--min-span-mm", "-1"), ("--min-span-mm", "81"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000"), ("--reflect", "approach"), ("--reflect", "axis,axis")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],
@@ -1718,6 +1719,9 @@ def test_cli_bench_clutter_errors(tmp_path):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", *extra], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and "--object-scale" in r.stderr and "Traceback" not in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1
+    r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", "--planner", "antipodal", "--reflect", "closing"],
+                       capture_output=True, text=True, cwd=ROOT)  # the antipodal scorer scores no images
+    assert r.returncode != 0 and "--reflect" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", "--prefer-face-unseen", "0", "--max-face-unseen", "1"],
                        capture_output=True, text=True, cwd=ROOT)  # the preference without the faces' shares
     assert r.returncode != 0 and "--prefer-face-unseen" in r.stderr and len(r.stderr.strip().splitlines()) == 1
@@ -1731,6 +1735,11 @@ def test_planner_from_name_passes_the_score_floor_to_selection():
 
     assert planner_from_name("antipodal", np.random.default_rng(0)).config.selection.min_score == MIN_SCORE
     assert planner_from_name("gpd", np.random.default_rng(0), min_score=0.7).config.selection.min_score == 0.7
+    # the reflections reach the LeNet scorer; the antipodal scorer takes none
+    assert planner_from_name("gpd", np.random.default_rng(0)).scorer.reflections == ()
+    assert planner_from_name("gpd", np.random.default_rng(0), reflections=("axis",)).scorer.reflections == ("axis",)
+    with pytest.raises(ValueError, match="takes no reflections"):
+        planner_from_name("antipodal", np.random.default_rng(0), reflections=("axis",))
     strict = planner_from_name("antipodal", np.random.default_rng(0), min_score=0.7)
     assert strict.config.selection.min_score == 0.7
     T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])

@@ -139,6 +139,7 @@ def cmd_bench_clutter(args) -> int:
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.planners import SLIDE_STEP, effective_prefer_score, planner_from_name
     from ..sim.world import ObjectPhysics
+    from ..scoring.scorers import parse_reflections
     from ..types import HandGeometry
 
     check_output("--json", args.json)
@@ -180,6 +181,7 @@ def cmd_bench_clutter(args) -> int:
         raise GpdInputError(f"--max-round-lean-deg: must be at least 0 and under 90 degrees, got {args.max_round_lean_deg:g}")
     max_round_lean = None if args.max_round_lean_deg is None else math.radians(args.max_round_lean_deg)
     min_span = _mm_or_off("--min-span-mm", args.min_span_mm, 80, "the floor")
+    reflections = parse_reflections("--reflect", args.reflect)
     prefer_face_unseen = _share_or_off("--prefer-face-unseen", args.prefer_face_unseen, "the preference")
     if prefer_face_unseen is not None and max_face_unseen is None:
         raise GpdInputError("--prefer-face-unseen: needs --max-face-unseen below 1 (the faces' shares are measured with it)")
@@ -224,6 +226,8 @@ def cmd_bench_clutter(args) -> int:
     execution = protocol_execution(protocol, success_opening)
     if planner_name != "gpd" and planner_name != "random" and args.model:
         raise GpdInputError("--model: only for the gpd and random planners")
+    if planner_name == "antipodal" and reflections:
+        raise GpdInputError("--reflect: only for the gpd and random planners (the antipodal scorer scores no images)")
     if args.pool_width_mm is None:
         widest = pool_width(args.protocol, max_width)
     else:
@@ -255,7 +259,7 @@ def cmd_bench_clutter(args) -> int:
                                  prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
                                  max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier,
                                  slide_when_empty=slide_when_empty, max_round_lean=max_round_lean,
-                                 min_span=min_span)
+                                 min_span=min_span, reflections=reflections)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -285,7 +289,7 @@ def cmd_bench_clutter(args) -> int:
                floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
                prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
                max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier, slide_when_empty=slide_when_empty,
-               max_round_lean=max_round_lean, min_span=min_span, search_floor=search_floor,
+               max_round_lean=max_round_lean, min_span=min_span, reflections=list(reflections), search_floor=search_floor,
                objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     _print_clutter(res, label)
@@ -324,7 +328,7 @@ def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, MAX_MIRROR_SPAN,
-                                DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN, MIN_SPAN)
+                                DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN, MIN_SPAN, REFLECTIONS)
     from ..sim.execute import SUCCESS_OPENING
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
@@ -459,6 +463,11 @@ def _add_bench_clutter_parser(bsub) -> None:
                    help="drop the grasps whose fingers, at the fitted pose, would close on less than this many "
                         "millimetres of cloud (an object held thinner than the success test's opening fails it; "
                         "default " + ("0: off" if MIN_SPAN is None else f"{MIN_SPAN * 1000:g}") + ")")
+    c.add_argument("--reflect", default=",".join(REFLECTIONS) or "none", metavar="NAMES",
+                   help="score each hand also on the images of its frame reflected across its closing plane "
+                        "(closing), across its fingers' middle plane (axis) or both (closing+axis), comma separated, "
+                        "and average the network's probabilities: the same physical grasp seen in the mirror "
+                        "(default " + (",".join(REFLECTIONS) or "none") + ")")
     c.add_argument("--success-opening-mm", type=float, metavar="MM",
                    help="the success test: an object still held after the retreat with the fingers more than this many "
                         f"millimetres apart (default: the protocol's; {SUCCESS_OPENING * 1000:g} for vgn, VGN's 10%% of the "

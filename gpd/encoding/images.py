@@ -29,6 +29,8 @@ Decisions where the original has quirks (``../shared/docs/gpd-reference.md``):
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -96,6 +98,28 @@ def _dilate3(images: np.ndarray, chunk: int = 64) -> np.ndarray:
         np.maximum(v[:, s:], h[:, :-s], out=v[:, s:])
         np.maximum(v[:, :-s], h[:, s:], out=v[:, :-s])
     return out
+
+
+#: The hand frame's reflections a grasp can be scored under (:func:`reflected`): name -> the
+#: hand-frame axes negated. A parallel-jaw hand is symmetric about its closing plane (x-z, the
+#: closing direction negated: "closing") and about the plane of its fingers' middle (x-y, the
+#: hand axis negated: "axis"), so each names the same physical grasp; "closing+axis" is the
+#: rotation by pi about the approach, which swaps the fingers. The approach is never reflected.
+REFLECTIONS: dict[str, tuple[int, ...]] = {"closing": (1,), "axis": (2,), "closing+axis": (1, 2)}
+
+
+def reflected(grasps: Grasps, name: str) -> Grasps:
+    """``grasps`` with their hand frames reflected as :data:`REFLECTIONS` names: the same
+    positions, widths and samples, the named axes of ``T_cloud_hand`` negated (a reflection leaves
+    the frame left-handed, det -1; the encoder reads only its axes, and the imaged volume is
+    symmetric about both planes, so the image shows the same closing region seen in the mirror).
+    A new batch; ``grasps`` is not changed."""
+    if name not in REFLECTIONS:
+        raise ValueError(f"reflected: unknown reflection {name!r}; choose from {sorted(REFLECTIONS)}")
+    T = np.array(grasps.T_cloud_hand)
+    for axis in REFLECTIONS[name]:
+        T[:, :3, axis] *= -1.0
+    return dataclasses.replace(grasps, T_cloud_hand=T)
 
 
 def unobserved_for(grasps: Grasps, cloud: Cloud, cfg: ImageConfig = ImageConfig()) -> UnobservedVolume:

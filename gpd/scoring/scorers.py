@@ -28,11 +28,29 @@ def available_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def parse_reflections(flag: str, text: str) -> tuple[str, ...]:
+    """The reflections a command line names (``closing``, ``axis``, ``closing+axis``, comma
+    separated; ``none`` or an empty string: none), for :class:`LeNetScorer`; GpdInputError
+    naming ``flag`` on an unknown or repeated name."""
+    from ..encoding.images import REFLECTIONS
+
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    if names == ("none",):
+        return ()
+    bad = [n for n in names if n not in REFLECTIONS]
+    if bad or len(set(names)) != len(names):
+        raise GpdInputError(f"{flag}: need distinct names from {', '.join(REFLECTIONS)} (or none), got {text!r}")
+    return names
+
+
 class Scorer:
     """Base of the scorers; subclasses implement :meth:`probabilities`."""
 
     needs_images: bool = False
     image_config: ImageConfig | None = None
+    #: names of :data:`gpd.encoding.images.REFLECTIONS` whose images :func:`gpd.pipeline.score_candidates`
+    #: also scores, averaging the probabilities (image scorers only)
+    reflections: tuple[str, ...] = ()
 
     def probabilities(self, grasps: Grasps, images: np.ndarray | None) -> np.ndarray:
         """(M,) float64 in [0, 1], one per grasp."""
@@ -78,6 +96,11 @@ class LeNetScorer(Scorer):
     ``threads`` cores (default: all this process may use; the previous torch thread count is
     restored afterwards).
 
+    ``reflections``: names of :data:`gpd.encoding.images.REFLECTIONS`; :func:`gpd.pipeline.score_candidates`
+    then scores each hand as the mean of the network's probabilities for its own image and for
+    the image of its frame under each reflection (the same physical grasp seen in the mirror), at
+    one more encoding and forward pass per reflection. Default none: the hand's image alone.
+
     Deterministic: the last, partial batch is padded to ``batch_size``, so every batch has the same
     shape and a grasp's score does not depend on which other grasps are scored with it; for a
     given checkpoint, ``batch_size`` and thread count the same image always gives the same bytes.
@@ -86,7 +109,15 @@ class LeNetScorer(Scorer):
 
     needs_images = True
 
-    def __init__(self, checkpoint: Checkpoint, batch_size: int = 64, threads: int | None = None):
+    def __init__(self, checkpoint: Checkpoint, batch_size: int = 64, threads: int | None = None,
+                 reflections: tuple[str, ...] = ()):
+        from ..encoding.images import REFLECTIONS
+
+        reflections = tuple(reflections)
+        bad = [r for r in reflections if r not in REFLECTIONS]
+        if bad or len(set(reflections)) != len(reflections):
+            raise GpdInputError(f"reflections: need distinct names from {sorted(REFLECTIONS)}, got {list(reflections)}")
+        self.reflections = reflections
         if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
             raise GpdInputError(f"batch_size: must be a positive integer, got {batch_size!r}")
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
@@ -102,8 +133,9 @@ class LeNetScorer(Scorer):
         self._model = model.to(memory_format=torch.channels_last)
 
     @classmethod
-    def from_path(cls, path, batch_size: int = 64, threads: int | None = None) -> "LeNetScorer":
-        return cls(load_checkpoint(path), batch_size=batch_size, threads=threads)
+    def from_path(cls, path, batch_size: int = 64, threads: int | None = None,
+                  reflections: tuple[str, ...] = ()) -> "LeNetScorer":
+        return cls(load_checkpoint(path), batch_size=batch_size, threads=threads, reflections=reflections)
 
     def check_compatible(self, image_config: ImageConfig, hand) -> None:
         """See :meth:`Checkpoint.check_compatible`."""

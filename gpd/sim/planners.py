@@ -263,6 +263,11 @@ MAX_ROUND_LEAN = None
 #: often as it wasted an attempt (experiments/README.md).
 MIN_SPAN = None
 
+#: The hand-frame reflections (:data:`gpd.encoding.images.REFLECTIONS`) whose images the
+#: planner's LeNet also scores, averaging the probabilities (``planner_from_name(reflections=...)``,
+#: ``gpd bench clutter --reflect``). None by default: each hand's own image alone.
+REFLECTIONS: tuple[str, ...] = ()
+
 #: Metres: the least room ``max_round_lean`` asks between a hand's fitted circle and each open
 #: pad, the margin the Panda check (:func:`gpd.sim.hand.panda_collision_free`) asks of the seen
 #: points, here asked of the circle's unseen side.
@@ -1122,12 +1127,14 @@ def far_slide(T_cloud_hand: np.ndarray, points: np.ndarray, camera: np.ndarray, 
 
 def planner_from_name(name: str, rng: np.random.Generator, model: str | None = None, threads: int = 1,
                       samples: int | None = None, base: Config = Config(), min_score: float = MIN_SCORE,
-                      max_width: float = PANDA_MAX_WIDTH, search_floor: float | None = None, **options):
+                      max_width: float = PANDA_MAX_WIDTH, search_floor: float | None = None,
+                      reflections: tuple[str, ...] = REFLECTIONS, **options):
     """A :class:`GpdPlanner` by contingency name: "gpd" (the LeNet ``model``, default
     :func:`gpd.shipped.sim_model_path`, with selection), "random" (the same, no selection strategy),
     "antipodal" (no classification: the antipodal scorer with selection). ``options`` go to
     :class:`GpdPlanner` (e.g. ``max_advance``); ``min_score``, ``max_width`` and ``search_floor``
-    (metres) go to :func:`sim_config`."""
+    (metres) go to :func:`sim_config`; ``reflections`` (:data:`REFLECTIONS`) to the LeNet scorer
+    (:class:`gpd.scoring.scorers.LeNetScorer`; the antipodal scorer takes none)."""
     from ..config import ImageConfig
     from ..scoring.scorers import AntipodalScorer, LeNetScorer
 
@@ -1135,10 +1142,12 @@ def planner_from_name(name: str, rng: np.random.Generator, model: str | None = N
     if samples is not None:
         cfg = cfg.replace(search=dataclasses.replace(cfg.search, num_samples=int(samples)))
     if name == "antipodal":
+        if reflections:
+            raise ValueError("planner_from_name: the antipodal scorer scores no images, so it takes no reflections")
         return GpdPlanner(AntipodalScorer(), cfg, rng, **options)
     if name not in ("gpd", "random"):
         raise ValueError(f"unknown planner {name!r}: gpd, random or antipodal")
-    scorer = LeNetScorer.from_path(model or sim_model_path(), threads=threads)
+    scorer = LeNetScorer.from_path(model or sim_model_path(), threads=threads, reflections=reflections)
     if cfg.image == ImageConfig():
         cfg = cfg.replace(image=scorer.image_config)
     scorer.check_compatible(cfg.image, cfg.hand)
@@ -1151,4 +1160,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "MAX_MIRROR_SPAN", "MAX_ROUND_LEAN", "MIN_SPAN", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "MAX_MIRROR_SPAN", "MAX_ROUND_LEAN", "MIN_SPAN", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
