@@ -1498,7 +1498,7 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
     for key, earlier_value, other in (("thin_last", None, 0.008), ("far_shift", None, 0.01),
                                       ("max_mirror_span", None, 0.065), ("depth_every_tier", False, True),
                                       ("slide_when_empty", None, 0.01), ("max_round_lean", None, 0.35),
-                                      ("min_span", None, 0.004), ("reflections", [], ["closing"]),
+                                      ("min_span", None, 0.004), ("reflections", [], ["closing"]), ("score_fitted", False, True),
                                       ("success_opening", 0.008, 0.0)):
         assert merge_results([a, {**newer_b, key: earlier_value}], ["a.json", "b.json"])["overall"] == m["overall"]
         with pytest.raises(GpdInputError, match=rf"^b\.json: {key} differs"):
@@ -1648,6 +1648,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["first_round"] == 0 and res["thin_last"] is None and res["far_shift"] is None  # the defaults, recorded
     assert res["max_mirror_span"] is None and res["depth_every_tier"] is False and res["slide_when_empty"] is None
     assert res["max_round_lean"] is None and res["min_span"] is None and res["reflections"] == []
+    assert res["score_fitted"] is False
     assert res["success_opening"] == 0.008  # VGN's 10% of the Panda's opening, in metres
     assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
     assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])
@@ -1719,9 +1720,10 @@ def test_cli_bench_clutter_errors(tmp_path):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", *extra], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and "--object-scale" in r.stderr and "Traceback" not in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1
-    r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", "--planner", "antipodal", "--reflect", "closing"],
-                       capture_output=True, text=True, cwd=ROOT)  # the antipodal scorer scores no images
-    assert r.returncode != 0 and "--reflect" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    for flag in (["--reflect", "closing"], ["--score-fitted"]):  # the antipodal scorer scores no images
+        r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", "--planner", "antipodal", *flag],
+                           capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode != 0 and flag[0] in r.stderr and len(r.stderr.strip().splitlines()) == 1
     r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", "--prefer-face-unseen", "0", "--max-face-unseen", "1"],
                        capture_output=True, text=True, cwd=ROOT)  # the preference without the faces' shares
     assert r.returncode != 0 and "--prefer-face-unseen" in r.stderr and len(r.stderr.strip().splitlines()) == 1
@@ -1845,10 +1847,12 @@ def test_gpd_planner_with_its_default_model_respects_the_panda_limits():
     np.testing.assert_array_equal(sel.grasps.T_cloud_hand, grasps.T_cloud_hand)
 
 
-def test_round_lean_limit_drops_exactly_the_hands_its_circles_predict_on_a_can_and_a_ball():
+def test_round_lean_span_floor_and_fitted_rescoring_on_a_can_and_a_ball():
     """A lying can (r = 3 cm) and a ball in a pile, one side view: circles fit most of the hands'
     closing planes, with the radius seen; a lean limit keeps exactly the hands whose circle
-    predicts a lean within it and room for both fingers, and drops some."""
+    predicts a lean within it and room for both fingers, and drops some; a span floor keeps the
+    hands closing on that much; scoring again at the fitted pose keeps every hand and gives each
+    the mean of its two scores."""
     from gpd.sim.cameras import capture_world
     from gpd.sim.clutter import camera_poses
     from gpd.sim.hand import panda_round_fit
@@ -1892,6 +1896,18 @@ def test_round_lean_limit_drops_exactly_the_hands_its_circles_predict_on_a_can_a
     for bad in (0.0, -0.001):
         with pytest.raises(ValueError, match="min_span"):
             planner_from_name("antipodal", np.random.default_rng(0), min_span=bad)
+    # scored again at the fitted pose: the same hands, each ranked by the mean of its two scores
+    from gpd.encoding.images import encode_images
+
+    twice = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1,
+                              score_fitted=True).feasible(obs, prune=True)
+    np.testing.assert_array_equal(twice.grasps.T_cloud_hand, plain.grasps.T_cloud_hand)
+    scorer = planner.scorer
+    again = scorer.score_images(encode_images(plain.grasps, plain.cloud, plain.config.image))
+    np.testing.assert_allclose(twice.grasps.score, (plain.grasps.score + again) / 2, rtol=0, atol=1e-6)
+    assert np.abs(twice.grasps.score - plain.grasps.score).max() > 1e-3
+    with pytest.raises(ValueError, match="score_fitted needs a scorer that scores images"):
+        planner_from_name("antipodal", np.random.default_rng(0), score_fitted=True)
 
 
 def test_sim_modules_and_the_parser_load_neither_pybullet_nor_torch():

@@ -228,6 +228,8 @@ def cmd_bench_clutter(args) -> int:
         raise GpdInputError("--model: only for the gpd and random planners")
     if planner_name == "antipodal" and reflections:
         raise GpdInputError("--reflect: only for the gpd and random planners (the antipodal scorer scores no images)")
+    if planner_name == "antipodal" and args.score_fitted:
+        raise GpdInputError("--score-fitted: only for the gpd and random planners (the antipodal scorer scores no images)")
     if args.pool_width_mm is None:
         widest = pool_width(args.protocol, max_width)
     else:
@@ -259,7 +261,7 @@ def cmd_bench_clutter(args) -> int:
                                  prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
                                  max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier,
                                  slide_when_empty=slide_when_empty, max_round_lean=max_round_lean,
-                                 min_span=min_span, reflections=reflections)
+                                 min_span=min_span, reflections=reflections, score_fitted=args.score_fitted)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -289,7 +291,8 @@ def cmd_bench_clutter(args) -> int:
                floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
                prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
                max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier, slide_when_empty=slide_when_empty,
-               max_round_lean=max_round_lean, min_span=min_span, reflections=list(reflections), search_floor=search_floor,
+               max_round_lean=max_round_lean, min_span=min_span, reflections=list(reflections), score_fitted=args.score_fitted,
+               search_floor=search_floor,
                objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     _print_clutter(res, label)
@@ -328,7 +331,7 @@ def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, MAX_MIRROR_SPAN,
-                                DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN, MIN_SPAN, REFLECTIONS)
+                                DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN, MIN_SPAN, REFLECTIONS, SCORE_FITTED)
     from ..sim.execute import SUCCESS_OPENING
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
@@ -468,6 +471,10 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "(closing), across its fingers' middle plane (axis) or both (closing+axis), comma separated, "
                         "and average the network's probabilities: the same physical grasp seen in the mirror "
                         "(default " + (",".join(REFLECTIONS) or "none") + ")")
+    c.add_argument("--score-fitted", action=argparse.BooleanOptionalAction, default=SCORE_FITTED,
+                   help="score each grasp the Panda can reach again on its image at the pose it will take (pushed in "
+                        "and centred) and rank it by the mean of that score and the detector's "
+                        f"(default: {'on' if SCORE_FITTED else 'off'})")
     c.add_argument("--success-opening-mm", type=float, metavar="MM",
                    help="the success test: an object still held after the retreat with the fingers more than this many "
                         f"millimetres apart (default: the protocol's; {SUCCESS_OPENING * 1000:g} for vgn, VGN's 10%% of the "

@@ -263,6 +263,14 @@ MAX_ROUND_LEAN = None
 #: often as it wasted an attempt (experiments/README.md).
 MIN_SPAN = None
 
+#: Whether the planner scores each fitted, collision-free hand again at the pose the Panda will
+#: take (pushed in and centred) and ranks it by the mean of that score and the detector pose's
+#: (:class:`GpdPlanner` ``score_fitted``, ``gpd bench clutter --score-fitted``). On the first
+#: states of 31 train-object piles (410 executed hands) the mean ranked them at AUC 0.769 against
+#: 0.735 for either pose's score alone, each state's top hand succeeding 29 of 31 times with
+#: either; off by default.
+SCORE_FITTED = False
+
 #: The hand-frame reflections (:data:`gpd.encoding.images.REFLECTIONS`) whose images the
 #: planner's LeNet also scores, averaging the probabilities (``planner_from_name(reflections=...)``,
 #: ``gpd bench clutter --reflect``). None by default: each hand's own image alone.
@@ -647,6 +655,9 @@ class GpdPlanner:
             between the fingers is under this are dropped before selection.
         depth_every_tier: whether every tier, not only the first, asks for ``min_contact_depth``
             (:data:`DEPTH_EVERY_TIER`; nothing without ``min_contact_depth``).
+        score_fitted: whether each fitted, collision-free hand is scored again on its image at the
+            fitted pose, its score becoming the mean of the two (:data:`SCORE_FITTED`; image
+            scorers only).
         slide_when_empty: metres or None (:data:`SLIDE_WHEN_EMPTY`); when the searches leave no
             grasp, one more search in which the hands the Panda check rejects slide along their
             hand axis, up to this far, to where they pass it (:meth:`feasible` ``slide``).
@@ -700,7 +711,8 @@ class GpdPlanner:
                  prefer_face_unseen: float | None = PREFER_FACE_UNSEEN, thin_last: float | None = THIN_LAST,
                  far_shift: float | None = FAR_SHIFT, max_mirror_span: float | None = MAX_MIRROR_SPAN,
                  depth_every_tier: bool = DEPTH_EVERY_TIER, slide_when_empty: float | None = SLIDE_WHEN_EMPTY,
-                 max_round_lean: float | None = MAX_ROUND_LEAN, min_span: float | None = MIN_SPAN):
+                 max_round_lean: float | None = MAX_ROUND_LEAN, min_span: float | None = MIN_SPAN,
+                 score_fitted: bool = SCORE_FITTED):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -765,6 +777,9 @@ class GpdPlanner:
             raise ValueError(f"GpdPlanner: min_span must be positive metres, got {min_span}")
         self.min_span = None if min_span is None else float(min_span)
         self.depth_every_tier = bool(depth_every_tier)
+        if score_fitted and not scorer.needs_images:
+            raise ValueError("GpdPlanner: score_fitted needs a scorer that scores images")
+        self.score_fitted = bool(score_fitted)
         if slide_when_empty is not None and not slide_when_empty >= SLIDE_STEP:
             raise ValueError(f"GpdPlanner: slide_when_empty must be at least SLIDE_STEP ({SLIDE_STEP} m), got {slide_when_empty}")
         self.slide_when_empty = None if slide_when_empty is None else float(slide_when_empty)
@@ -1046,6 +1061,9 @@ class GpdPlanner:
             scored, overlap, span, rows, slid = _masked(ok, scored, overlap, span, rows, slid)
         if self.min_span is not None and len(scored):
             scored, overlap, span, rows, slid = _masked(span >= self.min_span, scored, overlap, span, rows, slid)
+        if self.score_fitted and len(scored):  # the pose the Panda will take, scored too
+            again = score_candidates(scored, cand.cloud, cfg, self.scorer, tree=cand.tree)[0].score
+            scored = scored.with_scores((scored.score + again) / 2)
         unseen, face = np.zeros(len(scored)), None
         if self.max_unseen is not None and len(scored):
             volume = workspace_unobserved(cand.cloud, obs.workspace, length=self.shadow_length)
@@ -1160,4 +1178,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "MAX_MIRROR_SPAN", "MAX_ROUND_LEAN", "MIN_SPAN", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "THIN_LAST", "Observation", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "MAX_MIRROR_SPAN", "MAX_ROUND_LEAN", "MIN_SPAN", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "THIN_LAST", "Observation", "SCORE_FITTED", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
