@@ -7,7 +7,9 @@ planner's LeNet on its own image and on the images of its three reflections, exe
 hands per state drawn uniformly among those that selection could choose and that score 0.5 or
 more, plus the highest of each averaged score, and reports per score: the ROC AUC against
 success, the hands at 0.9 or more that succeeded, the success of each state's top hand, and a
-bootstrap over states of the AUC difference from the plain score.
+bootstrap over states of the AUC difference from the plain score. Each executed hand's score on
+its image at the fitted pose the Panda takes (:class:`gpd.sim.planners.GpdPlanner`
+``score_fitted``) is recorded and reported too.
 
 The planner plans with the plain score (:class:`MirrorRecorder` returns it for the reflections
 too, and records what the network gives them), so the hands and states are those of
@@ -80,6 +82,7 @@ class MirrorRecorder(Scorer):
 
 def run(args) -> None:
     from gpd.bench.clutter import object_pool
+    from gpd.encoding.images import encode_images
     from gpd.sim.cameras import capture_world
     from gpd.sim.clutter import camera_poses, draw_objects, scene_view, vgn_protocol
     from gpd.sim.execute import execute_grasp
@@ -112,6 +115,8 @@ def run(args) -> None:
                 if len(idx):
                     rec = [recorder.recorded[hashlib.sha1(f.images[i].tobytes()).hexdigest()] for i in idx]
                     var = {v: np.array([r[v] for r in rec]) for v in ("p", *MirrorRecorder.reflections)}
+                    # and each hand scored at the pose the Panda takes (GpdPlanner score_fitted)
+                    var["fitted"] = base.scorer.score_images(encode_images(f.grasps[idx], f.cloud, f.config.image))
                     tops = {k: int(np.argmax(np.mean([var[v] for v in SCORES[k]], axis=0))) for k in TOPS}
                     picks = {int(j) for j in rng.permutation(len(idx))[:args.random]} | set(tops.values())
                     saved = world.save()
@@ -143,7 +148,10 @@ def report(args) -> None:
 
     rows = [r for path in args.results for r in json.load(open(path))]
     y = np.array([r["success"] for r in rows])
-    score = {k: np.mean([[r[v] for r in rows] for v in vs], axis=0) for k, vs in SCORES.items()}
+    scores = dict(SCORES)
+    if all("fitted" in r for r in rows):  # recorded since the score_fitted option
+        scores.update({"fitted": ("fitted",), "p & fitted": ("p", "fitted")})
+    score = {k: np.mean([[r[v] for r in rows] for v in vs], axis=0) for k, vs in scores.items()}
     states = collections.defaultdict(list)
     for i, r in enumerate(rows):
         states[(r["scene"], r["state"])].append(i)
