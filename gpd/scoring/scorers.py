@@ -28,19 +28,24 @@ def available_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def check_reflections(names, what: str = "reflections", given=None) -> tuple[str, ...]:
+    """``names`` as a tuple when each is a distinct name of :data:`gpd.encoding.images.REFLECTIONS`;
+    else GpdInputError naming ``what`` and showing ``given`` (default the names)."""
+    from ..encoding.images import REFLECTIONS
+
+    names = tuple(names)
+    if any(n not in REFLECTIONS for n in names) or len(set(names)) != len(names):
+        shown = repr(given) if given is not None else repr(list(names))
+        raise GpdInputError(f"{what}: need distinct names from {', '.join(REFLECTIONS)}, got {shown}")
+    return names
+
+
 def parse_reflections(flag: str, text: str) -> tuple[str, ...]:
     """The reflections a command line names (``closing``, ``axis``, ``closing+axis``, comma
     separated; ``none`` or an empty string: none), for :class:`LeNetScorer`; GpdInputError
     naming ``flag`` on an unknown or repeated name."""
-    from ..encoding.images import REFLECTIONS
-
     names = tuple(n.strip() for n in text.split(",") if n.strip())
-    if names == ("none",):
-        return ()
-    bad = [n for n in names if n not in REFLECTIONS]
-    if bad or len(set(names)) != len(names):
-        raise GpdInputError(f"{flag}: need distinct names from {', '.join(REFLECTIONS)} (or none), got {text!r}")
-    return names
+    return () if names == ("none",) else check_reflections(names, flag, text)
 
 
 class Scorer:
@@ -111,13 +116,7 @@ class LeNetScorer(Scorer):
 
     def __init__(self, checkpoint: Checkpoint, batch_size: int = 64, threads: int | None = None,
                  reflections: tuple[str, ...] = ()):
-        from ..encoding.images import REFLECTIONS
-
-        reflections = tuple(reflections)
-        bad = [r for r in reflections if r not in REFLECTIONS]
-        if bad or len(set(reflections)) != len(reflections):
-            raise GpdInputError(f"reflections: need distinct names from {sorted(REFLECTIONS)}, got {list(reflections)}")
-        self.reflections = reflections
+        self.reflections = check_reflections(reflections)
         if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
             raise GpdInputError(f"batch_size: must be a positive integer, got {batch_size!r}")
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
