@@ -267,8 +267,8 @@ MIN_SPAN = None
 #: take (pushed in and centred) and ranks it by the mean of that score and the detector pose's
 #: (:class:`GpdPlanner` ``score_fitted``, ``gpd bench clutter --score-fitted``). On the first
 #: states of 31 train-object piles (410 executed hands) the mean ranked them at AUC 0.769 against
-#: 0.735 for either pose's score alone, each state's top hand succeeding 29 of 31 times with
-#: either; on 5 x 10 test piles it gave GSR 78.2 +/- 7.9 and DR 75.2 against the default's 80.7
+#: 0.735 for either pose's score alone, each state's top hand succeeding 29 of 31 times with the
+#: mean as with the detector's score; on 5 x 10 test piles it gave GSR 78.2 +/- 7.9 and DR 75.2 against the default's 80.7
 #: +/- 5.9 and 79.4, so it is off (experiments/README.md).
 SCORE_FITTED = False
 
