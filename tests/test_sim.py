@@ -1565,7 +1565,7 @@ def test_benchmark_takes_any_planner_and_is_reproducible():
 
     assert timeless(runs[0]) == timeless(runs[1])
     def attempts(run):
-        return [{k: v for k, v in a.items() if k not in ("seconds", "plan_s")}
+        return [{k: v for k, v in a.items() if k not in ("seconds", "plan_s", "seconds_per_round")}
                 for p in run["per_seed"] for r in p["rounds"] for a in r["attempts"]]
 
     assert attempts(runs[0]) == attempts(runs[1]) and len(attempts(runs[0])) == 4
@@ -1584,7 +1584,7 @@ def test_benchmark_first_round_replays_a_round_of_a_longer_run():
 
     def played(run):
         return [{"index": r["index"], "objects": r["objects"], "scales": r["scales"], "removed": r["removed"],
-                 "attempts": [{k: v for k, v in a.items() if k not in ("seconds", "plan_s")} for a in r["attempts"]]}
+                 "attempts": [{k: v for k, v in a.items() if k not in ("seconds", "plan_s", "seconds_per_round")} for a in r["attempts"]]}
                 for r in run["per_seed"][0]["rounds"]]
 
     assert played(tail) == played(whole)[1:] and [r["index"] for r in played(tail)] == [1, 2]
@@ -1655,6 +1655,43 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert "| vgn packed" in r.stdout
     pngs = os.listdir(vid)
     assert len(pngs) == len(res["per_seed"][0]["rounds"][0]["attempts"]) and all(p.endswith(".png") for p in pngs)
+
+
+def _untimed(value):
+    """A results file's rounds without their timings (seconds, plan_s, seconds_per_round), which differ run to run."""
+    if isinstance(value, dict):
+        return {k: _untimed(v) for k, v in value.items() if k not in ("seconds", "plan_s", "seconds_per_round")}
+    if isinstance(value, list):
+        return [_untimed(v) for v in value]
+    return value
+
+
+def test_cli_bench_clutter_workers_play_the_same_rounds(tmp_path):
+    """Two rounds of two seeds spread over two worker processes are the rounds one process plays,
+    listed in the same order, with the same totals; --workers is recorded and checked."""
+    kit = os.path.join(ROOT, "..", "shared", "data", "meshes", "kit")
+    if not os.path.isdir(kit):
+        pytest.skip("../shared/data is not beside the checkout")
+    listing = tmp_path / "objects.txt"
+    listing.write_text("\n".join(os.path.join(kit, n) for n in ("Amicelli.obj", "BakingSoda.obj")) + "\n")
+    runs = {}
+    for workers in ("1", "2"):
+        out = tmp_path / f"res{workers}.json"
+        r = subprocess.run([GPD, "bench", "clutter", "--objects", str(listing), "--rounds", "2", "--seeds", "2",
+                            "--objects-per-round", "1", "--planner", "antipodal", "--samples", "40", "--scene", "packed",
+                            "--threads", "1", "--workers", workers, "--json", str(out)],
+                           capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode == 0, r.stderr
+        assert r.stderr.count(" round ") >= 4  # a progress line per round, from the parent
+        runs[workers] = json.loads(out.read_text())
+    one, two = runs["1"], runs["2"]
+    assert (one["workers"], two["workers"]) == (1, 2)
+    assert [[rd["index"] for rd in p["rounds"]] for p in two["per_seed"]] == [[0, 1], [0, 1]]
+    assert _untimed(one["per_seed"]) == _untimed(two["per_seed"])
+    assert _untimed(one["overall"]) == _untimed(two["overall"])
+    r = subprocess.run([GPD, "bench", "clutter", "--objects", str(listing), "--workers", "0"],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode != 0 and "--workers" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
 def test_protocol_execution_is_each_protocols_success_test():
@@ -2000,6 +2037,66 @@ def test_collision_file_follows_the_physics_decomposition_settings():
     collision_file(recorder, shifted, ObjectPhysics(vhacd_concavity=0.0025, vhacd_resolution=100_000))
     collision_file(recorder, shifted, ObjectPhysics())
     assert recorder.calls == [{"resolution": 100_000}, {"resolution": 1_000_000, "concavity": 0.0005}]
+
+
+def test_collision_files_are_kept_on_disk_for_other_processes(tmp_path, monkeypatch):
+    """A decomposition is written once into GPD_CACHE_DIR's collision folder, with nothing else
+    left there, and another process finds it there without running V-HACD again; a V-HACD that
+    fails half-way leaves no file behind; an empty GPD_CACHE_DIR keeps the files in a folder of
+    the process's own instead."""
+    from gpd.sim.world import CACHE_ENV, ObjectPhysics, collision_cache_dir, collision_file
+
+    class Recorder:
+        def __init__(self):
+            self.calls = 0
+
+        def vhacd(self, src, out, log, **kw):
+            self.calls += 1
+            with open(out, "w") as fh:
+                fh.write(open(src).read())
+            open(log, "w").write("log")
+
+    u = trimesh.util.concatenate([trimesh.creation.box(bounds=[(x, -0.03, 0.0), (x + 0.02, 0.03, 0.02)])
+                                  for x in (-0.03, 0.01)] + [trimesh.creation.box(bounds=[(-0.01, -0.03, 0.0), (0.01, -0.01, 0.02)])])
+    u.vertices = u.vertices + 0.0007  # a mesh of this test's own
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))
+    assert collision_cache_dir() == str(tmp_path / "collision")
+    recorder = Recorder()
+    path = collision_file(recorder, u, ObjectPhysics(collision="vhacd"))
+    assert recorder.calls == 1 and os.path.dirname(path) == str(tmp_path / "collision")
+    assert os.listdir(tmp_path / "collision") == [os.path.basename(path)]
+    assert collision_file(recorder, u, ObjectPhysics(collision="vhacd")) == path and recorder.calls == 1
+
+    code = ("import sys, numpy, trimesh\n"
+            "from gpd.sim.world import ObjectPhysics, collision_file\n"
+            "class Refuse:\n"
+            "    def vhacd(self, *a, **k):\n"
+            "        raise SystemExit('V-HACD ran again')\n"
+            "d = numpy.load(sys.argv[1])\n"
+            "m = trimesh.Trimesh(vertices=d['vertices'], faces=d['faces'], process=False)\n"
+            "print(collision_file(Refuse(), m, ObjectPhysics(collision='vhacd')))\n")
+    source = tmp_path / "u.npz"
+    np.savez(source, vertices=np.asarray(u.vertices), faces=np.asarray(u.faces))  # exactly as they are
+    done = subprocess.run([sys.executable, "-c", code, str(source)], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, CACHE_ENV: str(tmp_path)})
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == path
+
+    class Broken:
+        def vhacd(self, src, out, log, **kw):
+            open(out, "w").write("v 0 0")
+            raise RuntimeError("V-HACD crashed")
+
+    other = u.copy()
+    other.vertices = other.vertices + 0.001
+    with pytest.raises(RuntimeError):
+        collision_file(Broken(), other, ObjectPhysics(collision="vhacd"))
+    assert os.listdir(tmp_path / "collision") == [os.path.basename(path)]
+
+    monkeypatch.setenv(CACHE_ENV, "")
+    own = collision_cache_dir()
+    assert os.path.isdir(own) and not own.startswith(str(tmp_path))
+    assert os.path.dirname(collision_file(Recorder(), u, ObjectPhysics(collision="vhacd"))) == own
 
 
 def test_far_slide_moves_hands_towards_the_unseen_side_within_the_opening():

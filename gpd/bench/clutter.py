@@ -63,9 +63,10 @@ def object_pool(paths, max_width: float = PANDA_MAX_OPENING, report=None) -> lis
 
 #: Result keys that :func:`merge_results` does not compare: what each run holds for itself (its
 #: seeds and rounds, their totals), where it read the objects from (``objects``, the skipped
-#: meshes' paths) and the model's path (compared by file name; different checkouts put it in
-#: different places).
-RUN_KEYS = ("per_seed", "overall", "seeds", "objects", "skipped_meshes", "model", "merged_from")
+#: meshes' paths), the model's path (compared by file name; different checkouts put it in
+#: different places) and how many processes played the rounds (``workers``: the rounds are the
+#: same).
+RUN_KEYS = ("per_seed", "overall", "seeds", "objects", "skipped_meshes", "model", "merged_from", "workers")
 
 
 #: Settings a results file holds only since a later version, with the value that every run made

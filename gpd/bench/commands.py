@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import math
 import os
 import sys
@@ -85,22 +86,34 @@ def cmd_bench_recall(args) -> int:
     return 0
 
 
-def _snapshot_writer(folder: str, hand):
-    from .. import viz
+class SnapshotWriter:
+    """``on_attempt`` of :func:`gpd.sim.clutter.run_round`: one PNG per attempt in ``folder``, the
+    camera's cloud near the workspace with the grasp sent (``hand``, :class:`gpd.types.HandGeometry`),
+    named by seed, round, attempt and outcome. A class, so that benchmark workers can take it."""
 
-    os.makedirs(folder, exist_ok=True)
+    def __init__(self, folder: str, hand):
+        os.makedirs(folder, exist_ok=True)
+        self.folder, self.hand = folder, hand
 
-    def write(log, entry, obs, grasps):
+    def __call__(self, log, entry, obs, grasps):
+        from .. import viz
+
         tag = "success" if entry["success"] else entry["failure"]
-        path = os.path.join(folder, f"seed{log.seed}_round{log.index:03d}_"
-                                    f"attempt{entry['attempt']:02d}_{tag}.png")
+        path = os.path.join(self.folder, f"seed{log.seed}_round{log.index:03d}_"
+                                         f"attempt{entry['attempt']:02d}_{tag}.png")
         pts = obs.cloud.points
         x0, x1, y0, y1, z0, z1 = obs.workspace
         pts = pts[(pts[:, 0] > x0 - 0.05) & (pts[:, 0] < x1 + 0.05) & (pts[:, 1] > y0 - 0.05) &
                   (pts[:, 1] < y1 + 0.05) & (pts[:, 2] > z0 - 0.02) & (pts[:, 2] < z1)]
-        viz.write_png(path, pts, grasps[:1] if len(grasps) else grasps, hand,
+        viz.write_png(path, pts, grasps[:1] if len(grasps) else grasps, self.hand,
                       point_colors=viz.height_colors(pts))
-    return write
+
+
+def _torch_threads(n: int) -> None:
+    """A benchmark worker's set-up: torch's CPU threads."""
+    import torch
+
+    torch.set_num_threads(int(n))
 
 
 def _share_or_off(flag: str, value: float, what: str = "it") -> float | None:
@@ -151,6 +164,8 @@ def cmd_bench_clutter(args) -> int:
         raise GpdInputError(f"--samples: must be >= 1, got {args.samples}")
     if args.threads is not None and args.threads < 1:
         raise GpdInputError(f"--threads: must be >= 1, got {args.threads}")
+    if args.workers < 1:
+        raise GpdInputError(f"--workers: must be >= 1, got {args.workers}")
     if not 0.0 <= args.min_score < 1.0:
         raise GpdInputError(f"--min-score: must be within [0, 1), got {args.min_score}")
     if not 0 <= args.prefer_score < 1:
@@ -248,20 +263,20 @@ def cmd_bench_clutter(args) -> int:
     if args.model and not os.path.isfile(args.model):
         raise GpdInputError(f"--model {args.model}: no such file")
 
-    def factory(rng):
-        return planner_from_name(planner_name, rng, model=args.model, threads=args.threads or 1, samples=args.samples,
-                                 min_score=args.min_score, max_width=max_width, search_floor=search_floor,
-                                 max_advance=max_advance, max_unseen=max_unseen, prefer_width=prefer_width,
-                                 max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth,
-                                 fallback_unseen=fallback_unseen, max_searches=args.max_searches,
-                                 avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
-                                 max_extra_span=max_extra_span, shadow_length=shadow_length,
-                                 floor_overlap=floor_overlap, prefer_score=prefer_score,
-                                 prefer_scope=args.prefer_scope, prefer_level=prefer_level,
-                                 prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
-                                 max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier,
-                                 slide_when_empty=slide_when_empty, max_round_lean=max_round_lean,
-                                 min_span=min_span, reflections=reflections, score_fitted=args.score_fitted)
+    # a partial, not a closure: --workers sends it to other processes
+    factory = functools.partial(planner_from_name, planner_name, model=args.model, threads=args.threads or 1, samples=args.samples,
+                                min_score=args.min_score, max_width=max_width, search_floor=search_floor,
+                                max_advance=max_advance, max_unseen=max_unseen, prefer_width=prefer_width,
+                                max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth,
+                                fallback_unseen=fallback_unseen, max_searches=args.max_searches,
+                                avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
+                                max_extra_span=max_extra_span, shadow_length=shadow_length,
+                                floor_overlap=floor_overlap, prefer_score=prefer_score,
+                                prefer_scope=args.prefer_scope, prefer_level=prefer_level,
+                                prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
+                                max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier,
+                                slide_when_empty=slide_when_empty, max_round_lean=max_round_lean,
+                                min_span=min_span, reflections=reflections, score_fitted=args.score_fitted)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -276,10 +291,11 @@ def cmd_bench_clutter(args) -> int:
                   f"{n_att} attempts, {ok} successes, {len(d['removed'])} removed, end {d['end']} "
                   f"({d['seconds']:.0f} s)", file=sys.stderr, flush=True)
 
-    on_attempt = _snapshot_writer(args.video, HandGeometry()) if args.video else None
+    on_attempt = SnapshotWriter(args.video, HandGeometry()) if args.video else None
     seeds = list(range(args.seed, args.seed + args.seeds))
     res = run_benchmark(factory, pool, protocol, args.rounds, seeds, physics=physics, execution=execution, on_round=on_round,
-                        on_attempt=on_attempt, first_round=args.first_round)
+                        on_attempt=on_attempt, first_round=args.first_round, workers=args.workers,
+                        worker_setup=functools.partial(_torch_threads, args.threads or 1))
     model = None if planner_name == "antipodal" else os.path.abspath(args.model or sim_model_path())
     res.update(planner=planner_name, model=model, samples=args.samples, min_score=args.min_score,
                prefer_score=prefer_score,
@@ -294,7 +310,7 @@ def cmd_bench_clutter(args) -> int:
                max_round_lean=max_round_lean, min_span=min_span, reflections=list(reflections), score_fitted=args.score_fitted,
                search_floor=search_floor,
                objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
-               pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
+               pool=[n for n, _ in pool], skipped_meshes=skipped, label=label, workers=args.workers)
     _print_clutter(res, label)
     write_results(args.json, res)
     return 0
@@ -363,7 +379,10 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--model", metavar="PATH", help="LeNet checkpoint (default: models/gpd_lenet_15_sim.pt, the "
                                                     "shipped model fine-tuned on this simulator's grasps)")
     c.add_argument("--samples", type=int, help="points sampled per detection (default: the config's, 500)")
-    c.add_argument("--threads", type=int, help="CPU threads for torch (default 1)")
+    c.add_argument("--threads", type=int, help="CPU threads for torch (default 1; per worker with --workers)")
+    c.add_argument("--workers", type=int, default=1,
+                   help="play the rounds in this many processes (default 1); each round depends only on its seed "
+                        "and index, so the rounds and results are those of one process")
     c.add_argument("--min-score", type=float, default=MIN_SCORE,
                    help=f"drop grasps the scorer rates under this before selection (default {MIN_SCORE})")
     c.add_argument("--prefer-score", type=float, default=0.0 if PREFER_SCORE is None else PREFER_SCORE,

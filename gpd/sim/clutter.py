@@ -362,9 +362,47 @@ def draw_objects(pool: Sequence, k: int, rng: np.random.Generator) -> list:
     return [pool[int(i)] for i in idx]
 
 
+def round_rng(seed: int, index: int) -> np.random.Generator:
+    """Round ``index`` of seed ``seed``'s generator of objects and scene:
+    ``np.random.default_rng(seed).spawn(index + 1)[index]``, the same child however many are
+    spawned."""
+    return np.random.default_rng(int(seed)).spawn(int(index) + 1)[int(index)]
+
+
+def play_round(planner_factory: Callable[[np.random.Generator], Callable], pool: Sequence, protocol: Protocol,
+               seed: int, index: int, physics=None, execution: ExecutionParams | None = None,
+               on_attempt: Callable | None = None) -> dict:
+    """Round ``index`` of seed ``seed`` as :func:`run_benchmark` plays it (its objects and scene from
+    :func:`round_rng`, its planner made with ``np.random.default_rng([seed, 1, index])``), as a
+    JSON-ready dict (:meth:`RoundLog.to_dict`)."""
+    rr = round_rng(seed, index)
+    planner = planner_factory(np.random.default_rng([int(seed), 1, int(index)]))
+    chosen = draw_objects(pool, protocol.objects, rr)
+    log = run_round(planner, [m for _, m in chosen], [n for n, _ in chosen], protocol, rr, int(index), physics,
+                    execution, on_attempt=on_attempt, seed=int(seed))
+    return log.to_dict()
+
+
+#: What each worker process of :func:`run_benchmark` keeps between its rounds (set by
+#: :func:`_worker_setup`): the planner factory, the object pool, the protocol and the rest.
+_WORKER: dict = {}
+
+
+def _worker_setup(setup: Callable | None, *shared) -> None:
+    if setup is not None:
+        setup()
+    _WORKER["shared"] = shared
+
+
+def _worker_round(seed: int, index: int) -> dict:
+    factory, pool, protocol, physics, execution, on_attempt = _WORKER["shared"]
+    return play_round(factory, pool, protocol, seed, index, physics, execution, on_attempt)
+
+
 def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], pool: Sequence, protocol: Protocol,
                   rounds: int, seeds: Sequence[int], physics=None, execution: ExecutionParams | None = None,
-                  on_round: Callable | None = None, on_attempt: Callable | None = None, first_round: int = 0) -> dict:
+                  on_round: Callable | None = None, on_attempt: Callable | None = None, first_round: int = 0,
+                  workers: int = 1, worker_setup: Callable | None = None) -> dict:
     """``rounds`` rounds per seed, from round ``first_round``; ``planner_factory(rng)`` makes the
     planner for a round.
 
@@ -376,6 +414,12 @@ def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], po
     of a longer run exactly as that run played them. ``execution`` None: the protocol's success
     test (:func:`protocol_execution`).
 
+    ``workers`` > 1 plays the rounds in that many processes (spawned, so ``planner_factory``,
+    ``pool``, ``physics``, ``execution``, ``on_attempt`` and ``worker_setup``, which each process
+    calls once before its first round, e.g. to set torch's threads, must pickle). Since a round
+    depends on nothing before it, the rounds are those of one process, and the results list them
+    in the same order; ``on_round`` is then called in this process in the order rounds finish.
+
     Returns a JSON-ready dict: ``protocol``, ``per_seed`` (each seed's :func:`summarise` and its
     rounds), and ``overall``: the totals over every round plus the mean and standard deviation
     over the seeds of the success rate (GSR) and the cleared rate (DR).
@@ -384,20 +428,35 @@ def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], po
         raise ValueError("run_benchmark: need rounds >= 1, first_round >= 0 and at least one seed")
     if not pool:
         raise ValueError("run_benchmark: no objects")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"run_benchmark: workers must be a positive integer, got {workers!r}")
+    jobs = [(int(s), r) for s in seeds for r in range(first_round, first_round + rounds)]
+    done: dict[tuple[int, int], dict] = {}
+    if workers == 1 or len(jobs) == 1:
+        if worker_setup is not None:
+            worker_setup()
+        for s, r in jobs:
+            done[s, r] = play_round(planner_factory, pool, protocol, s, r, physics, execution, on_attempt)
+            if on_round is not None:
+                on_round(done[s, r])
+    else:
+        import multiprocessing
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+        shared = (planner_factory, pool, protocol, physics, execution, on_attempt)
+        with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=_worker_setup, initargs=(worker_setup, *shared)) as ex:
+            pending = {ex.submit(_worker_round, s, r): (s, r) for s, r in jobs}
+            while pending:
+                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    key = pending.pop(fut)
+                    done[key] = fut.result()
+                    if on_round is not None:
+                        on_round(done[key])
     per_seed = []
     for s in seeds:
-        root = np.random.default_rng(int(s))
-        scene_rngs = root.spawn(first_round + rounds)[first_round:]
-        logs = []
-        for r, rr in enumerate(scene_rngs, start=first_round):
-            planner = planner_factory(np.random.default_rng([int(s), 1, r]))
-            chosen = draw_objects(pool, protocol.objects, rr)
-            log = run_round(planner, [m for _, m in chosen], [n for n, _ in chosen], protocol, rr, r, physics,
-                            execution, on_attempt=on_attempt, seed=int(s))
-            d = log.to_dict()
-            logs.append(d)
-            if on_round is not None:
-                on_round(d)
+        logs = [done[int(s), r] for r in range(first_round, first_round + rounds)]
         per_seed.append({"seed": int(s), "summary": summarise(logs), "rounds": logs})
     return {"protocol": protocol.__dict__ | {"max_attempts": protocol.max_attempts}, "seeds": [int(s) for s in seeds],
             "rounds_per_seed": rounds, "first_round": int(first_round), "per_seed": per_seed,
@@ -435,4 +494,4 @@ def format_table(result: dict, label: str) -> str:
 
 __all__ = ["EMPTY_PLAN_STAGES", "Protocol", "RoundLog", "VGN_OBJECT_SCALE", "camera_poses", "cloud_has_objects", "draw_objects",
            "empty_plan_stage", "failure_counts", "format_table", "mean_std", "overall_summary",
-           "paper_protocol", "protocol_execution", "run_benchmark", "SUCCESS_OPENINGS", "run_round", "summarise", "vgn_protocol"]
+           "paper_protocol", "play_round", "protocol_execution", "round_rng", "run_benchmark", "SUCCESS_OPENINGS", "run_round", "summarise", "vgn_protocol"]

@@ -2,7 +2,7 @@
 
 World frame: z up, the table's top face is the plane z = 0 (metres). Objects are rigid bodies whose
 collision shape is a convex decomposition of the mesh (pybullet's V-HACD, computed once per mesh and
-process) or, for a mesh that nearly fills its convex hull, that hull; each has a stated mass and
+kept on disk: :func:`collision_cache_dir`) or, for a mesh that nearly fills its convex hull, that hull; each has a stated mass and
 friction (:class:`ObjectPhysics`). The
 meshes themselves (not their collision shapes) are what the simulated cameras see.
 
@@ -140,19 +140,57 @@ def _mesh_key(mesh) -> str:
     return h.hexdigest()[:24]
 
 
-_DECOMPOSITION_DIR: list[str] = []
+#: Environment variable naming the folder of cached collision files (a ``collision`` folder is
+#: made in it); unset, ``$XDG_CACHE_HOME/gpd`` or ``~/.cache/gpd``; set but empty, a temporary
+#: folder of the process's own, removed at exit (nothing kept between runs).
+CACHE_ENV = "GPD_CACHE_DIR"
+
+_TEMP_DIR: list[str] = []
 
 
-def _cache_dir() -> str:
-    """This process's folder of collision files, made on first use and removed at exit."""
-    if not _DECOMPOSITION_DIR:
+def _process_dir() -> str:
+    """This process's own folder of collision files, made on first use and removed at exit."""
+    if not _TEMP_DIR:
         import atexit
         import shutil
 
         path = tempfile.mkdtemp(prefix="gpd-sim-")
         atexit.register(shutil.rmtree, path, True)
-        _DECOMPOSITION_DIR.append(path)
-    return _DECOMPOSITION_DIR[0]
+        _TEMP_DIR.append(path)
+    return _TEMP_DIR[0]
+
+
+def collision_cache_dir() -> str:
+    """The folder :func:`collision_file` keeps its files in, made when missing: ``collision``
+    under ``$GPD_CACHE_DIR`` (:data:`CACHE_ENV`), else under ``$XDG_CACHE_HOME/gpd`` or
+    ``~/.cache/gpd``, so a mesh is decomposed once per machine rather than once per process. With
+    ``GPD_CACHE_DIR`` set to an empty string, or where that folder cannot be made or written, a
+    temporary folder of this process's own (removed at exit)."""
+    env = os.environ.get(CACHE_ENV)
+    if env is not None and not env.strip():
+        return _process_dir()
+    if env:
+        root = env
+    else:
+        root = os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "gpd")
+    path = os.path.join(root, "collision")
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return _process_dir()
+    if not os.access(path, os.W_OK | os.X_OK):
+        return _process_dir()
+    return path
+
+
+def _pybullet_version() -> str:
+    """The installed pybullet's version (its V-HACD is part of the cache key), or "unknown"."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("pybullet")
+    except metadata.PackageNotFoundError:
+        return "unknown"
 
 
 def _fill(mesh) -> float:
@@ -172,33 +210,44 @@ def _fill(mesh) -> float:
 def collision_file(pb, mesh_local, physics: ObjectPhysics) -> str:
     """An OBJ file of the collision geometry of ``mesh_local`` (vertices already in the body
     frame) by ``physics.collision``: its V-HACD decomposition (several convex pieces, one ``o`` block each) or the mesh
-    itself (pybullet then takes its convex hull). Cached per process by the mesh's content."""
+    itself (pybullet then takes its convex hull). Cached on disk (:func:`collision_cache_dir`) by
+    the mesh's content, the kind, the V-HACD settings and pybullet's version: a file there is
+    complete (each is written under a name of its own and renamed into place), so processes
+    running side by side share the folder, and a cached decomposition is the very file V-HACD
+    wrote the first time."""
     import trimesh
 
     kind = physics.collision
     if kind == "auto":
         kind = "hull" if _fill(mesh_local) >= physics.convex_fill else "vhacd"
-    key = _mesh_key(mesh_local) + f"-{kind}-{physics.vhacd_resolution}-{physics.vhacd_concavity:g}"
-    out = os.path.join(_cache_dir(), key + ".obj")
+    key = (_mesh_key(mesh_local) + f"-{kind}-{physics.vhacd_resolution}-{physics.vhacd_concavity:g}"
+           + f"-pybullet{_pybullet_version()}")
+    folder = collision_cache_dir()
+    out = os.path.join(folder, key + ".obj")
     if os.path.exists(out):
         return out
-    src = os.path.join(_cache_dir(), key + ".in.obj")
-    trimesh.Trimesh(vertices=np.asarray(mesh_local.vertices), faces=np.asarray(mesh_local.faces),
-                    process=False).export(src)
-    if kind == "hull":
-        os.replace(src, out)
-        return out
-    tmp = out + ".tmp.obj"
-    with _quiet_stdout():
-        # V-HACD's own default concavity is left to the binding: passing 0.0025 explicitly cuts some
-        # meshes differently (the bowl into 60 pieces instead of 63), which would change every scene
-        # made before the setting existed
-        extra = {} if physics.vhacd_concavity == VHACD_DEFAULT_CONCAVITY else {"concavity": float(physics.vhacd_concavity)}
-        pb.vhacd(src, tmp, os.path.join(_cache_dir(), key + ".log"), resolution=int(physics.vhacd_resolution), **extra)
-    if not os.path.exists(tmp) or os.path.getsize(tmp) == 0:  # V-HACD failed: fall back to the hull
-        os.replace(src, out)
-        return out
-    os.replace(tmp, out)
+    fd, src = tempfile.mkstemp(prefix=key + ".", suffix=".in.obj", dir=folder)
+    os.close(fd)
+    tmp, log = src[:-len(".in.obj")] + ".out.obj", src[:-len(".in.obj")] + ".log"
+    try:
+        trimesh.Trimesh(vertices=np.asarray(mesh_local.vertices), faces=np.asarray(mesh_local.faces),
+                        process=False).export(src, file_type="obj")
+        if kind == "vhacd":
+            with _quiet_stdout():
+                # V-HACD's own default concavity is left to the binding: passing 0.0025 explicitly cuts some
+                # meshes differently (the bowl into 60 pieces instead of 63), which would change every scene
+                # made before the setting existed
+                extra = ({} if physics.vhacd_concavity == VHACD_DEFAULT_CONCAVITY
+                         else {"concavity": float(physics.vhacd_concavity)})
+                pb.vhacd(src, tmp, log, resolution=int(physics.vhacd_resolution), **extra)
+        if kind == "hull" or not os.path.exists(tmp) or os.path.getsize(tmp) == 0:
+            os.replace(src, out)  # the mesh itself (or V-HACD failed): pybullet takes its hull
+        else:
+            os.replace(tmp, out)
+    finally:
+        for leftover in (src, tmp, log):
+            with contextlib.suppress(OSError):
+                os.remove(leftover)
     return out
 
 
@@ -463,5 +512,5 @@ class SimWorld:
 
 
 __all__ = ["COLLISION_MARGIN", "FINE_VHACD_CONCAVITY", "FINE_VHACD_RESOLUTION", "ObjectPhysics", "SimObject", "SimWorld",
-           "VHACD_DEFAULT_CONCAVITY", "VHACD_DEFAULT_RESOLUTION", "collision_file", "convex_pieces", "import_pybullet",
+           "VHACD_DEFAULT_CONCAVITY", "VHACD_DEFAULT_RESOLUTION", "CACHE_ENV", "collision_cache_dir", "collision_file", "convex_pieces", "import_pybullet",
            "pose_matrix", "quaternion_xyzw"]
