@@ -74,7 +74,7 @@ def _why_empty(report: PreprocessReport, n_roi: int, stats: SearchStats) -> str:
 
 def find_candidates(cloud: Cloud, config: Config = Config(), rng: np.random.Generator | None = None,
                     roi: RegionOfInterest | None = None, obstacles: Sequence = (),
-                    label: bool = True) -> CandidateResult:
+                    label: bool = True, preprocessed: tuple[Cloud, PreprocessReport] | None = None) -> CandidateResult:
     """Steps 1-3 of Algorithm 1 on a viewpoint cloud.
 
     Args:
@@ -83,11 +83,14 @@ def find_candidates(cloud: Cloud, config: Config = Config(), rng: np.random.Gene
         roi: where samples may be drawn (step 2); the whole cloud when None.
         obstacles: meshes (``vertices``, ``faces``) the hand must not touch (python-fcl).
         label: run the antipodal test on every candidate.
+        preprocessed: what :func:`gpd.preprocess.preprocess` returned for ``cloud`` and
+            ``config.preprocess`` (step 1 draws nothing from ``rng``, so a caller that searches
+            the same cloud again may pass it and skip the step); None: run it.
     """
     rng = rng if rng is not None else np.random.default_rng(0)
     timing = {}
     t = time.perf_counter()
-    pre, report = preprocess(cloud, config.preprocess)
+    pre, report = preprocess(cloud, config.preprocess) if preprocessed is None else preprocessed
     timing["preprocess"] = time.perf_counter() - t
     # Step 2: region of interest, optionally only above the table plane.
     t = time.perf_counter()

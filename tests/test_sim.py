@@ -1947,6 +1947,51 @@ def test_round_lean_span_floor_and_fitted_rescoring_on_a_can_and_a_ball():
         planner_from_name("antipodal", np.random.default_rng(0), score_fitted=True)
 
 
+def test_planner_searches_again_on_the_step_1_it_made_once(monkeypatch):
+    """A planner searching one observation again preprocesses its cloud once and finds exactly the
+    hands of a planner that preprocesses it afresh each time (step 1 draws nothing from the
+    generator); another observation's cloud is preprocessed anew."""
+    import dataclasses
+
+    import gpd.preprocess
+    from gpd.sim.cameras import capture_world
+    from gpd.sim.clutter import camera_poses
+    from gpd.sim.planners import planner_from_name
+    from gpd.sim.scenes import pile_scene
+
+    meshes = [trimesh.creation.cylinder(radius=0.03, height=0.1, sections=64), trimesh.creation.icosphere(3, radius=0.032)]
+    with SimWorld() as world:
+        pile_scene(world, meshes, ["can", "ball"], np.random.default_rng(5))
+        cams = camera_poses("side", [0.0, 0.0, 0.05])
+        obs = Observation(capture_world(world, cams, np.random.default_rng(6)), (-0.15, 0.15, -0.15, 0.15, 0.0, 0.3), cams)
+    calls = []
+    real = gpd.preprocess.preprocess
+
+    def counting(cloud, config):
+        calls.append(cloud)
+        return real(cloud, config)
+
+    monkeypatch.setattr(gpd.preprocess, "preprocess", counting)
+    kept = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1)
+    fresh = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1)
+    runs = {"kept": [], "fresh": []}
+    for _ in range(2):
+        runs["kept"].append(kept.feasible(obs, prune=True))
+        fresh._step1 = fresh._volume = None  # forget step 1: preprocess again
+        runs["fresh"].append(fresh.feasible(obs, prune=True))
+    assert len(calls) == 1 + 2 and all(c is obs.cloud for c in calls)
+    for a, b in zip(runs["kept"], runs["fresh"]):
+        assert len(a.grasps) > 0
+        np.testing.assert_array_equal(a.grasps.T_cloud_hand, b.grasps.T_cloud_hand)
+        np.testing.assert_array_equal(a.grasps.score, b.grasps.score)
+        np.testing.assert_array_equal(a.unseen, b.unseen)
+        np.testing.assert_array_equal(a.face_unseen, b.face_unseen)
+    assert not np.array_equal(runs["kept"][0].grasps.T_cloud_hand[:1], runs["kept"][1].grasps.T_cloud_hand[:1])
+    other = dataclasses.replace(obs, cloud=dataclasses.replace(obs.cloud))
+    kept.feasible(other, prune=True)
+    assert len(calls) == 4 and calls[-1] is other.cloud
+
+
 def test_sim_modules_and_the_parser_load_neither_pybullet_nor_torch():
     code = ("import sys\n"
             "import gpd.sim.world, gpd.sim.hand, gpd.sim.cameras, gpd.sim.execute, gpd.sim.scenes, gpd.sim.clutter, "

@@ -785,6 +785,10 @@ class GpdPlanner:
             raise ValueError(f"GpdPlanner: slide_when_empty must be at least SLIDE_STEP ({SLIDE_STEP} m), got {slide_when_empty}")
         self.slide_when_empty = None if slide_when_empty is None else float(slide_when_empty)
         self._failed: list[np.ndarray] = []  # closing-region centres of the failed grasps (outcome)
+        # the last observation's step 1 and unobserved volume, for the searches that follow on the
+        # same cloud (:meth:`_preprocessed`, :meth:`_unobserved`)
+        self._step1: tuple | None = None
+        self._volume: tuple | None = None
         #: the last call: counts (candidates, searches, Panda-feasible, selection), the tier used
         #: (its index in :meth:`tiers` and its limits), and the first hand's overlap, unseen shares
         #: and contact depth
@@ -1014,7 +1018,8 @@ class GpdPlanner:
         x0, x1, y0, y1, z0, z1 = obs.workspace
         d = self.roi_inset
         roi = RegionOfInterest.from_box((x0 + d, x1 - d, y0 + d, y1 - d, z0, z1))
-        cand = find_candidates(obs.cloud, cfg, self.rng, roi=roi, label=not self.scorer.needs_images)
+        cand = find_candidates(obs.cloud, cfg, self.rng, roi=roi, label=not self.scorer.needs_images,
+                               preprocessed=self._preprocessed(obs.cloud, cfg.preprocess))
         grasps = cand.grasps
         if obs.obstacles and len(grasps):
             grasps = grasps[~obstacle_between_fingers(grasps.T_cloud_hand, obs.obstacles, cfg.hand)]
@@ -1067,7 +1072,7 @@ class GpdPlanner:
             scored = scored.with_scores((scored.score + again) / 2)
         unseen, face = np.zeros(len(scored)), None
         if self.max_unseen is not None and len(scored):
-            volume = workspace_unobserved(cand.cloud, obs.workspace, length=self.shadow_length)
+            volume = self._unobserved(cand.cloud, obs.workspace)
             unseen = panda_unseen(scored.T_cloud_hand, volume)
             if self.max_face_unseen is not None:
                 face = panda_face_unseen(scored.T_cloud_hand, volume)
@@ -1084,6 +1089,26 @@ class GpdPlanner:
             kept = np.zeros((0, cfg.image.channels, cfg.image.size, cfg.image.size), np.uint8)
         return FeasibleHands(scored, overlap, unseen, cand.cloud, cand.table_plane, cfg, len(cand.grasps), face, depth,
                              span, tips, kept, funnel, slid)
+
+    def _preprocessed(self, cloud: Cloud, config):
+        """Step 1 of Algorithm 1 (:func:`gpd.preprocess.preprocess`) on ``cloud`` with the
+        preprocessing ``config``: computed once for the same Cloud object and config and kept
+        until another comes, so the searches a call runs again on one observation (and the
+        slide's) share it. Step 1 draws nothing from the planner's generator, so the hands are
+        those of computing it each time."""
+        from ..preprocess import preprocess
+
+        if self._step1 is None or self._step1[0] is not cloud or self._step1[1] != config:
+            self._step1 = (cloud, config, preprocess(cloud, config))
+        return self._step1[2]
+
+    def _unobserved(self, cloud: Cloud, workspace):
+        """:func:`workspace_unobserved` of the preprocessed ``cloud`` over ``workspace`` with the
+        planner's ``shadow_length``, kept like :meth:`_preprocessed` for the same Cloud object."""
+        key = (tuple(float(v) for v in workspace), self.shadow_length)
+        if self._volume is None or self._volume[0] is not cloud or self._volume[1] != key:
+            self._volume = (cloud, key, workspace_unobserved(cloud, workspace, length=self.shadow_length))
+        return self._volume[2]
 
     def _fit_panda(self, grasps: Grasps, points: np.ndarray, table_plane,
                    camera: np.ndarray | None = None, above: np.ndarray | None = None) -> tuple[Grasps, np.ndarray, np.ndarray]:
