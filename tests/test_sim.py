@@ -1668,7 +1668,8 @@ def _untimed(value):
 
 def test_cli_bench_clutter_workers_play_the_same_rounds(tmp_path):
     """Two rounds of two seeds spread over two worker processes are the rounds one process plays,
-    listed in the same order, with the same totals; --workers is recorded and checked."""
+    listed in the same order, with the same totals, and the workers write the snapshots;
+    --workers is recorded and checked."""
     kit = os.path.join(ROOT, "..", "shared", "data", "meshes", "kit")
     if not os.path.isdir(kit):
         pytest.skip("../shared/data is not beside the checkout")
@@ -1677,9 +1678,10 @@ def test_cli_bench_clutter_workers_play_the_same_rounds(tmp_path):
     runs = {}
     for workers in ("1", "2"):
         out = tmp_path / f"res{workers}.json"
+        video = ["--video", str(tmp_path / "vid")] if workers == "2" else []
         r = subprocess.run([GPD, "bench", "clutter", "--objects", str(listing), "--rounds", "2", "--seeds", "2",
                             "--objects-per-round", "1", "--planner", "antipodal", "--samples", "40", "--scene", "packed",
-                            "--threads", "1", "--workers", workers, "--json", str(out)],
+                            "--threads", "1", "--workers", workers, "--json", str(out)] + video,
                            capture_output=True, text=True, cwd=ROOT)
         assert r.returncode == 0, r.stderr
         assert r.stderr.count(" round ") >= 4  # a progress line per round, from the parent
@@ -1689,6 +1691,8 @@ def test_cli_bench_clutter_workers_play_the_same_rounds(tmp_path):
     assert [[rd["index"] for rd in p["rounds"]] for p in two["per_seed"]] == [[0, 1], [0, 1]]
     assert _untimed(one["per_seed"]) == _untimed(two["per_seed"])
     assert _untimed(one["overall"]) == _untimed(two["overall"])
+    attempts = [a for p in two["per_seed"] for rd in p["rounds"] for a in rd["attempts"]]
+    assert len(os.listdir(tmp_path / "vid")) == len(attempts)  # the workers wrote every attempt's snapshot
     r = subprocess.run([GPD, "bench", "clutter", "--objects", str(listing), "--workers", "0"],
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode != 0 and "--workers" in r.stderr and len(r.stderr.strip().splitlines()) == 1

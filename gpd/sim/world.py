@@ -66,8 +66,9 @@ VHACD_DEFAULT_RESOLUTION = 100_000
 #: (active cloud, seeds 0-4) gave 85.6% success and 87.0% cleared against 80.5% and 81.4%; the VGN
 #: protocol's 5 x 10 rounds were level or a little ahead (piles GSR 76.3 and DR 76.8 against 74.5
 #: and 74.4, packed 92.5 and 84.8 against 91.8 and 82.4), with fewer hands stopped short on their
-#: way in (28 of 239 pile attempts against 41 of 232). A mesh takes about 3 s to decompose, once per
-#: process.
+#: way in (28 of 239 pile attempts against 41 of 232). A mesh takes about 20 s to decompose at
+#: these settings (6 test objects took 115 s in one benchmark process), once per machine: the files
+#: are kept on disk (:func:`collision_cache_dir`).
 FINE_VHACD_CONCAVITY = 0.0005
 FINE_VHACD_RESOLUTION = 1_000_000
 
