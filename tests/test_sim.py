@@ -406,7 +406,8 @@ def test_gpd_planner_prefers_hands_whose_inner_faces_were_seen():
     np.testing.assert_allclose(planner(obs).T_cloud_hand[0], T[1])
     assert planner.last["max_face_unseen"] == MAX_FACE_UNSEEN
     assert planner.last["first"] == {"overlap": 0.03, "unseen": 0.0, "face_unseen": 0.0, "contact_depth": None,
-                                     "span": None, "tip_height": None, "tilt": 0.0, "mirror_span": 0.0, "round": None, "slide": None}
+                                     "span": None, "tip_height": None, "tilt": 0.0, "mirror_span": 0.0, "view_cos": 0.0,
+                                     "round": None, "slide": None}
     off = _fixed_planner(g, overlap, unseen, face, max_face_unseen=None)
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
     assert off.last["first"]["face_unseen"] == 0.5
@@ -1046,11 +1047,56 @@ def test_grasp_on_box_that_fits_succeeds_and_box_leaves():
         assert 0.045 < res.opening < 0.06  # the fingers stopped on the 5 cm box
         assert world.objects == []
         assert res.stop_contact is None  # it reached its pose
+        assert res.to_dict()["target_extent"] == pytest.approx([-0.025, 0.025], abs=1e-5)
         # each pad pressed flat on a side of the box, about the fingers' force, inside the tips
         assert not res.squeezed and len(res.grip) == 2
         for g in res.grip:
             assert g["contacts"] >= 1 and g["force"] > 20.0
             assert abs(g["lean"]) < np.radians(5.0) and g["tip_distance"] > 0.0
+
+
+def test_clip_triangles_to_box_keeps_exactly_the_part_inside():
+    from gpd.sim.hand import clip_triangles_to_box
+
+    lo, hi = np.zeros(3), np.ones(3)
+    tri = np.array([[[0.2, 0.2, 0.5], [0.8, 0.2, 0.5], [0.2, 0.8, 0.5]],  # inside: unchanged
+                    [[2.0, 2.0, 2.0], [3.0, 2.0, 2.0], [2.0, 3.0, 2.0]],  # outside: nothing
+                    [[0.0, 0.0, 0.5], [2.0, 0.0, 0.5], [0.0, 2.0, 0.5]],  # covers the square x, y in [0, 1]
+                    [[-1.0, 0.5, 0.5], [1.0, 0.5, 0.5], [0.0, 0.5, 2.0]]])  # in the plane y = 0.5
+    poly, count = clip_triangles_to_box(tri, lo, hi)
+    assert count[0] == 3 and np.allclose(poly[0, :3], tri[0])
+    assert count[1] == 0
+    square = poly[2, :count[2]]
+    x, y = square[:, 0], square[:, 1]
+    assert 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1))) == pytest.approx(1.0)  # shoelace
+    assert np.allclose(square.min(axis=0), [0, 0, 0.5]) and np.allclose(square.max(axis=0), [1, 1, 0.5])
+    # the last one's section: x from 0 to 1, z from 0.5 up to its sloping edges, cut at z = 1
+    part = poly[3, :count[3]]
+    assert np.allclose(part[:, 1], 0.5) and part[:, 0].min() == pytest.approx(0.0) and part[:, 0].max() == pytest.approx(1.0)
+    assert part[:, 2].min() == pytest.approx(0.5) and part[:, 2].max() == pytest.approx(1.0)
+
+
+def test_panda_target_extent_is_the_meshs_section_between_the_open_fingers():
+    from gpd.sim.hand import panda_finger_boxes, panda_target_extent
+    from gpd.transforms import random_rigid
+
+    box = trimesh.creation.box(extents=(0.03, 0.04, 0.05))
+    box.apply_translation((0.0, 0.0, 0.025))
+    T = top_grasp(0.0, 0.0, 0.07)
+    assert panda_target_extent(T, box) == pytest.approx((-0.02, 0.02), abs=1e-12)
+    assert panda_target_extent(top_grasp(0.0, 0.01, 0.07), box) == pytest.approx((-0.03, 0.01), abs=1e-12)
+    assert panda_target_extent(top_grasp(0.0, 0.0, 0.2), box) is None  # the fingertips end above it
+    outer = panda_finger_boxes()[0][1][1]  # the +y finger's outer face
+    wide = trimesh.creation.box(extents=(0.03, 0.20, 0.05))
+    wide.apply_translation((0.0, 0.0, 0.025))
+    assert panda_target_extent(T, wide) == pytest.approx((-outer, outer), abs=1e-12)
+    # the same under any rigid motion of both
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        M = random_rigid(rng)
+        moved = box.copy()
+        moved.apply_transform(M)
+        assert panda_target_extent(M @ T, moved) == pytest.approx((-0.02, 0.02), abs=1e-9)
 
 
 def test_grasp_on_air_is_a_miss():
@@ -1121,6 +1167,8 @@ def test_box_wider_than_the_hand_is_not_lifted():
         assert stop["point"][2] == pytest.approx(0.10, abs=0.002)
         assert stop["in_hand"][0] == pytest.approx(tips, abs=0.002)
         assert 0.039 < abs(stop["in_hand"][1]) < 0.067 and np.sign(stop["in_hand"][1]) == (1 if stop["part"] == "finger+y" else -1)
+        # the simulator knew: the box, 0.12 m across, reached past both open fingers' pads
+        assert res.target_extent == pytest.approx([-0.06, 0.06], abs=1e-5)
 
 
 def test_finger_grip_lean_and_tip_distance_on_analytic_contacts():
@@ -1499,7 +1547,7 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
                                       ("max_mirror_span", None, 0.065), ("depth_every_tier", False, True),
                                       ("slide_when_empty", None, 0.01), ("max_round_lean", None, 0.35),
                                       ("min_span", None, 0.004), ("reflections", [], ["closing"]), ("score_fitted", False, True),
-                                      ("success_opening", 0.008, 0.0)):
+                                      ("success_opening", 0.008, 0.0), ("hidden_width", None, 0.01)):
         assert merge_results([a, {**newer_b, key: earlier_value}], ["a.json", "b.json"])["overall"] == m["overall"]
         with pytest.raises(GpdInputError, match=rf"^b\.json: {key} differs"):
             merge_results([a, {**newer_b, key: other}], ["a.json", "b.json"])
@@ -2146,6 +2194,37 @@ def test_collision_files_are_kept_on_disk_for_other_processes(tmp_path, monkeypa
     own = collision_cache_dir()
     assert os.path.isdir(own) and not own.startswith(str(tmp_path))
     assert os.path.dirname(collision_file(Recorder(), u, ObjectPhysics(collision="vhacd"))) == own
+
+
+def test_view_cosine_and_the_view_width_limit_on_analytic_hands():
+    """A camera on the -y side, 0.52 m out and 0.35 m up: a top-down hand at the origin closing
+    along y closes along its level ray (cosine 1), one closing along x across it (0), one turned
+    60 degrees between (0.5), whatever the ray's height; a hand right under the camera has no level
+    ray (0). The same under a turn of hands and camera about the vertical. The view's limit adds
+    ``hidden_width`` times the cosine to the span: a 58 mm span along the view with 10 mm
+    hidden is over a 65 mm limit, across it is not; the planner refuses a negative allowance."""
+    from gpd.config import Config
+    from gpd.scoring.scorers import AntipodalScorer
+    from gpd.sim.planners import GpdPlanner, fits_the_view, view_cosine
+
+    camera = np.array([0.0, -0.52, 0.35])
+    turn = np.pi / 3
+    T = np.stack([top_grasp(0.0, 0.0, 0.1), top_grasp(0.0, 0.0, 0.1, closing=(1.0, 0.0, 0.0)),
+                  top_grasp(0.0, 0.0, 0.1, closing=(np.sin(turn), np.cos(turn), 0.0)), top_grasp(0.0, -0.52, 0.1)])
+    want = np.array([1.0, 0.0, 0.5, 0.0])
+    np.testing.assert_allclose(view_cosine(T, camera), want, atol=1e-12)
+    np.testing.assert_allclose(view_cosine(T, camera + [0.0, 0.0, 0.5]), want, atol=1e-12)
+    c, s = np.cos(0.7), np.sin(0.7)
+    Rz = np.eye(4)
+    Rz[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    np.testing.assert_allclose(view_cosine(Rz @ T, Rz[:3, :3] @ camera), want, atol=1e-12)
+    assert view_cosine(np.zeros((0, 4, 4)), camera).shape == (0,)
+    span = np.array([0.058, 0.058, 0.058, 0.058])
+    np.testing.assert_array_equal(fits_the_view(T, span, camera, 0.01, 0.065), [False, True, True, True])
+    np.testing.assert_array_equal(fits_the_view(T, span, camera, 0.0, 0.065), [True] * 4)
+    np.testing.assert_array_equal(fits_the_view(T, span + 0.01, camera, 0.01, 0.065), [False, False, False, False])
+    with pytest.raises(ValueError, match="hidden_width"):
+        GpdPlanner(AntipodalScorer(), Config(), np.random.default_rng(0), hidden_width=-0.001)
 
 
 def test_far_slide_moves_hands_towards_the_unseen_side_within_the_opening():

@@ -184,6 +184,7 @@ def cmd_bench_clutter(args) -> int:
     thin_last = _mm_or_off("--thin-last-mm", args.thin_last_mm, 80, "the rule")
     far_shift = _mm_or_off("--far-shift-mm", args.far_shift_mm, 40, "the slide")
     max_mirror_span = _mm_or_off("--max-mirror-span-mm", args.max_mirror_span_mm, 80, "the limit")
+    hidden_width = _mm_or_off("--hidden-width-mm", args.hidden_width_mm, 40, "the view's allowance")
     slide_when_empty = _mm_or_off("--slide-when-empty-mm", args.slide_when_empty_mm, 40, "the slide")
     if slide_when_empty is not None and slide_when_empty < SLIDE_STEP:
         raise GpdInputError(f"--slide-when-empty-mm: must be 0 (off) or at least the {SLIDE_STEP * 1000:g} mm step, "
@@ -276,7 +277,8 @@ def cmd_bench_clutter(args) -> int:
                                 prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
                                 max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier,
                                 slide_when_empty=slide_when_empty, max_round_lean=max_round_lean,
-                                min_span=min_span, reflections=reflections, score_fitted=args.score_fitted)
+                                min_span=min_span, reflections=reflections, score_fitted=args.score_fitted,
+                                hidden_width=hidden_width)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -308,6 +310,7 @@ def cmd_bench_clutter(args) -> int:
                prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
                max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier, slide_when_empty=slide_when_empty,
                max_round_lean=max_round_lean, min_span=min_span, reflections=list(reflections), score_fitted=args.score_fitted,
+               hidden_width=hidden_width,
                search_floor=search_floor,
                objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label, workers=args.workers)
@@ -346,7 +349,7 @@ def cmd_bench_merge(args) -> int:
 def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
-                                PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, MAX_MIRROR_SPAN,
+                                PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, HIDDEN_WIDTH, MAX_MIRROR_SPAN,
                                 DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN, MIN_SPAN, REFLECTIONS, SCORE_FITTED)
     from ..sim.execute import SUCCESS_OPENING
     from ..sim.hand import PANDA_MAX_OPENING
@@ -464,6 +467,11 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "towards the side the cameras did not see, scaled by how far that direction points along "
                         "their ray, keeping 5 mm between the seen points and the near finger (default "
                         + ("0: off" if FAR_SHIFT is None else f"{FAR_SHIFT * 1000:g}") + ")")
+    c.add_argument("--hidden-width-mm", type=float, default=_off_mm(HIDDEN_WIDTH), metavar="MM",
+                   help="drop the grasps whose width on the cloud plus this many millimetres, times how far their "
+                        "closing direction points along the cameras' ray (level), exceeds the width limit: a view "
+                        "hides the far side of what it closes on (default "
+                        + ("0: off" if HIDDEN_WIDTH is None else f"{HIDDEN_WIDTH * 1000:g}") + ")")
     c.add_argument("--max-mirror-span-mm", type=float, default=_off_mm(MAX_MIRROR_SPAN),
                    help="drop the grasps whose span, with the far side taken as the near side's mirror image "
                         "(a single view sees a lying cylinder's far side only above its widest section), is wider "

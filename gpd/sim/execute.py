@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..types import HandGeometry
-from .hand import PANDA_MAX_OPENING, PandaHand, squeezed_out
+from .hand import PANDA_MAX_OPENING, PandaHand, panda_target_extent, squeezed_out
 from .world import SimWorld
 
 FAILURES = ("no_grasp", "collision_at_pregrasp", "collision_on_approach", "missed", "slipped")
@@ -83,7 +83,12 @@ class AttemptResult:
     held_thin: a failure after which the fingers still touched an object at the end of the
     retreat, closed to the success threshold or less (a thin object may be held so: the opening
     test is VGN's, made for a simulator that does not report contacts); False otherwise.
-    final_opening: metres between the fingers at the end of the retreat."""
+    final_opening: metres between the fingers at the end of the retreat.
+    target_extent: ``[low, high]``, metres along the hand's closing direction (+y), where the
+    target's mesh really lay between the open Panda's fingers at the grasp pose before the hand
+    moved (:func:`gpd.sim.hand.panda_target_extent`: the simulator's ground truth of the width the
+    planner measured on the cloud; a pad at 0.04 m meets the object on its way in where the
+    extent reaches it); None with no target or none of it there."""
 
     success: bool
     failure: str | None
@@ -99,6 +104,7 @@ class AttemptResult:
     squeezed: bool = False
     held_thin: bool = False
     final_opening: float = 0.0
+    target_extent: list[float] | None = None
 
     def to_dict(self) -> dict:
         return {"success": self.success, "failure": self.failure, "target": self.target, "lifted": list(self.lifted),
@@ -106,7 +112,8 @@ class AttemptResult:
                 "opening": round(float(self.opening), 5), "shortfall": round(float(self.shortfall), 5),
                 "seconds": round(float(self.seconds), 3), "stop_contact": self.stop_contact,
                 "grip": self.grip, "squeezed": bool(self.squeezed), "held_thin": bool(self.held_thin),
-                "final_opening": round(float(self.final_opening), 5)}
+                "final_opening": round(float(self.final_opening), 5),
+                "target_extent": None if self.target_extent is None else [round(float(v), 5) for v in self.target_extent]}
 
 
 def _name(world: SimWorld, body: int) -> str:
@@ -147,10 +154,13 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     approach = T[:3, 0]
     target = target_object(world, T, hand)
     target_name = target.name if target is not None else None
+    extent = None
+    if target is not None:
+        extent = panda_target_extent(T, world.meshes_in_world([target])[0])
 
     def done(success, failure, **kw):
         panda.park()
-        return AttemptResult(success, failure, target_name, seconds=time.perf_counter() - t0, **kw)
+        return AttemptResult(success, failure, target_name, seconds=time.perf_counter() - t0, target_extent=extent, **kw)
 
     T_pre = T.copy()
     T_pre[:3, 3] = T[:3, 3] - params.pregrasp * approach
@@ -187,7 +197,8 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
         names = [_name(world, b) for b in held]
         res = AttemptResult(True, None, target_name, lifted=names, touched_on_approach=touched_names,
                             wrong_object=target_name not in names, opening=opening, shortfall=shortfall,
-                            stop_contact=stop, grip=grip, squeezed=squeezed, final_opening=final)
+                            stop_contact=stop, grip=grip, squeezed=squeezed, final_opening=final,
+                            target_extent=extent)
         if remove:
             world.remove_bodies(held)
             panda.park()

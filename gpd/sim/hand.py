@@ -235,6 +235,64 @@ def panda_closing_region(max_opening: float = PANDA_MAX_OPENING) -> tuple[np.nda
     return np.array([0.0, -half, left[0][2]]), np.array([left[1][0], half, left[1][2]])
 
 
+def clip_triangles_to_box(triangles: np.ndarray, lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """The parts of ``triangles`` (F, 3, 3) inside the axis-aligned box ``[lo, hi]`` (same frame),
+    by Sutherland-Hodgman clipping against its six planes: ``(polygons, counts)``, polygons (F, 9,
+    3) float64 whose first ``counts`` (F,) int64 vertices (in order) are each triangle's convex
+    section; 0 for a triangle outside the box."""
+    tri = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    f, cap = len(tri), 9  # a convex polygon gains at most one vertex per plane: 3 + 6
+    poly = np.zeros((f, cap, 3))
+    poly[:, :3] = tri
+    count = np.full(f, 3, dtype=np.int64)
+    rows = np.arange(f)
+    for axis in range(3):
+        for bound, sign in ((lo[axis], 1.0), (hi[axis], -1.0)):
+            d = sign * (poly[:, :, axis] - bound)  # >= 0 inside this plane
+            out = np.zeros_like(poly)
+            n = np.zeros(f, dtype=np.int64)
+            for k in range(cap):
+                valid = k < count
+                j = np.where(k + 1 < count, k + 1, 0)
+                a, b, da, db = poly[:, k], poly[rows, j], d[:, k], d[rows, j]
+                keep = valid & (da >= 0)
+                out[rows[keep], n[keep]] = a[keep]
+                n += keep
+                cross = valid & ((da >= 0) != (db >= 0))
+                t = np.where(cross, da / np.where(cross, da - db, 1.0), 0.0)
+                out[rows[cross], n[cross]] = (a + t[:, None] * (b - a))[cross]
+                n += cross
+            poly, count = out, n
+    return poly, count
+
+
+def panda_target_extent(T_world_hand: np.ndarray, mesh_world) -> tuple[float, float] | None:
+    """Where a mesh really lies along the closing direction of the open Panda at the GPD hand pose
+    ``T_world_hand`` (4, 4): ``(low, high)``, metres along hand +y, the extremes of the mesh's
+    section (``mesh_world``: trimesh or anything with ``vertices`` and ``faces``, world frame)
+    between the outer faces of the open fingers, from the palm's face to the fingertips and over
+    the fingers' thickness; None when no part of it is there. Exact (the triangles are clipped,
+    not sampled).
+
+    This is the simulator's ground truth of what the planner measures on the cloud: a pad at
+    +/- half the opening (0.04 m) meets the object on its way in where ``high`` or ``-low``
+    reaches it, and an object wider than the opening cannot be held across this section."""
+    T = np.asarray(T_world_hand, dtype=np.float64).reshape(4, 4)
+    plus, minus = panda_finger_boxes()
+    lo = np.array([0.0, minus[0][1], plus[0][2]])
+    hi = np.array([plus[1][0], plus[1][1], plus[1][2]])
+    v = (np.asarray(mesh_world.vertices, dtype=np.float64) - T[:3, 3]) @ T[:3, :3]  # hand frame
+    tri = v[np.asarray(mesh_world.faces, dtype=np.int64)]
+    near = np.all((tri.max(axis=1) >= lo) & (tri.min(axis=1) <= hi), axis=1)
+    poly, count = clip_triangles_to_box(tri[near], lo, hi)
+    inside = np.arange(poly.shape[1])[None, :] < count[:, None]
+    if not inside.any():
+        return None
+    y = poly[..., 1][inside]
+    return float(y.min()), float(y.max())
+
+
 def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float = PANDA_MAX_OPENING,
                axis_reach: float = 0.03, contact_band: float = 0.002):
     """What the Panda at each GPD hand pose ``T_cloud_hand`` (M, 4, 4) would close on, from
@@ -807,4 +865,4 @@ class PandaHand:
         return out
 
 
-__all__ = ["advanced", "FINGER_JOINT_Z", "finger_grip", "squeezed_out", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_axis_slide", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_gap_unseen", "panda_finger_faces", "panda_mirror_span", "panda_round_fit", "fit_circle", "circles_through", "RoundFit", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
+__all__ = ["advanced", "clip_triangles_to_box", "panda_target_extent", "FINGER_JOINT_Z", "finger_grip", "squeezed_out", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_axis_slide", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_gap_unseen", "panda_finger_faces", "panda_mirror_span", "panda_round_fit", "fit_circle", "circles_through", "RoundFit", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]

@@ -224,6 +224,18 @@ FAR_SHIFT = None
 #: Metres: the least room ``far_shift`` leaves between the seen points and the near finger's pad.
 FAR_CLEARANCE = 0.005
 
+#: Metres or None (off): the width limit made to depend on the view (``hidden_width``): a fitted
+#: hand is dropped when the span between its fingers on the cloud plus this much times the
+#: cosine between its closing direction and the cameras' ray to it, both level (projected on the
+#: table), exceeds the width limit (:data:`PANDA_MAX_WIDTH`). A view sees the near side of what
+#: it closes on and hides the far side: on 5 x 10 VGN piles of the YCB test objects, the
+#: simulator's own record of where the target lay between the fingers (``target_extent``,
+#: :func:`gpd.sim.hand.panda_target_extent`) put the far side a median 8.6 mm beyond the cloud's
+#: for hands closing along the view (cosine 0.85 or more) and 3.3 mm across it (under 0.3), and
+#: the hands on targets reaching within 2 mm of the open pads lifted 8 of 28
+#: (experiments/README.md, "Where the target really lay").
+HIDDEN_WIDTH = None
+
 #: Metres or None (off): drop the fitted hands whose mirror span (:func:`gpd.sim.hand.panda_mirror_span`:
 #: what lies between the fingers with its far side taken as its near side's mirror image) is
 #: wider than this (``max_mirror_span``; the width limit, :data:`PANDA_MAX_WIDTH`, is the value
@@ -648,6 +660,11 @@ class GpdPlanner:
         max_mirror_span: metres or None (:data:`MAX_MIRROR_SPAN`); the fitted, collision-free
             hands whose mirror span (:func:`gpd.sim.hand.panda_mirror_span`, far side from the
             cameras' mean position) is wider than this are dropped before selection.
+        hidden_width: metres or None (:data:`HIDDEN_WIDTH`); the fitted, collision-free hands
+            whose span between the fingers plus this times :func:`view_cosine` (from the
+            cameras' mean position) exceeds the width limit (the config's selection
+            ``max_width``) are dropped before selection: the far side a view hides makes an
+            object closed along the view wider than it looks.
         max_round_lean: radians or None (:data:`MAX_ROUND_LEAN`); the fitted, collision-free
             hands whose closing plane's circle (:func:`gpd.sim.hand.panda_round_fit`) predicts a
             pad lean beyond this or less than :data:`ROUND_CLEARANCE` of room for a finger on its
@@ -713,7 +730,7 @@ class GpdPlanner:
                  far_shift: float | None = FAR_SHIFT, max_mirror_span: float | None = MAX_MIRROR_SPAN,
                  depth_every_tier: bool = DEPTH_EVERY_TIER, slide_when_empty: float | None = SLIDE_WHEN_EMPTY,
                  max_round_lean: float | None = MAX_ROUND_LEAN, min_span: float | None = MIN_SPAN,
-                 score_fitted: bool = SCORE_FITTED):
+                 score_fitted: bool = SCORE_FITTED, hidden_width: float | None = HIDDEN_WIDTH):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -771,6 +788,9 @@ class GpdPlanner:
         if max_mirror_span is not None and not max_mirror_span > 0:
             raise ValueError(f"GpdPlanner: max_mirror_span must be positive metres, got {max_mirror_span}")
         self.max_mirror_span = None if max_mirror_span is None else float(max_mirror_span)
+        if hidden_width is not None and not hidden_width >= 0:
+            raise ValueError(f"GpdPlanner: hidden_width must be metres >= 0, got {hidden_width}")
+        self.hidden_width = None if hidden_width is None else float(hidden_width)
         if max_round_lean is not None and not 0 <= max_round_lean < math.pi / 2:
             raise ValueError(f"GpdPlanner: max_round_lean must lie within [0, pi/2) radians, got {max_round_lean}")
         self.max_round_lean = None if max_round_lean is None else float(max_round_lean)
@@ -856,6 +876,7 @@ class GpdPlanner:
                                   "tip_height": None if f.tip_height is None else round(float(f.tip_height[i]), 5),
                                   "tilt": round(float(closing_tilt(f.grasps.T_cloud_hand[i:i + 1], f.table_plane)[0]), 4),
                                   "mirror_span": round(float(mirror[0]), 5),
+                                  "view_cos": round(float(view_cosine(f.grasps.T_cloud_hand[i:i + 1], obs.T_world_cameras[:, :3, 3].mean(axis=0))[0]), 4),
                                   "round": None if not fit.fitted[0] else {
                                       "radius": round(float(fit.radius[0]), 5),
                                       "beyond_tips": round(float(fit.centre_x[0]) - tip, 5),
@@ -1059,6 +1080,10 @@ class GpdPlanner:
 
             narrow = panda_mirror_span(scored.T_cloud_hand, above, camera) <= self.max_mirror_span
             scored, overlap, span, rows, slid = _masked(narrow, scored, overlap, span, rows, slid)
+        if self.hidden_width is not None and len(scored) and cfg.selection.max_width is not None:
+            up = cfg.selection.up_direction if cfg.selection.up_direction is not None else (0.0, 0.0, 1.0)
+            fits = fits_the_view(scored.T_cloud_hand, span, camera, self.hidden_width, cfg.selection.max_width, up)
+            scored, overlap, span, rows, slid = _masked(fits, scored, overlap, span, rows, slid)
         if self.max_round_lean is not None and len(scored):
             from .hand import panda_round_fit
 
@@ -1149,6 +1174,35 @@ def _masked(keep: np.ndarray, *arrays):
     return tuple(None if a is None else a[keep] for a in arrays)
 
 
+def view_cosine(T_cloud_hand: np.ndarray, camera: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """(M,) in [0, 1]: for each hand ``T_cloud_hand`` (M, 4, 4), the absolute cosine between its
+    closing direction (hand y) and the ray from ``camera`` (3,) to its base, both projected on
+    the plane normal to ``up`` (3,; all in the cloud frame): 1 when the hand closes along what the
+    camera looks at, its far finger going down the side the camera cannot see; 0 when it closes
+    across the view, both fingers beside silhouettes. 0 where either projection vanishes."""
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    up = np.asarray(up, dtype=np.float64).reshape(3)
+    up = up / np.linalg.norm(up)
+
+    def level(v):
+        v = v - (v @ up)[:, None] * up[None]
+        n = np.linalg.norm(v, axis=1, keepdims=True)
+        return np.where(n > 1e-9, v / np.maximum(n, 1e-12), 0.0)
+
+    ray = level(T[:, :3, 3] - np.asarray(camera, dtype=np.float64).reshape(1, 3))
+    return np.abs(np.einsum("ij,ij->i", level(T[:, :3, 1]), ray))
+
+
+def fits_the_view(T_cloud_hand: np.ndarray, span: np.ndarray, camera: np.ndarray, hidden_width: float,
+                  max_width: float, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """(M,) bool: the hands ``T_cloud_hand`` (M, 4, 4) whose ``span`` (M,), metres, between the
+    fingers on the cloud plus ``hidden_width`` metres times their :func:`view_cosine` from
+    ``camera`` (3,) about ``up`` is at most ``max_width`` metres (:class:`GpdPlanner`
+    ``hidden_width``)."""
+    span = np.asarray(span, dtype=np.float64).reshape(-1)
+    return span + float(hidden_width) * view_cosine(T_cloud_hand, camera, up) <= float(max_width)
+
+
 def far_slide(T_cloud_hand: np.ndarray, points: np.ndarray, camera: np.ndarray, far_shift: float,
               clearance: float = FAR_CLEARANCE) -> np.ndarray:
     """(M,) metres along each hand's closing direction (hand +y) that moves centred Panda hands
@@ -1204,4 +1258,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "MAX_MIRROR_SPAN", "MAX_ROUND_LEAN", "MIN_SPAN", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "THIN_LAST", "Observation", "SCORE_FITTED", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "HIDDEN_WIDTH", "view_cosine", "fits_the_view", "MAX_MIRROR_SPAN", "MAX_ROUND_LEAN", "MIN_SPAN", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "THIN_LAST", "Observation", "SCORE_FITTED", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
