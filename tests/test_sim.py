@@ -1362,6 +1362,58 @@ def test_scene_view_is_what_a_round_sees():
     np.testing.assert_array_equal(clouds[0], clouds[1])
 
 
+def test_gpd_planner_view_width_drops_from_a_single_view_only_the_hands_over_the_limit():
+    """``hidden_width`` on a real view of two boxes (the antipodal planner): the hands it keeps
+    are those the planner finds without it that fit the view's limit (:func:`fits_the_view`),
+    since the filter draws nothing; with two cameras it drops none."""
+    import dataclasses
+
+    from gpd.sim.planners import fits_the_view, planner_from_name, view_cosine
+
+    meshes, names = _meshes(2)
+    with SimWorld() as world:
+        obs = clutter.scene_view(world, list(zip(names, meshes)), clutter.vgn_protocol("packed"), np.random.default_rng(4))
+
+    def hands(observation, **options):
+        planner = planner_from_name("antipodal", np.random.default_rng(5), samples=40, reflections=(), **options)
+        return planner.feasible(observation, prune=True)
+
+    base, view = hands(obs), hands(obs, hidden_width=0.03)
+    camera = obs.T_world_cameras[0, :3, 3]
+    fits = fits_the_view(base.grasps.T_cloud_hand, base.span, camera, 0.03, base.config.selection.max_width)
+    assert 0 < fits.sum() < len(fits)  # the 30 mm allowance drops some of these hands, not all
+    np.testing.assert_allclose(view.grasps.T_cloud_hand, base.grasps.T_cloud_hand[fits])
+    assert np.all(view.span + 0.03 * view_cosine(view.grasps.T_cloud_hand, camera) <= 0.065 + 1e-12)
+    two = dataclasses.replace(obs, T_world_cameras=np.concatenate([obs.T_world_cameras] * 2))
+    np.testing.assert_allclose(hands(two, hidden_width=0.03).grasps.T_cloud_hand, hands(two).grasps.T_cloud_hand)
+
+
+def test_gpd_planner_round_width_drops_the_hands_on_circles_wider_than_the_limit():
+    """``round_width`` on a real view of a ball 80 mm across beside a box (the antipodal planner):
+    the hands it keeps are those the planner finds without it less those whose closing plane's
+    circle (:func:`gpd.sim.hand.panda_round_fit`) is wider across than the 65 mm limit, since the
+    fit draws from a generator of its own. The slab's circles measure this ball 64-70 mm across
+    (a section off its middle, from one side), so some of its hands go and some stay."""
+    from gpd.sim.hand import panda_round_fit
+    from gpd.sim.planners import ROUND_FIT_SEED, above_table, planner_from_name
+
+    ball = trimesh.creation.icosphere(subdivisions=4, radius=0.04)
+    box = trimesh.creation.box(extents=(0.04, 0.05, 0.08))
+    with SimWorld() as world:
+        obs = clutter.scene_view(world, [("ball", ball), ("box", box)], clutter.vgn_protocol("packed"), np.random.default_rng(4))
+
+    def hands(**options):
+        planner = planner_from_name("antipodal", np.random.default_rng(5), samples=60, reflections=(), **options)
+        return planner.feasible(obs, prune=True)
+
+    base, kept = hands(), hands(round_width=True)
+    above = base.cloud.points[above_table(base.cloud.points, base.table_plane)]
+    fit = panda_round_fit(base.grasps.T_cloud_hand, above, np.random.default_rng(ROUND_FIT_SEED))
+    wide = fit.fitted & (2 * fit.radius > 0.065)
+    assert wide.any() and not wide.all()
+    np.testing.assert_allclose(kept.grasps.T_cloud_hand, base.grasps.T_cloud_hand[~wide])
+
+
 def test_round_ends_when_cleared():
     log = _round(OraclePlanner(), clutter.vgn_protocol("packed"), k=2)
     assert log["end"] == "cleared"
@@ -1547,7 +1599,8 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
                                       ("max_mirror_span", None, 0.065), ("depth_every_tier", False, True),
                                       ("slide_when_empty", None, 0.01), ("max_round_lean", None, 0.35),
                                       ("min_span", None, 0.004), ("reflections", [], ["closing"]), ("score_fitted", False, True),
-                                      ("success_opening", 0.008, 0.0), ("hidden_width", None, 0.01)):
+                                      ("success_opening", 0.008, 0.0), ("hidden_width", None, 0.01),
+                                      ("round_width", False, True)):
         assert merge_results([a, {**newer_b, key: earlier_value}], ["a.json", "b.json"])["overall"] == m["overall"]
         with pytest.raises(GpdInputError, match=rf"^b\.json: {key} differs"):
             merge_results([a, {**newer_b, key: other}], ["a.json", "b.json"])

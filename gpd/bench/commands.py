@@ -278,7 +278,7 @@ def cmd_bench_clutter(args) -> int:
                                 max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier,
                                 slide_when_empty=slide_when_empty, max_round_lean=max_round_lean,
                                 min_span=min_span, reflections=reflections, score_fitted=args.score_fitted,
-                                hidden_width=hidden_width)
+                                hidden_width=hidden_width, round_width=args.round_width)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -310,7 +310,7 @@ def cmd_bench_clutter(args) -> int:
                prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
                max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier, slide_when_empty=slide_when_empty,
                max_round_lean=max_round_lean, min_span=min_span, reflections=list(reflections), score_fitted=args.score_fitted,
-               hidden_width=hidden_width,
+               hidden_width=hidden_width, round_width=args.round_width,
                search_floor=search_floor,
                objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label, workers=args.workers)
@@ -349,7 +349,7 @@ def cmd_bench_merge(args) -> int:
 def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
-                                PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, HIDDEN_WIDTH, MAX_MIRROR_SPAN,
+                                PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, HIDDEN_WIDTH, ROUND_WIDTH, MAX_MIRROR_SPAN,
                                 DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN, MIN_SPAN, REFLECTIONS, SCORE_FITTED)
     from ..sim.execute import SUCCESS_OPENING
     from ..sim.hand import PANDA_MAX_OPENING
@@ -468,9 +468,10 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "their ray, keeping 5 mm between the seen points and the near finger (default "
                         + ("0: off" if FAR_SHIFT is None else f"{FAR_SHIFT * 1000:g}") + ")")
     c.add_argument("--hidden-width-mm", type=float, default=_off_mm(HIDDEN_WIDTH), metavar="MM",
-                   help="drop the grasps whose width on the cloud plus this many millimetres, times how far their "
-                        "closing direction points along the cameras' ray (level), exceeds the width limit: a view "
-                        "hides the far side of what it closes on (default "
+                   help="from a single view, drop the grasps whose width on the cloud plus this many millimetres, "
+                        "times how far their closing direction points along the camera's ray (level), exceeds the "
+                        "width limit: the view hides the far side of what it closes on (fused views get no "
+                        "allowance; default "
                         + ("0: off" if HIDDEN_WIDTH is None else f"{HIDDEN_WIDTH * 1000:g}") + ")")
     c.add_argument("--max-mirror-span-mm", type=float, default=_off_mm(MAX_MIRROR_SPAN),
                    help="drop the grasps whose span, with the far side taken as the near side's mirror image "
@@ -498,6 +499,10 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "(closing), across its fingers' middle plane (axis) or both (closing+axis), comma separated, "
                         "and average the network's probabilities: the same physical grasp seen in the mirror "
                         "(default " + (",".join(REFLECTIONS) or "none") + ")")
+    c.add_argument("--round-width", action=argparse.BooleanOptionalAction, default=ROUND_WIDTH,
+                   help="drop the grasps whose closing plane's fitted circle (a ball, a fruit, a lying cup) is wider "
+                        "across than the width limit, whatever part of it the view saw (default "
+                        + ("on" if ROUND_WIDTH else "off") + ")")
     c.add_argument("--score-fitted", action=argparse.BooleanOptionalAction, default=SCORE_FITTED,
                    help="score each grasp the Panda can reach again on its image at the pose it will take (pushed in "
                         "and centred) and rank it by the mean of that score and the detector's "

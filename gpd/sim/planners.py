@@ -289,6 +289,14 @@ SCORE_FITTED = False
 #: ``gpd bench clutter --reflect``). None by default: each hand's own image alone.
 REFLECTIONS: tuple[str, ...] = ()
 
+#: Whether a hand whose closing plane's circle (:func:`gpd.sim.hand.panda_round_fit`) is wider
+#: across than the width limit (:data:`PANDA_MAX_WIDTH`) is dropped (``round_width``): a ball, a
+#: fruit or a lying cup is as wide as its circle, where the cloud's span between the fingers
+#: holds only the part the view saw. The sent hands of 5 x 10 VGN piles (YCB test objects)
+#: whose circle was 65 mm or more across lifted 6 of 15, those with a smaller one 55 of 58; on
+#: the train objects 3 of 5 and 57 of 59 (experiments/README.md, "Where the target really lay").
+ROUND_WIDTH = False
+
 #: Metres: the least room ``max_round_lean`` asks between a hand's fitted circle and each open
 #: pad, the margin the Panda check (:func:`gpd.sim.hand.panda_collision_free`) asks of the seen
 #: points, here asked of the circle's unseen side.
@@ -660,11 +668,16 @@ class GpdPlanner:
         max_mirror_span: metres or None (:data:`MAX_MIRROR_SPAN`); the fitted, collision-free
             hands whose mirror span (:func:`gpd.sim.hand.panda_mirror_span`, far side from the
             cameras' mean position) is wider than this are dropped before selection.
-        hidden_width: metres or None (:data:`HIDDEN_WIDTH`); the fitted, collision-free hands
-            whose span between the fingers plus this times :func:`view_cosine` (from the
-            cameras' mean position) exceeds the width limit (the config's selection
-            ``max_width``) are dropped before selection: the far side a view hides makes an
-            object closed along the view wider than it looks.
+        hidden_width: metres or None (:data:`HIDDEN_WIDTH`); from a single view (an
+            observation with one camera), the fitted, collision-free hands whose span between
+            the fingers plus this times :func:`view_cosine` exceeds the width limit (the
+            config's selection ``max_width``) are dropped before selection: the far side the
+            view hides makes an object closed along the view wider than it looks. Several
+            fused views see round it, so they get no allowance.
+        round_width: whether a fitted, collision-free hand whose closing plane's circle
+            (:func:`gpd.sim.hand.panda_round_fit`) is wider across than the width limit (the
+            config's selection ``max_width``) is dropped before selection (:data:`ROUND_WIDTH`):
+            a round object is as wide as its circle, whatever part of it the view saw.
         max_round_lean: radians or None (:data:`MAX_ROUND_LEAN`); the fitted, collision-free
             hands whose closing plane's circle (:func:`gpd.sim.hand.panda_round_fit`) predicts a
             pad lean beyond this or less than :data:`ROUND_CLEARANCE` of room for a finger on its
@@ -730,7 +743,8 @@ class GpdPlanner:
                  far_shift: float | None = FAR_SHIFT, max_mirror_span: float | None = MAX_MIRROR_SPAN,
                  depth_every_tier: bool = DEPTH_EVERY_TIER, slide_when_empty: float | None = SLIDE_WHEN_EMPTY,
                  max_round_lean: float | None = MAX_ROUND_LEAN, min_span: float | None = MIN_SPAN,
-                 score_fitted: bool = SCORE_FITTED, hidden_width: float | None = HIDDEN_WIDTH):
+                 score_fitted: bool = SCORE_FITTED, hidden_width: float | None = HIDDEN_WIDTH,
+                 round_width: bool = ROUND_WIDTH):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -791,6 +805,7 @@ class GpdPlanner:
         if hidden_width is not None and not hidden_width >= 0:
             raise ValueError(f"GpdPlanner: hidden_width must be metres >= 0, got {hidden_width}")
         self.hidden_width = None if hidden_width is None else float(hidden_width)
+        self.round_width = bool(round_width)
         if max_round_lean is not None and not 0 <= max_round_lean < math.pi / 2:
             raise ValueError(f"GpdPlanner: max_round_lean must lie within [0, pi/2) radians, got {max_round_lean}")
         self.max_round_lean = None if max_round_lean is None else float(max_round_lean)
@@ -1080,15 +1095,22 @@ class GpdPlanner:
 
             narrow = panda_mirror_span(scored.T_cloud_hand, above, camera) <= self.max_mirror_span
             scored, overlap, span, rows, slid = _masked(narrow, scored, overlap, span, rows, slid)
-        if self.hidden_width is not None and len(scored) and cfg.selection.max_width is not None:
+        if (self.hidden_width is not None and len(scored) and cfg.selection.max_width is not None
+                and len(obs.T_world_cameras) == 1):  # fused views see round the far side
             up = cfg.selection.up_direction if cfg.selection.up_direction is not None else (0.0, 0.0, 1.0)
             fits = fits_the_view(scored.T_cloud_hand, span, camera, self.hidden_width, cfg.selection.max_width, up)
             scored, overlap, span, rows, slid = _masked(fits, scored, overlap, span, rows, slid)
-        if self.max_round_lean is not None and len(scored):
+        round_width = self.round_width and cfg.selection.max_width is not None
+        if (self.max_round_lean is not None or round_width) and len(scored):
             from .hand import panda_round_fit
 
             fit = panda_round_fit(scored.T_cloud_hand, above, np.random.default_rng(ROUND_FIT_SEED))
-            ok = ~(fit.fitted & ((fit.lean > self.max_round_lean) | (fit.clearance < ROUND_CLEARANCE)))
+            bad = np.zeros(len(scored), dtype=bool)
+            if self.max_round_lean is not None:
+                bad |= (fit.lean > self.max_round_lean) | (fit.clearance < ROUND_CLEARANCE)
+            if round_width:
+                bad |= 2 * fit.radius > cfg.selection.max_width
+            ok = ~(fit.fitted & bad)
             scored, overlap, span, rows, slid = _masked(ok, scored, overlap, span, rows, slid)
         if self.min_span is not None and len(scored):
             scored, overlap, span, rows, slid = _masked(span >= self.min_span, scored, overlap, span, rows, slid)
@@ -1258,4 +1280,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "HIDDEN_WIDTH", "view_cosine", "fits_the_view", "MAX_MIRROR_SPAN", "MAX_ROUND_LEAN", "MIN_SPAN", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "THIN_LAST", "Observation", "SCORE_FITTED", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "HIDDEN_WIDTH", "view_cosine", "fits_the_view", "ROUND_WIDTH", "MAX_MIRROR_SPAN", "MAX_ROUND_LEAN", "MIN_SPAN", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "THIN_LAST", "Observation", "SCORE_FITTED", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
