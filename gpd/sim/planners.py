@@ -224,16 +224,18 @@ FAR_SHIFT = None
 #: Metres: the least room ``far_shift`` leaves between the seen points and the near finger's pad.
 FAR_CLEARANCE = 0.005
 
-#: Metres or None (off): the width limit made to depend on the view (``hidden_width``): a fitted
-#: hand is dropped when the span between its fingers on the cloud plus this much times the
-#: cosine between its closing direction and the cameras' ray to it, both level (projected on the
-#: table), exceeds the width limit (:data:`PANDA_MAX_WIDTH`). A view sees the near side of what
-#: it closes on and hides the far side: on 5 x 10 VGN piles of the YCB test objects, the
-#: simulator's own record of where the target lay between the fingers (``target_extent``,
-#: :func:`gpd.sim.hand.panda_target_extent`) put the far side a median 8.6 mm beyond the cloud's
-#: for hands closing along the view (cosine 0.85 or more) and 3.3 mm across it (under 0.3), and
-#: the hands on targets reaching within 2 mm of the open pads lifted 8 of 28
-#: (experiments/README.md, "Where the target really lay").
+#: Metres or None (off): the width limit made to depend on the view (``hidden_width``): from a
+#: single view, a fitted hand is dropped when the span between its fingers on the cloud plus
+#: this much times the cosine between its closing direction and the camera's ray to it, both
+#: level (:func:`view_cosine`), exceeds the width limit (:data:`PANDA_MAX_WIDTH`). A view sees
+#: the near side of what it closes on and hides the far side: the simulator's record of where
+#: the target lay between the fingers (``target_extent``, :func:`gpd.sim.hand.panda_target_extent`)
+#: put the far side a median 7.5 mm beyond the cloud's for hands closing along the view (cosine
+#: 0.85 or more) and 2.0 mm across it (under 0.3) on 5 x 10 VGN piles of the train objects (8.6
+#: and 3.3 on the YCB test objects). Off: at 11 mm (twice the difference of the train medians)
+#: the test piles gave GSR 79.6 +/- 7.8 against 80.7 +/- 5.9; the planner sent instead hands on
+#: the same wide objects that measured under the limit because the view saw less of them
+#: (experiments/README.md, "A width limit that allows for the far side").
 HIDDEN_WIDTH = None
 
 #: Metres or None (off): drop the fitted hands whose mirror span (:func:`gpd.sim.hand.panda_mirror_span`:
@@ -294,7 +296,9 @@ REFLECTIONS: tuple[str, ...] = ()
 #: fruit or a lying cup is as wide as its circle, where the cloud's span between the fingers
 #: holds only the part the view saw. The sent hands of 5 x 10 VGN piles (YCB test objects)
 #: whose circle was 65 mm or more across lifted 6 of 15, those with a smaller one 55 of 58; on
-#: the train objects 3 of 5 and 57 of 59 (experiments/README.md, "Where the target really lay").
+#: the train objects 3 of 5 and 57 of 59. Off: on those test piles it gave GSR 79.4 +/- 3.6
+#: against 80.7 +/- 5.9 (DR 80.6 against 79.4); the hands sent instead were on the same wide
+#: objects (experiments/README.md, "Round objects as wide as their circle").
 ROUND_WIDTH = False
 
 #: Metres: the least room ``max_round_lean`` asks between a hand's fitted circle and each open

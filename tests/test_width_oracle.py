@@ -1,0 +1,41 @@
+"""experiments/sim_width_oracle.py's oracle on analytic boxes (no simulation)."""
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+trimesh = pytest.importorskip("trimesh")
+
+
+def _oracle():
+    path = Path(__file__).resolve().parents[1] / "experiments" / "sim_width_oracle.py"
+    spec = importlib.util.spec_from_file_location("sim_width_oracle", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _top_grasp(x, y, z):
+    T = np.eye(4)
+    a, b = np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0])
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = a, b, np.cross(a, b), [x, y, z]
+    return T
+
+
+def test_the_oracle_drops_the_hands_whose_target_reaches_a_pad():
+    """Boxes 40 and 78 mm across (y) standing on the table: a top-down hand centred on the narrow
+    one, or 10 mm off its middle (a side 30 mm out), leaves both pads clear; centred on the wide
+    one, its sides are 39 mm out, at the pads; a hand over nothing has no target."""
+    oracle = _oracle()
+    narrow = trimesh.creation.box(extents=(0.03, 0.04, 0.05))
+    narrow.apply_translation((0.0, 0.0, 0.025))
+    wide = trimesh.creation.box(extents=(0.03, 0.078, 0.05))
+    wide.apply_translation((0.3, 0.0, 0.025))
+    T = np.stack([_top_grasp(0.0, 0.0, 0.07), _top_grasp(0.0, 0.01, 0.07), _top_grasp(0.3, 0.0, 0.07),
+                  _top_grasp(0.6, 0.0, 0.07)])
+    np.testing.assert_array_equal(oracle.reaching_a_pad(T, [narrow, wide], 0.0395), [False, False, False, False])
+    np.testing.assert_array_equal(oracle.reaching_a_pad(T, [narrow, wide], 0.0385), [False, False, True, False])
+    np.testing.assert_array_equal(oracle.reaching_a_pad(T, [narrow, wide], 0.029), [False, True, True, False])
+    assert oracle.reaching_a_pad(np.zeros((0, 4, 4)), [narrow], 0.0385).shape == (0,)
+    assert not oracle.reaching_a_pad(T, [], 0.0385).any()
