@@ -1,5 +1,6 @@
-"""Analytic scenes shared by the geometry tests (made here, no external data), and the way tests
-run the command line."""
+"""Analytic scenes shared by the geometry tests (made here, no external data), the way tests
+run the command line, and the way they load a script of experiments/."""
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -55,3 +56,13 @@ def write_mesh_list(path: Path, names, collection: str = "kit", header: str | No
         assert p.exists(), f"shared data missing: {p}"
     path.write_text((f"# {header}\n" if header else "") + "\n".join(str(p) for p in paths) + "\n")
     return path
+
+
+def load_experiment(name: str):
+    """The module of ``experiments/<name>.py``, loaded from its file (experiments/ is not a
+    package), so that a test can call the script's functions without running it."""
+    path = Path(__file__).resolve().parents[1] / "experiments" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

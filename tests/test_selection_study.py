@@ -1,14 +1,9 @@
 """experiments/sim_selection_study.py's report on a hand-made set of trials (no simulation)."""
-import importlib.util
-from pathlib import Path
+from fixtures import load_experiment
 
 
 def _study():
-    path = Path(__file__).resolve().parents[1] / "experiments" / "sim_selection_study.py"
-    spec = importlib.util.spec_from_file_location("sim_selection_study", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_experiment("sim_selection_study")
 
 
 def _trial(scene, target, width, depth, success, unseen=0.0, face=0.0, picked_by=("random",)):

@@ -1,19 +1,13 @@
 """experiments/sim_width_oracle.py's oracle on analytic boxes (no simulation)."""
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from fixtures import load_experiment
 
 trimesh = pytest.importorskip("trimesh")
 
 
 def _oracle():
-    path = Path(__file__).resolve().parents[1] / "experiments" / "sim_width_oracle.py"
-    spec = importlib.util.spec_from_file_location("sim_width_oracle", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_experiment("sim_width_oracle")
 
 
 def _top_grasp(x, y, z):
