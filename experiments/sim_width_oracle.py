@@ -19,7 +19,6 @@ dropped in that call (over all its searches).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import functools
 import sys
 
@@ -54,27 +53,16 @@ def reaching_a_pad(T_world_hand: np.ndarray, meshes, reach: float) -> np.ndarray
     """(M,) bool: for each GPD hand pose (M, 4, 4, world frame), whether its target among
     ``meshes`` (world frame) reaches ``reach`` metres or more from the hand's axis between the
     open Panda's fingers (False with no target within 3 cm, or none of it there)."""
-    from gpd.bench.detect import nearest_object
+    from gpd.sim.execute import target_indices
     from gpd.sim.hand import panda_target_extent
-    from gpd.types import HandGeometry
 
     T = np.asarray(T_world_hand, dtype=np.float64).reshape(-1, 4, 4)
     out = np.zeros(len(T), dtype=bool)
-    if not len(T) or not meshes:
-        return out
-    centres = T[:, :3, 3] + T[:, :3, 0] * HandGeometry().depth / 2
-    target = nearest_object(centres, meshes, None, 0.03)
+    target = target_indices(T, meshes)
     for k in np.flatnonzero(target >= 0):
         extent = panda_target_extent(T[k], meshes[int(target[k])])
         out[k] = extent is not None and max(-extent[0], extent[1]) >= reach
     return out
-
-
-def _masked_hands(f, keep: np.ndarray):
-    """``f`` (:class:`gpd.sim.planners.FeasibleHands`) cut to the hands where ``keep`` holds."""
-    per_hand = {"overlap", "unseen", "face_unseen", "contact_depth", "span", "tip_height", "images", "slide"}
-    changes = {k: (None if getattr(f, k) is None else getattr(f, k)[keep]) for k in per_hand}
-    return dataclasses.replace(f, grasps=f.grasps[keep], **changes)
 
 
 def oracle_planner(rng: np.random.Generator, reach: float, **options):
@@ -90,7 +78,7 @@ def oracle_planner(rng: np.random.Generator, reach: float, **options):
         f = feasible(obs, prune=prune, keep_images=keep_images, slide=slide)
         bad = reaching_a_pad(f.grasps.T_cloud_hand, _TRUTH.get("meshes", []), reach)
         dropped[0] += int(bad.sum())
-        return _masked_hands(f, ~bad)
+        return f.subset(~bad)
 
     class Oracle:
         """Calls the planner with the oracle's feasible hands; says what it did in ``last``."""

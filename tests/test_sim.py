@@ -672,6 +672,25 @@ def test_panda_axis_slide_clears_a_wall_beside_the_fingers():
         panda_axis_slide(T, wall, 0.01, step=0.0)
 
 
+def test_feasible_hands_subset_cuts_every_per_hand_array_together():
+    from gpd.sim.planners import FeasibleHands
+
+    T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
+    g = Grasps(T, [0.01, 0.02, 0.03], [0.9, 0.8, 0.7], T[:, :3, 3], [0] * 3)
+    f = FeasibleHands(g, np.array([1.0, 2.0, 3.0]), np.array([0.1, 0.2, 0.3]), None, None, None, 7,
+                      face_unseen=np.array([4.0, 5.0, 6.0]), span=np.array([7.0, 8.0, 9.0]),
+                      slide=np.array([-1.0, 0.0, 1.0]), funnel={"candidates": 7})
+    cut = f.subset(np.array([True, False, True]))
+    np.testing.assert_allclose(cut.grasps.T_cloud_hand, T[[0, 2]])
+    np.testing.assert_allclose(cut.grasps.width, [0.01, 0.03])
+    for name, want in (("overlap", [1.0, 3.0]), ("unseen", [0.1, 0.3]), ("face_unseen", [4.0, 6.0]),
+                       ("span", [7.0, 9.0]), ("slide", [-1.0, 1.0])):
+        np.testing.assert_allclose(getattr(cut, name), want)
+    assert cut.contact_depth is None and cut.tip_height is None and cut.images is None
+    assert cut.candidates == 7 and cut.funnel == {"candidates": 7}
+    assert len(f.grasps) == 3  # the original is unchanged
+
+
 def test_gpd_planner_slides_hands_only_when_the_searches_leave_nothing():
     """``slide_when_empty``: after the searches found no grasp, one more search with slides
     (``feasible(slide=...)``), whose hand is sent and recorded; never when a search found one,

@@ -125,18 +125,24 @@ def _name(world: SimWorld, body: int) -> str:
     return o.name if o is not None else f"body{body}"
 
 
+def target_indices(T_world_hand: np.ndarray, meshes, hand: HandGeometry = HandGeometry(),
+                   max_distance: float = 0.03) -> np.ndarray:
+    """(M,) int: for each grasp ``T_world_hand`` (M, 4, 4, or one (4, 4)), the index in
+    ``meshes`` (world frame) of the mesh nearest to the centre of its closing region (``depth /
+    2`` along the approach from the base), or -1 beyond ``max_distance`` metres."""
+    from ..bench.detect import nearest_object
+
+    T = np.asarray(T_world_hand, dtype=np.float64).reshape(-1, 4, 4)
+    if not len(T) or not len(meshes):
+        return np.full(len(T), -1, dtype=np.int64)
+    return nearest_object(T[:, :3, 3] + T[:, :3, 0] * hand.depth / 2, meshes, None, max_distance)
+
+
 def target_object(world: SimWorld, T_world_hand: np.ndarray, hand: HandGeometry = HandGeometry(),
                   max_distance: float = 0.03):
     """The :class:`~gpd.sim.world.SimObject` whose mesh is nearest to the centre of the grasp's
-    closing region (``depth / 2`` along the approach from the base), or None beyond
-    ``max_distance`` metres."""
-    from ..bench.detect import nearest_object
-
-    if not world.objects:
-        return None
-    T = np.asarray(T_world_hand, dtype=np.float64)
-    centre = T[:3, 3] + T[:3, 0] * hand.depth / 2
-    i = int(nearest_object(centre[None], world.meshes_in_world(), None, max_distance)[0])
+    closing region (:func:`target_indices`), or None beyond ``max_distance`` metres."""
+    i = int(target_indices(T_world_hand, world.meshes_in_world(), hand, max_distance)[0])
     return world.objects[i] if i >= 0 else None
 
 
@@ -152,11 +158,11 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     t0 = time.perf_counter()
     T = np.asarray(T_world_hand, dtype=np.float64)
     approach = T[:3, 0]
-    target = target_object(world, T, hand)
+    meshes = world.meshes_in_world()
+    i = int(target_indices(T, meshes, hand)[0])  # target_object's, with its mesh kept for the extent
+    target = world.objects[i] if i >= 0 else None
     target_name = target.name if target is not None else None
-    extent = None
-    if target is not None:
-        extent = panda_target_extent(T, world.meshes_in_world([target])[0])
+    extent = panda_target_extent(T, meshes[i]) if target is not None else None
 
     def done(success, failure, **kw):
         panda.park()
@@ -217,4 +223,4 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     return res
 
 
-__all__ = ["AttemptResult", "ExecutionParams", "EMPTY_OPENING", "FAILURES", "SUCCESS_OPENING", "execute_grasp", "target_object"]
+__all__ = ["AttemptResult", "ExecutionParams", "EMPTY_OPENING", "FAILURES", "SUCCESS_OPENING", "execute_grasp", "target_indices", "target_object"]

@@ -501,6 +501,17 @@ class FeasibleHands:
                              both(self.tip_height, other.tip_height), both(self.images, other.images), funnel,
                              both(self.slide, other.slide))
 
+    def subset(self, keep: np.ndarray) -> "FeasibleHands":
+        """These hands cut to those where ``keep`` ((M,) bool or indices) holds, every per-hand
+        array with them; the cloud, table plane, config, candidate count and funnel as they are."""
+        def cut(a):
+            return None if a is None else a[keep]
+
+        return dataclasses.replace(self, grasps=self.grasps[keep], overlap=self.overlap[keep], unseen=self.unseen[keep],
+                                   face_unseen=cut(self.face_unseen), contact_depth=cut(self.contact_depth),
+                                   span=cut(self.span), tip_height=cut(self.tip_height), images=cut(self.images),
+                                   slide=cut(self.slide))
+
     def on_floor(self, max_tip_height: float) -> np.ndarray:
         """(M,) bool: the hands whose fingertips reach within ``max_tip_height`` metres of the
         table plane (none without tip heights)."""
@@ -885,7 +896,8 @@ class GpdPlanner:
 
             i = int(f.rows(grasps[:1])[0])
             above = f.cloud.points[above_table(f.cloud.points, f.table_plane)]
-            mirror = panda_mirror_span(f.grasps.T_cloud_hand[i:i + 1], above, obs.T_world_cameras[:, :3, 3].mean(axis=0))
+            camera = obs.T_world_cameras[:, :3, 3].mean(axis=0)
+            mirror = panda_mirror_span(f.grasps.T_cloud_hand[i:i + 1], above, camera)
             fit = panda_round_fit(f.grasps.T_cloud_hand[i:i + 1], above, np.random.default_rng(ROUND_FIT_SEED))
             tip = float(panda_closing_region()[1][0])
             self.last["first"] = {"overlap": round(float(f.overlap[i]), 5), "unseen": round(float(f.unseen[i]), 4),
@@ -895,7 +907,7 @@ class GpdPlanner:
                                   "tip_height": None if f.tip_height is None else round(float(f.tip_height[i]), 5),
                                   "tilt": round(float(closing_tilt(f.grasps.T_cloud_hand[i:i + 1], f.table_plane)[0]), 4),
                                   "mirror_span": round(float(mirror[0]), 5),
-                                  "view_cos": round(float(view_cosine(f.grasps.T_cloud_hand[i:i + 1], obs.T_world_cameras[:, :3, 3].mean(axis=0))[0]), 4),
+                                  "view_cos": round(float(view_cosine(f.grasps.T_cloud_hand[i:i + 1], camera)[0]), 4),
                                   "round": None if not fit.fitted[0] else {
                                       "radius": round(float(fit.radius[0]), 5),
                                       "beyond_tips": round(float(fit.centre_x[0]) - tip, 5),
