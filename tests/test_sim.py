@@ -1067,6 +1067,8 @@ def test_grasp_on_box_that_fits_succeeds_and_box_leaves():
         assert world.objects == []
         assert res.stop_contact is None  # it reached its pose
         assert res.to_dict()["target_extent"] == pytest.approx([-0.025, 0.025], abs=1e-5)
+        # the box's centre, 5.5 cm down the approach from the base, on the closing line
+        assert res.to_dict()["target_com"] == pytest.approx([0.055, 0.0, 0.0], abs=0.003)
         # each pad pressed flat on a side of the box, about the fingers' force, inside the tips
         assert not res.squeezed and len(res.grip) == 2
         for g in res.grip:
@@ -1188,6 +1190,22 @@ def test_box_wider_than_the_hand_is_not_lifted():
         assert 0.039 < abs(stop["in_hand"][1]) < 0.067 and np.sign(stop["in_hand"][1]) == (1 if stop["part"] == "finger+y" else -1)
         # the simulator knew: the box, 0.12 m across, reached past both open fingers' pads
         assert res.target_extent == pytest.approx([-0.06, 0.06], abs=1e-5)
+
+
+def test_target_com_is_the_targets_centre_of_mass_in_the_hand_frame():
+    """A bar 12 cm long lying along world x, grasped 3 cm from its middle: its centre of mass is
+    3 cm along the hand axis (world +x here) behind the grasp, whatever the attempt's outcome;
+    turning the closing direction half a turn turns the hand axis too."""
+    for closing, sign in (((0.0, 1.0, 0.0), -1.0), ((0.0, -1.0, 0.0), 1.0)):
+        world, hand, obj = box_world(size=(0.12, 0.04, 0.04))
+        with world:
+            res = execute_grasp(world, hand, top_grasp(0.03, 0.0, 0.065, closing=closing), remove=False)
+            assert res.target == "box"
+            assert res.target_com == pytest.approx([0.045, 0.0, sign * 0.03], abs=0.003)
+    world, hand, obj = box_world()
+    with world:
+        res = execute_grasp(world, hand, top_grasp(0.3, 0.3, 0.105))  # on air: no target
+        assert res.target is None and res.target_com is None and res.to_dict()["target_com"] is None
 
 
 def test_finger_grip_lean_and_tip_distance_on_analytic_contacts():

@@ -88,7 +88,10 @@ class AttemptResult:
     target's mesh really lay between the open Panda's fingers at the grasp pose before the hand
     moved (:func:`gpd.sim.hand.panda_target_extent`: the simulator's ground truth of the width the
     planner measured on the cloud; a pad at 0.04 m meets the object on its way in where the
-    extent reaches it); None with no target or none of it there."""
+    extent reaches it); None with no target or none of it there.
+    target_com: (3,) the target's centre of mass in the hand frame at the grasp pose before the
+    hand moved, metres (approach, closing, hand axis: GPD's x, y, z; the simulator's ground
+    truth of where the weight hangs from the pads); None with no target."""
 
     success: bool
     failure: str | None
@@ -105,6 +108,7 @@ class AttemptResult:
     held_thin: bool = False
     final_opening: float = 0.0
     target_extent: list[float] | None = None
+    target_com: list[float] | None = None
 
     def to_dict(self) -> dict:
         return {"success": self.success, "failure": self.failure, "target": self.target, "lifted": list(self.lifted),
@@ -113,7 +117,8 @@ class AttemptResult:
                 "seconds": round(float(self.seconds), 3), "stop_contact": self.stop_contact,
                 "grip": self.grip, "squeezed": bool(self.squeezed), "held_thin": bool(self.held_thin),
                 "final_opening": round(float(self.final_opening), 5),
-                "target_extent": None if self.target_extent is None else [round(float(v), 5) for v in self.target_extent]}
+                "target_extent": None if self.target_extent is None else [round(float(v), 5) for v in self.target_extent],
+                "target_com": None if self.target_com is None else [round(float(v), 5) for v in self.target_com]}
 
 
 def _name(world: SimWorld, body: int) -> str:
@@ -163,10 +168,15 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
     target = world.objects[i] if i >= 0 else None
     target_name = target.name if target is not None else None
     extent = panda_target_extent(T, meshes[i]) if target is not None else None
+    com = None
+    if target is not None:
+        T_world_object = world.object_pose(target)
+        com = (T[:3, :3].T @ (T_world_object[:3, :3] @ target.com + T_world_object[:3, 3] - T[:3, 3])).tolist()
 
     def done(success, failure, **kw):
         panda.park()
-        return AttemptResult(success, failure, target_name, seconds=time.perf_counter() - t0, target_extent=extent, **kw)
+        return AttemptResult(success, failure, target_name, seconds=time.perf_counter() - t0, target_extent=extent,
+                             target_com=com, **kw)
 
     T_pre = T.copy()
     T_pre[:3, 3] = T[:3, 3] - params.pregrasp * approach
@@ -204,7 +214,7 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
         res = AttemptResult(True, None, target_name, lifted=names, touched_on_approach=touched_names,
                             wrong_object=target_name not in names, opening=opening, shortfall=shortfall,
                             stop_contact=stop, grip=grip, squeezed=squeezed, final_opening=final,
-                            target_extent=extent)
+                            target_extent=extent, target_com=com)
         if remove:
             world.remove_bodies(held)
             panda.park()
