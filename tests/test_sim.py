@@ -1637,7 +1637,7 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
                                       ("slide_when_empty", None, 0.01), ("max_round_lean", None, 0.35),
                                       ("min_span", None, 0.004), ("reflections", [], ["closing"]), ("score_fitted", False, True),
                                       ("success_opening", 0.008, 0.0), ("hidden_width", None, 0.01),
-                                      ("round_width", False, True)):
+                                      ("round_width", False, True), ("cluster", False, True)):
         assert merge_results([a, {**newer_b, key: earlier_value}], ["a.json", "b.json"])["overall"] == m["overall"]
         with pytest.raises(GpdInputError, match=rf"^b\.json: {key} differs"):
             merge_results([a, {**newer_b, key: other}], ["a.json", "b.json"])
@@ -1786,7 +1786,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["first_round"] == 0 and res["thin_last"] is None and res["far_shift"] is None  # the defaults, recorded
     assert res["max_mirror_span"] is None and res["depth_every_tier"] is False and res["slide_when_empty"] is None
     assert res["max_round_lean"] is None and res["min_span"] is None and res["reflections"] == []
-    assert res["score_fitted"] is False
+    assert res["score_fitted"] is False and res["cluster"] is False
     assert res["success_opening"] == 0.008  # VGN's 10% of the Panda's opening, in metres
     assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
     assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])
@@ -1926,6 +1926,21 @@ def test_planner_from_name_passes_the_score_floor_to_selection():
     T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
     g = Grasps(T, [0.03] * 3, [0.69, 0.7, 0.95], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
     np.testing.assert_array_equal(kept_wherever(g, strict.config.hand, strict.config.selection), [False, True, True])
+
+
+def test_planner_from_name_passes_the_clustering_to_selection_and_nothing_else():
+    """``cluster`` turns on the original's clustering in the planner's selection config (off by
+    default, as the original's), and leaves every other setting of sim_config as it was."""
+    import dataclasses
+
+    from gpd.sim.planners import planner_from_name, sim_config
+
+    plain = planner_from_name("antipodal", np.random.default_rng(0))
+    clustered = planner_from_name("antipodal", np.random.default_rng(0), cluster=True)
+    assert plain.config.selection.cluster is False and clustered.config.selection.cluster is True
+    assert dataclasses.replace(clustered.config.selection, cluster=False) == plain.config.selection
+    assert clustered.config.search == plain.config.search
+    assert sim_config(cluster=True).selection.min_inliers == sim_config().selection.min_inliers == 1
 
 
 def test_planner_from_name_passes_the_width_limit_to_search_and_selection():

@@ -278,7 +278,7 @@ def cmd_bench_clutter(args) -> int:
                                 max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier,
                                 slide_when_empty=slide_when_empty, max_round_lean=max_round_lean,
                                 min_span=min_span, reflections=reflections, score_fitted=args.score_fitted,
-                                hidden_width=hidden_width, round_width=args.round_width)
+                                hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -310,7 +310,7 @@ def cmd_bench_clutter(args) -> int:
                prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
                max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier, slide_when_empty=slide_when_empty,
                max_round_lean=max_round_lean, min_span=min_span, reflections=list(reflections), score_fitted=args.score_fitted,
-               hidden_width=hidden_width, round_width=args.round_width,
+               hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster,
                search_floor=search_floor,
                objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label, workers=args.workers)
@@ -503,6 +503,10 @@ def _add_bench_clutter_parser(bsub) -> None:
                    help="drop the grasps whose closing plane's fitted circle (a ball, a fruit, a lying cup) is wider "
                         "across than the width limit, whatever part of it the view saw (default "
                         + ("on" if ROUND_WIDTH else "off") + ")")
+    c.add_argument("--cluster", action=argparse.BooleanOptionalAction, default=False,
+                   help="the original's clustering in selection: hands with axes within 12 degrees and centres "
+                        "within 5 cm and 5 mm of each other's axis form a cluster, and its best hand is ranked by the "
+                        "cluster's lower confidence bound (default off; on the test piles it lost 6 points of GSR)")
     c.add_argument("--score-fitted", action=argparse.BooleanOptionalAction, default=SCORE_FITTED,
                    help="score each grasp the Panda can reach again on its image at the pose it will take (pushed in "
                         "and centred) and rank it by the mean of that score and the detector's "

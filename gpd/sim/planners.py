@@ -544,7 +544,7 @@ class FeasibleHands:
 
 def sim_config(base: Config = Config(), max_width: float = PANDA_MAX_WIDTH, approach_max_angle_deg: float = 60.0,
                height_weight: float = 0.25, top_weight: float = 0.5, min_score: float = MIN_SCORE,
-               search_floor: float | None = None) -> Config:
+               search_floor: float | None = None, cluster: bool = False) -> Config:
     """``base`` adapted to the simulated Panda over a table: the table plane fitted and only points
     above it sampled; objects at most ``max_width`` metres wide (search and selection); approaches
     within ``approach_max_angle_deg`` of straight down (world -z; nothing from under the table);
@@ -552,14 +552,17 @@ def sim_config(base: Config = Config(), max_width: float = PANDA_MAX_WIDTH, appr
     + ``top_weight`` x top-grasp term (:class:`gpd.config.SelectionConfig`), among the grasps the
     scorer accepts (score >= ``min_score``: the paper prunes low-scoring grasps before its
     heuristics rank the rest). ``search_floor``: metres or None, the hand search's
-    ``floor_clearance`` (the table's points only stop the push). The workspace crop is set per
-    observation."""
+    ``floor_clearance`` (the table's points only stop the push). ``cluster``: the original's
+    clustering of hands in selection (:func:`gpd.selection.cluster`: each cluster's best hand, ranked
+    by the cluster's lower confidence bound; off, as the original's default and as measured on the
+    test piles). The workspace crop is set per observation."""
     search = dataclasses.replace(base.search, max_aperture=min(base.search.max_aperture, max_width),
                                  approach_direction=(0.0, 0.0, -1.0), approach_max_angle_deg=approach_max_angle_deg,
                                  floor_clearance=search_floor)
     selection = dataclasses.replace(base.selection, max_width=max_width, approach_direction=(0.0, 0.0, -1.0),
                                     approach_max_angle_deg=approach_max_angle_deg, height_weight=height_weight,
-                                    top_weight=top_weight, up_direction=(0.0, 0.0, 1.0), min_score=min_score)
+                                    top_weight=top_weight, up_direction=(0.0, 0.0, 1.0), min_score=min_score,
+                                    cluster=cluster)
     table = dataclasses.replace(base.table_plane, enabled=True)
     return base.replace(search=search, selection=selection, table_plane=table)
 
@@ -1264,17 +1267,17 @@ def far_slide(T_cloud_hand: np.ndarray, points: np.ndarray, camera: np.ndarray, 
 def planner_from_name(name: str, rng: np.random.Generator, model: str | None = None, threads: int = 1,
                       samples: int | None = None, base: Config = Config(), min_score: float = MIN_SCORE,
                       max_width: float = PANDA_MAX_WIDTH, search_floor: float | None = None,
-                      reflections: tuple[str, ...] = REFLECTIONS, **options):
+                      reflections: tuple[str, ...] = REFLECTIONS, cluster: bool = False, **options):
     """A :class:`GpdPlanner` by contingency name: "gpd" (the LeNet ``model``, default
     :func:`gpd.shipped.sim_model_path`, with selection), "random" (the same, no selection strategy),
     "antipodal" (no classification: the antipodal scorer with selection). ``options`` go to
-    :class:`GpdPlanner` (e.g. ``max_advance``); ``min_score``, ``max_width`` and ``search_floor``
-    (metres) go to :func:`sim_config`; ``reflections`` (:data:`REFLECTIONS`) to the LeNet scorer
+    :class:`GpdPlanner` (e.g. ``max_advance``); ``min_score``, ``max_width``, ``search_floor``
+    (metres) and ``cluster`` go to :func:`sim_config`; ``reflections`` (:data:`REFLECTIONS`) to the LeNet scorer
     (:class:`gpd.scoring.scorers.LeNetScorer`; the antipodal scorer takes none)."""
     from ..config import ImageConfig
     from ..scoring.scorers import AntipodalScorer, LeNetScorer
 
-    cfg = sim_config(base, min_score=min_score, max_width=max_width, search_floor=search_floor)
+    cfg = sim_config(base, min_score=min_score, max_width=max_width, search_floor=search_floor, cluster=cluster)
     if samples is not None:
         cfg = cfg.replace(search=dataclasses.replace(cfg.search, num_samples=int(samples)))
     if name == "antipodal":
