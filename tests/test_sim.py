@@ -1575,9 +1575,9 @@ def _seed_result(seed: int, rounds: list[dict], **settings) -> dict:
             **settings}
 
 
-def _hand_round(objects: int, removed: int, outcomes: list[bool]) -> dict:
+def _hand_round(objects: int, removed: int, outcomes: list[bool], index: int = 0) -> dict:
     names = [f"o{i}" for i in range(objects)]
-    return {"objects": names, "removed": names[:removed], "fell_out": [], "end": "cleared", "seconds": 10.0,
+    return {"index": index, "objects": names, "removed": names[:removed], "fell_out": [], "end": "cleared", "seconds": 10.0,
             "attempts": [{"planned": True, "success": ok, "failure": None if ok else "slipped"} for ok in outcomes]}
 
 
@@ -1607,7 +1607,7 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
         merge_results([a, {**b, "protocol": {"name": "vgn", "scene": "packed"}, "label": "x"}], ["a.json", "b.json"])
     with pytest.raises(GpdInputError, match=r"^b\.json: model differs"):
         merge_results([a, {**b, "model": "/elsewhere/other.pt"}], ["a.json", "b.json"])
-    with pytest.raises(GpdInputError, match=r"^c\.json: seed 3 is also in a\.json"):
+    with pytest.raises(GpdInputError, match=r"^c\.json: round 0 of seed 3 is also in a\.json"):
         merge_results([a, b, _seed_result(3, [_hand_round(2, 2, [True])])], ["a.json", "b.json", "c.json"])
     # a file made before pool_width and search_floor existed merges with one that holds the values
     # every run had then, and not with one that holds others
@@ -1628,8 +1628,9 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
     assert merge_results([a, newer_b], ["a.json", "b.json"])["overall"] == m["overall"]
     with pytest.raises(GpdInputError, match=r"^b\.json: physics differs"):
         merge_results([a, {**newer_b, "physics": dataclasses.asdict(ObjectPhysics())}], ["a.json", "b.json"])
-    with pytest.raises(GpdInputError, match=r"^b\.json: first_round differs"):
-        merge_results([a, {**newer_b, "first_round": 2}], ["a.json", "b.json"])
+    with pytest.raises(GpdInputError, match=r"^merged runs: every seed needs the same unbroken rounds, but seed 1 has rounds 0-0 \(1\) and seed 3 has rounds 2-2 \(1\)$"):
+        moved = _seed_result(3, [_hand_round(5, 4, [True], index=2)], first_round=2)
+        merge_results([moved, {**newer_b, "first_round": 0}], ["a.json", "b.json"])
     # and each setting recorded since: a file without it holds the value every earlier run had
     # (ADDED_KEYS), so it merges with one that states that value and not with another
     for key, earlier_value, other in (("thin_last", None, 0.008), ("far_shift", None, 0.01),
@@ -1669,6 +1670,36 @@ def test_object_pool_takes_the_objects_narrower_than_the_limit_in_any_pose(tmp_p
     assert pool_width("paper", 0.06) == 0.06 and pool_width("vgn", 0.06) == PANDA_MAX_OPENING
     with pytest.raises(ValueError, match="unknown protocol"):
         pool_width("tray", 0.06)
+
+
+def test_merge_results_joins_blocks_of_rounds_of_the_same_seeds():
+    """Rounds 0-1 and round 2 of seeds 0 and 1, from two runs (the second with --first-round 2),
+    merge into 3 rounds of each seed in round order, each seed's summary and the totals as a run of
+    all three rounds would give; a round in two files, or seeds left with different or broken
+    ranges of rounds, do not merge."""
+    from gpd.bench.clutter import merge_results
+    from gpd.errors import GpdInputError
+
+    def rounds(seed, indices):
+        return [_hand_round(4, (seed + i) % 3, [True] * ((seed + i) % 3) + [False] * (i % 2), index=i) for i in indices]
+
+    def run(indices, seeds=(0, 1)):
+        per = [_seed_result(s, rounds(s, indices))["per_seed"][0] for s in seeds]
+        return {**_seed_result(0, []), "seeds": list(seeds), "first_round": indices[0], "rounds_per_seed": len(indices),
+                "per_seed": per, "overall": clutter.overall_summary(per)}
+
+    whole, head, tail = run([0, 1, 2]), run([0, 1]), run([2])
+    m = merge_results([tail, head], ["tail.json", "head.json"])
+    assert (m["first_round"], m["rounds_per_seed"], m["seeds"]) == (0, 3, [0, 1])
+    assert [[r["index"] for r in p["rounds"]] for p in m["per_seed"]] == [[0, 1, 2], [0, 1, 2]]
+    assert [p["summary"] for p in m["per_seed"]] == [p["summary"] for p in whole["per_seed"]]
+    assert m["overall"] == whole["overall"] and m["merged_from"] == ["tail.json", "head.json"]
+    with pytest.raises(GpdInputError, match=r"^again\.json: round 1 of seed 0 is also in head\.json$"):
+        merge_results([head, run([1])], ["head.json", "again.json"])
+    with pytest.raises(GpdInputError, match=r"seed 0 has rounds 0-2 \(3\) and seed 1 has rounds 0-1 \(2\)$"):
+        merge_results([head, run([2], seeds=(0,))], ["head.json", "tail.json"])
+    with pytest.raises(GpdInputError, match=r"seed 0 has rounds 0-1 \(2\) and seed 1 has rounds 0-3 \(3\), with gaps$"):
+        merge_results([head, run([3], seeds=(1,))], ["head.json", "gap.json"])
 
 
 def test_cli_bench_merge_writes_the_merged_result_and_rejects_bad_files(tmp_path):

@@ -100,37 +100,60 @@ def read_results(path: str) -> dict:
 
 
 def merge_results(results: list[dict], names: list[str]) -> dict:
-    """One result from runs of ``gpd bench clutter`` on disjoint seeds (``results``, read from the
-    files ``names``): every setting equal (all keys but :data:`RUN_KEYS`; the model by file
-    name; a key of :data:`ADDED_KEYS` that a file lacks as the value it had then), the seeds' logs
-    together in seed order, and the totals and the mean and standard
-    deviation over all the seeds recomputed (:func:`gpd.sim.clutter.overall_summary`), so that a
-    5-seed benchmark can run as five processes, on several machines or in several sessions.
-    GpdInputError naming the file and the first setting that differs, or the seed run twice."""
+    """One result from runs of ``gpd bench clutter`` on disjoint seeds, or on disjoint blocks of
+    rounds of the same seeds (``--first-round``) (``results``, read from the files ``names``):
+    every setting equal (all keys but :data:`RUN_KEYS`, the round range and the per-seed rounds
+    count; the model by file name; a key of :data:`ADDED_KEYS` that a file lacks as the value it
+    had then), each seed's rounds together in round order and the seeds in seed order, each seed's
+    summary and the totals, mean and standard deviation over all the seeds recomputed
+    (:func:`gpd.sim.clutter.summarise`, :func:`gpd.sim.clutter.overall_summary`), so that a 5-seed
+    benchmark of 100 rounds can run as several processes, on several machines or in several
+    sessions. Every seed must end with the same rounds, one unbroken range (``first_round``,
+    ``rounds_per_seed`` of the result). GpdInputError naming the file and the first setting that
+    differs, a round (seed and index) run twice, or the seeds whose rounds differ."""
     import os
 
     from ..errors import GpdInputError
-    from ..sim.clutter import overall_summary
+    from ..sim.clutter import overall_summary, summarise
 
     if len(results) != len(names) or not results:
         raise ValueError("merge_results: need one name per result, and at least one")
     results = [{**ADDED_KEYS, **res} for res in results]  # files older than a key: its value then
-    first, owner = results[0], {}
+    block = set(RUN_KEYS) | {"first_round", "rounds_per_seed"}  # each file's own range of rounds
+    first, owner, rounds = results[0], {}, {}
     for res, name in zip(results, names):
-        for k in sorted((set(first) | set(res)) - set(RUN_KEYS), key=lambda k: (k != "protocol", k)):
+        for k in sorted((set(first) | set(res)) - block, key=lambda k: (k != "protocol", k)):
             if res.get(k) != first.get(k):
                 raise GpdInputError(f"{name}: {k} differs from {names[0]}'s ({res.get(k)!r} against {first.get(k)!r})")
         model = [None if r.get("model") is None else os.path.basename(r["model"]) for r in (res, first)]
         if model[0] != model[1]:
             raise GpdInputError(f"{name}: model differs from {names[0]}'s ({model[0]} against {model[1]})")
         for p in res["per_seed"]:
-            if p["seed"] in owner:
-                raise GpdInputError(f"{name}: seed {p['seed']} is also in {owner[p['seed']]}")
-            owner[p["seed"]] = name
-    per_seed = sorted((p for res in results for p in res["per_seed"]), key=lambda p: p["seed"])
+            for r in p["rounds"]:
+                key = (int(p["seed"]), int(r["index"]))
+                if key in owner:
+                    raise GpdInputError(f"{name}: round {key[1]} of seed {key[0]} is also in {owner[key]}")
+                owner[key] = name
+                rounds.setdefault(key[0], []).append(r)
+    seeds = sorted(rounds)
+    held = {s: sorted(int(r["index"]) for r in rounds[s]) for s in seeds}
+    lo = held[seeds[0]][0]
+    span = list(range(lo, lo + len(held[seeds[0]])))
+
+    def listed(s):
+        return f"seed {s} has rounds {held[s][0]}-{held[s][-1]} ({len(held[s])})"
+
+    for s in seeds:
+        if held[s] != span:
+            raise GpdInputError(f"merged runs: every seed needs the same unbroken rounds, but {listed(seeds[0])} "
+                                f"and {listed(s)}" + ("" if held[s] == list(range(held[s][0], held[s][-1] + 1)) else ", with gaps"))
+    per_seed = []
+    for s in seeds:
+        logs = sorted(rounds[s], key=lambda r: int(r["index"]))
+        per_seed.append({"seed": s, "summary": summarise(logs), "rounds": logs})
     out = {k: v for k, v in first.items() if k not in ("per_seed", "overall", "seeds")}
-    out.update(seeds=[p["seed"] for p in per_seed], per_seed=per_seed, overall=overall_summary(per_seed),
-               merged_from=list(names))
+    out.update(seeds=seeds, first_round=lo, rounds_per_seed=len(span), per_seed=per_seed,
+               overall=overall_summary(per_seed), merged_from=list(names))
     return out
 
 

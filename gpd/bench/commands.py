@@ -532,15 +532,16 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--video", metavar="DIR", help="write a PNG per attempt: the fused cloud and the chosen grasp")
     c.add_argument("--no-progress", action="store_true", help="no progress lines")
     c.set_defaults(func=cmd_bench_clutter)
-    m = bsub.add_parser("merge", help="one result from gpd bench clutter runs on disjoint seeds (same settings): "
-                                      "the seeds' logs together, GSR and DR over all of them")
+    m = bsub.add_parser("merge", help="one result from gpd bench clutter runs on disjoint seeds, or on disjoint "
+                                      "rounds of the same seeds (--first-round), with the same settings: each seed's "
+                                      "rounds together, GSR and DR over all of them")
     m.add_argument("results", nargs="+", metavar="RESULTS_JSON", help="files written by gpd bench clutter --json")
     m.add_argument("--json", metavar="FILE", help="write the merged results here")
     m.set_defaults(func=cmd_bench_merge)
 
 
 def add_bench_parser(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks: recall (classifier PR), detect (precision on rendered scenes), clutter (simulated clutter removal), merge (clutter runs on disjoint seeds), circles (GraspCNN)")
+    p = sub.add_parser("bench", help="benchmarks: recall (classifier PR), detect (precision on rendered scenes), clutter (simulated clutter removal), merge (clutter runs on disjoint seeds or rounds), circles (GraspCNN)")
     bsub = p.add_subparsers(dest="bench_command", required=True)
     r = bsub.add_parser("recall", help="precision-recall of a LeNet model on a labelled dataset (RA99P)")
     r.add_argument("--dataset", required=True, metavar="DIR", help="a dataset made by `gpd dataset build`")
