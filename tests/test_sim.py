@@ -1700,6 +1700,10 @@ def test_merge_results_joins_blocks_of_rounds_of_the_same_seeds():
         merge_results([head, run([2], seeds=(0,))], ["head.json", "tail.json"])
     with pytest.raises(GpdInputError, match=r"seed 0 has rounds 0-1 \(2\) and seed 1 has rounds 0-3 \(3\), with gaps$"):
         merge_results([head, run([3], seeds=(1,))], ["head.json", "gap.json"])
+    unnamed = run([2])
+    del unnamed["per_seed"][1]["rounds"][0]["index"]
+    with pytest.raises(GpdInputError, match=r"^old\.json: a round of seed 1 has no index$"):
+        merge_results([head, unnamed], ["head.json", "old.json"])
 
 
 def test_cli_bench_merge_writes_the_merged_result_and_rejects_bad_files(tmp_path):

@@ -130,6 +130,8 @@ def merge_results(results: list[dict], names: list[str]) -> dict:
             raise GpdInputError(f"{name}: model differs from {names[0]}'s ({model[0]} against {model[1]})")
         for p in res["per_seed"]:
             for r in p["rounds"]:
+                if not isinstance(r.get("index"), int):
+                    raise GpdInputError(f"{name}: a round of seed {p['seed']} has no index")
                 key = (int(p["seed"]), int(r["index"]))
                 if key in owner:
                     raise GpdInputError(f"{name}: round {key[1]} of seed {key[0]} is also in {owner[key]}")
