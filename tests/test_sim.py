@@ -359,11 +359,11 @@ def test_panda_round_fit_predicts_the_pads_lean_and_the_far_fingers_room():
 
 
 def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_depth=None, span=None, tip_height=None,
-                   **options):
+                   points=None, **options):
     """A GpdPlanner (the antipodal scorer, sim_config without clustering) whose ``feasible()``
     returns the given hands (those indexed by ``keep``, default all), so that selection's tiers
-    can be tested on them. The score preference is off unless ``options`` set it, so that each
-    test sees the tiers alone."""
+    can be tested on them, in a cloud of ``points`` (default one point far below). The score
+    preference is off unless ``options`` set it, so that each test sees the tiers alone."""
     import dataclasses
 
     from gpd.config import Config
@@ -377,7 +377,8 @@ def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_dept
 
     class Fixed(GpdPlanner):
         def feasible(self, obs, prune=False):
-            return FeasibleHands(g[k], overlap[k], unseen[k], Cloud.from_points(np.array([[0.0, 0.0, -1.0]])), None,
+            cloud = Cloud.from_points(np.array([[0.0, 0.0, -1.0]]) if points is None else points)
+            return FeasibleHands(g[k], overlap[k], unseen[k], cloud, None,
                                  cfg, len(g), None if face_unseen is None else face_unseen[k],
                                  None if contact_depth is None else contact_depth[k], None if span is None else span[k],
                                  None if tip_height is None else tip_height[k])
@@ -389,6 +390,28 @@ def _fixed_observation() -> Observation:
     from gpd.types import Cloud
 
     return Observation(Cloud.from_points(np.zeros((1, 3))), (-0.2, 0.2, -0.2, 0.2, 0.0, 0.3), np.eye(4)[None])
+
+
+def test_gpd_planner_max_lever_sends_the_hand_nearer_the_objects_middle_first():
+    """Two hands from above on a bar 12 cm long, the better-scored one 4 cm from its middle: the
+    plain planner sends that one, with ``max_lever`` 2 cm the one at the middle; either way the
+    sent hand's lever is recorded, and a lever that is not positive is refused."""
+    from gpd.config import Config
+    from gpd.scoring.scorers import AntipodalScorer
+    from gpd.sim.planners import GpdPlanner
+
+    bar = np.array([[x, y, 0.02] for x in np.arange(-0.06, 0.06 + 1e-9, 0.003) for y in np.arange(-0.01, 0.01 + 1e-9, 0.0025)])
+    T = np.stack([top_grasp(0.04, 0.0, 0.03), top_grasp(0.0, 0.0, 0.03)])
+    g = Grasps(T, [0.02] * 2, [0.99, 0.9], T[:, :3, 3] + [0.0, 0.0, -0.01], [0] * 2)
+    sent = {}
+    for lever in (None, 0.02):
+        planner = _fixed_planner(g, np.array([0.03, 0.03]), np.zeros(2), points=bar, max_lever=lever)
+        out = planner(_fixed_observation())
+        sent[lever] = (float(out.T_cloud_hand[0, 0, 3]), planner.last["first"]["lever"])
+    assert sent[None] == pytest.approx((0.04, 0.04), abs=1e-9)
+    assert sent[0.02] == pytest.approx((0.0, 0.0), abs=1e-9)
+    with pytest.raises(ValueError, match="max_lever"):
+        GpdPlanner(AntipodalScorer(), Config(), np.random.default_rng(0), max_lever=0.0)
 
 
 def test_gpd_planner_prefers_hands_whose_inner_faces_were_seen():
@@ -407,7 +430,7 @@ def test_gpd_planner_prefers_hands_whose_inner_faces_were_seen():
     assert planner.last["max_face_unseen"] == MAX_FACE_UNSEEN
     assert planner.last["first"] == {"overlap": 0.03, "unseen": 0.0, "face_unseen": 0.0, "contact_depth": None,
                                      "span": None, "tip_height": None, "tilt": 0.0, "mirror_span": 0.0, "view_cos": 0.0,
-                                     "round": None, "slide": None}
+                                     "lever": 0.0, "round": None, "slide": None}
     off = _fixed_planner(g, overlap, unseen, face, max_face_unseen=None)
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
     assert off.last["first"]["face_unseen"] == 0.5
@@ -1208,6 +1231,36 @@ def test_target_com_is_the_targets_centre_of_mass_in_the_hand_frame():
         assert res.target is None and res.target_com is None and res.to_dict()["target_com"] is None
 
 
+def test_panda_lever_is_the_seen_objects_moment_arm_about_the_pads_line():
+    """Points on the top face of a bar 12 cm long along world x: a hand from above at its middle
+    has no lever, one 3 cm along it a lever of exactly 3 cm, with either closing sign and under a
+    random turn about the vertical and a shift; a second bar 2 cm beyond the first's end is not
+    part of the object; with the hand's axis vertical (a hand from the side, closing across the
+    bar) the bar's weight hangs along the approach, off the pads' line by the depth of the grasp
+    along the approach; no point between the fingers gives 0."""
+    from gpd.sim.hand import panda_lever
+
+    xs, ys = np.arange(-0.06, 0.06 + 1e-9, 0.003), np.arange(-0.01, 0.01 + 1e-9, 0.0025)
+    bar = np.array([[x, y, 0.02] for x in xs for y in ys])
+    other = np.array([[0.08, y, 0.02] for y in np.arange(-0.05, 0.05, 0.003)])
+    T = np.stack([top_grasp(0.0, 0.0, 0.03), top_grasp(0.03, 0.0, 0.03), top_grasp(0.03, 0.0, 0.03, closing=(0.0, -1.0, 0.0)),
+                  top_grasp(0.5, 0.0, 0.03)])
+    np.testing.assert_allclose(panda_lever(T, bar), [0.0, 0.03, 0.03, 0.0], atol=1e-12)
+    np.testing.assert_allclose(panda_lever(T, np.vstack([bar, other])), [0.0, 0.03, 0.03, 0.0], atol=1e-12)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        M = np.eye(4)
+        a = rng.uniform(-np.pi, np.pi)
+        M[:3, :3] = [[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]]
+        M[:3, 3] = rng.uniform(-1.0, 1.0, 3)
+        moved = bar @ M[:3, :3].T + M[:3, 3]
+        np.testing.assert_allclose(panda_lever(M @ T, moved), [0.0, 0.03, 0.03, 0.0], atol=1e-9)
+    side = np.eye(4)
+    side[:3, 0], side[:3, 1], side[:3, 2] = [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]
+    side[:3, 3] = [-0.07, 0.0, 0.02]  # approach +x from the bar's end, closing across it, axis up
+    assert panda_lever(side[None], bar)[0] == pytest.approx(0.07, abs=1e-12)
+
+
 def test_finger_grip_lean_and_tip_distance_on_analytic_contacts():
     """The push of the object on a finger, in the (approach, closing) plane: along the closing
     direction is a lean of 0; tilted back towards the palm by a, a lean of a, on either finger."""
@@ -1638,7 +1691,7 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
                                       ("slide_when_empty", None, 0.01), ("max_round_lean", None, 0.35),
                                       ("min_span", None, 0.004), ("reflections", [], ["closing"]), ("score_fitted", False, True),
                                       ("success_opening", 0.008, 0.0), ("hidden_width", None, 0.01),
-                                      ("round_width", False, True), ("cluster", False, True)):
+                                      ("round_width", False, True), ("cluster", False, True), ("max_lever", None, 0.045)):
         assert merge_results([a, {**newer_b, key: earlier_value}], ["a.json", "b.json"])["overall"] == m["overall"]
         with pytest.raises(GpdInputError, match=rf"^b\.json: {key} differs"):
             merge_results([a, {**newer_b, key: other}], ["a.json", "b.json"])
@@ -1821,7 +1874,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["first_round"] == 0 and res["thin_last"] is None and res["far_shift"] is None  # the defaults, recorded
     assert res["max_mirror_span"] is None and res["depth_every_tier"] is False and res["slide_when_empty"] is None
     assert res["max_round_lean"] is None and res["min_span"] is None and res["reflections"] == []
-    assert res["score_fitted"] is False and res["cluster"] is False
+    assert res["score_fitted"] is False and res["cluster"] is False and res["max_lever"] is None
     assert res["success_opening"] == 0.008  # VGN's 10% of the Panda's opening, in metres
     assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
     assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])

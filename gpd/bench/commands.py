@@ -197,6 +197,7 @@ def cmd_bench_clutter(args) -> int:
         raise GpdInputError(f"--max-round-lean-deg: must be at least 0 and under 90 degrees, got {args.max_round_lean_deg:g}")
     max_round_lean = None if args.max_round_lean_deg is None else math.radians(args.max_round_lean_deg)
     min_span = _mm_or_off("--min-span-mm", args.min_span_mm, 80, "the floor")
+    max_lever = _mm_or_off("--max-lever-mm", args.max_lever_mm, 300, "the preference")
     reflections = parse_reflections("--reflect", args.reflect)
     prefer_face_unseen = _share_or_off("--prefer-face-unseen", args.prefer_face_unseen, "the preference")
     if prefer_face_unseen is not None and max_face_unseen is None:
@@ -278,7 +279,8 @@ def cmd_bench_clutter(args) -> int:
                                 max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier,
                                 slide_when_empty=slide_when_empty, max_round_lean=max_round_lean,
                                 min_span=min_span, reflections=reflections, score_fitted=args.score_fitted,
-                                hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster)
+                                hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster,
+                                max_lever=max_lever)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -310,7 +312,7 @@ def cmd_bench_clutter(args) -> int:
                prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
                max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier, slide_when_empty=slide_when_empty,
                max_round_lean=max_round_lean, min_span=min_span, reflections=list(reflections), score_fitted=args.score_fitted,
-               hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster,
+               hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster, max_lever=max_lever,
                search_floor=search_floor,
                objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label, workers=args.workers)
@@ -350,7 +352,7 @@ def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, HIDDEN_WIDTH, ROUND_WIDTH, MAX_MIRROR_SPAN,
-                                DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN, MIN_SPAN, REFLECTIONS, SCORE_FITTED)
+                                DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN, MIN_SPAN, REFLECTIONS, SCORE_FITTED, MAX_LEVER)
     from ..sim.execute import SUCCESS_OPENING
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
@@ -503,6 +505,10 @@ def _add_bench_clutter_parser(bsub) -> None:
                    help="drop the grasps whose closing plane's fitted circle (a ball, a fruit, a lying cup) is wider "
                         "across than the width limit, whatever part of it the view saw (default "
                         + ("on" if ROUND_WIDTH else "off") + ")")
+    c.add_argument("--max-lever-mm", type=float, default=_off_mm(MAX_LEVER), metavar="MM",
+                   help="within each selection pass, first the grasps whose object's weight, estimated from the "
+                        "cloud's points joined to those between the fingers, hangs at most this many millimetres "
+                        "off the line between the pads (default " + ("0: off" if MAX_LEVER is None else f"{MAX_LEVER * 1000:g}") + ")")
     c.add_argument("--cluster", action=argparse.BooleanOptionalAction, default=False,
                    help="the original's clustering in selection: hands with axes within 12 degrees and centres "
                         "within 5 cm and 5 mm of each other's axis form a cluster, and its best hand is ranked by the "

@@ -339,6 +339,51 @@ def panda_grip(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float 
     return count, overlap, offset, axis_offset, span
 
 
+def panda_lever(T_cloud_hand: np.ndarray, points: np.ndarray, down=(0.0, 0.0, -1.0), reach: float = 0.15,
+                link: float = 0.008, max_opening: float = PANDA_MAX_OPENING) -> np.ndarray:
+    """(M,) metres: how far from the line between the pads the weight of what they would close on
+    hangs, estimated from the cloud, for each GPD hand pose ``T_cloud_hand`` (M, 4, 4); 0 with no
+    point between the fingers.
+
+    The object is taken as the ``points`` (N, 3, same frame, metres; the table left out) joined to
+    those between the open fingers (:func:`panda_closing_region`) by steps of at most ``link``
+    metres, within ``reach`` metres of the hand along its approach and its axis and within the
+    fingers' opening along the closing direction plus ``link``; its weight as at the centroid c
+    of those points (hand frame). The lever is the moment arm of that weight about the closing
+    axis (hand y): ``|(c x g) . y|`` with g the unit ``down`` direction (same frame as the points)
+    in the hand frame. Two pads pressing on a curved object hold it at a point each, so a weight
+    hanging off their line turns it about them. Seen from one side, the centroid lies towards the
+    camera; along the hand axis (a bar held off its middle) it is where the bar's seen length
+    puts it.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    from ..sampling.collision import hand_local_points
+
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    g = np.asarray(down, dtype=np.float64)
+    g = g / np.linalg.norm(g)
+    out = np.zeros(len(T))
+    lo, hi = panda_closing_region(max_opening)
+    box_lo = np.array([-reach, lo[1] - link, -reach])
+    box_hi = np.array([reach, hi[1] + link, reach])
+    for k, p in hand_local_points(T, points, box_lo, box_hi):
+        p = p[np.all((p >= box_lo) & (p <= box_hi), axis=1)]
+        seed = np.all((p >= lo) & (p <= hi), axis=1)
+        if not seed.any():
+            continue
+        pairs = cKDTree(p).query_pairs(link, output_type="ndarray")
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(p), len(p)))
+        _, label = connected_components(graph, directed=False)
+        c = p[np.isin(label, np.unique(label[seed]))].mean(axis=0)
+        g_hand = T[k, :3, :3].T @ g
+        out[k] = abs(c[2] * g_hand[0] - c[0] * g_hand[2])
+    return out
+
+
 def panda_mirror_span(T_cloud_hand: np.ndarray, points: np.ndarray, camera: np.ndarray,
                       top_band: float = 0.003, max_opening: float = PANDA_MAX_OPENING) -> np.ndarray:
     """(M,) metres: how wide what lies between the open Panda's fingers would be if its far side
@@ -865,4 +910,4 @@ class PandaHand:
         return out
 
 
-__all__ = ["advanced", "clip_triangles_to_box", "panda_target_extent", "FINGER_JOINT_Z", "finger_grip", "squeezed_out", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_axis_slide", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_gap_unseen", "panda_finger_faces", "panda_mirror_span", "panda_round_fit", "fit_circle", "circles_through", "RoundFit", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]
+__all__ = ["advanced", "panda_lever", "clip_triangles_to_box", "panda_target_extent", "FINGER_JOINT_Z", "finger_grip", "squeezed_out", "panda_contact_depth", "FINGER_LENGTH", "PALM_Z", "panda_advance", "panda_axis_slide", "panda_closing_region", "panda_grip", "PANDA_MAX_OPENING", "PandaHand", "panda_boxes", "panda_face_unseen", "panda_finger_boxes", "panda_gap_unseen", "panda_finger_faces", "panda_mirror_span", "panda_round_fit", "fit_circle", "circles_through", "RoundFit", "panda_palm_boxes", "panda_collision_free", "panda_tip_height", "PandaParams", "T_hand_panda", "panda_mesh_dir", "panda_unseen"]

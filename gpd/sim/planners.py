@@ -375,6 +375,15 @@ PREFER_SCOPE = "seen"
 #: (22 of the 50 rounds repeated attempt for attempt), within the noise (experiments/README.md).
 PREFER_LEVEL = None
 
+#: Metres, or None (off): within each selection pass, the hands whose lever (the moment arm of
+#: the held object's weight about the line between the pads, estimated from the cloud:
+#: :func:`gpd.sim.hand.panda_lever`) is at most this come before the others (:class:`GpdPlanner`
+#: ``max_lever``), after the level preference. Why: in pybullet two pads hold a curved object at
+#: a point each and resist little torque about their line; in 5 x 10 single-view test piles
+#: (R5 of experiments/README.md) the hands whose target's true centre of mass hung 60 mm or more
+#: off that line lifted 17 of 28, those under 30 mm 136 of 162.
+MAX_LEVER = None
+
 #: A share in [0, 1], or None (off): within each selection pass, the hands with at most this share
 #: of their fingers' inner faces' way in unobserved (:func:`gpd.sim.hand.panda_face_unseen`) come
 #: before the others, ahead of the level preference (:class:`GpdPlanner` ``prefer_face_unseen``).
@@ -532,6 +541,18 @@ class FeasibleHands:
         if max_tilt is None:
             return np.ones(len(self.overlap), dtype=bool)
         return closing_tilt(self.grasps.T_cloud_hand, self.table_plane) <= max_tilt
+
+    def short_lever(self, max_lever: float | None) -> np.ndarray:
+        """(M,) bool: the hands whose lever (:func:`gpd.sim.hand.panda_lever` on the points over
+        the table plane, gravity along the config's ``up_direction`` reversed) is at most
+        ``max_lever`` metres (None: all)."""
+        if max_lever is None:
+            return np.ones(len(self.overlap), dtype=bool)
+        from .hand import panda_lever
+
+        up = self.config.selection.up_direction if self.config.selection.up_direction is not None else (0.0, 0.0, 1.0)
+        above = self.cloud.points[above_table(self.cloud.points, self.table_plane)]
+        return panda_lever(self.grasps.T_cloud_hand, above, -np.asarray(up, dtype=np.float64)) <= max_lever
 
     def fits_as_scored(self, max_extra_span: float | None) -> np.ndarray:
         """(M,) bool: the hands whose fingers, at the fitted pose, close on at most
@@ -736,6 +757,10 @@ class GpdPlanner:
             direction leans at most this far out of the table plane (:func:`closing_tilt`) come
             before the others (:data:`PREFER_LEVEL`). It orders hands within a pass and does not
             make the planner search again.
+        max_lever: metres or None (:data:`MAX_LEVER`); within each of the :meth:`passes`, and
+            within the ``prefer_level`` groups, the hands whose weight would hang at most this far
+            off the line between the pads (:meth:`FeasibleHands.short_lever`) come first. It
+            orders hands within a pass and does not make the planner search again.
         prefer_face_unseen: a share in [0, 1] or None; within each of the :meth:`passes`, the
             hands whose fingers' inner faces are at most this share unobserved on their way in
             come first, before the ``prefer_level`` order (:data:`PREFER_FACE_UNSEEN`). Needs
@@ -758,6 +783,7 @@ class GpdPlanner:
                  floor_reach: float = FLOOR_REACH, prefer_score: float | None = PREFER_SCORE,
                  prefer_scope: str = PREFER_SCOPE, prefer_level: float | None = PREFER_LEVEL,
                  prefer_face_unseen: float | None = PREFER_FACE_UNSEEN, thin_last: float | None = THIN_LAST,
+                 max_lever: float | None = MAX_LEVER,
                  far_shift: float | None = FAR_SHIFT, max_mirror_span: float | None = MAX_MIRROR_SPAN,
                  depth_every_tier: bool = DEPTH_EVERY_TIER, slide_when_empty: float | None = SLIDE_WHEN_EMPTY,
                  max_round_lean: float | None = MAX_ROUND_LEAN, min_span: float | None = MIN_SPAN,
@@ -820,6 +846,9 @@ class GpdPlanner:
         if max_mirror_span is not None and not max_mirror_span > 0:
             raise ValueError(f"GpdPlanner: max_mirror_span must be positive metres, got {max_mirror_span}")
         self.max_mirror_span = None if max_mirror_span is None else float(max_mirror_span)
+        if max_lever is not None and not max_lever > 0:
+            raise ValueError(f"GpdPlanner: max_lever must be positive metres, got {max_lever}")
+        self.max_lever = None if max_lever is None else float(max_lever)
         if hidden_width is not None and not hidden_width >= 0:
             raise ValueError(f"GpdPlanner: hidden_width must be metres >= 0, got {hidden_width}")
         self.hidden_width = None if hidden_width is None else float(hidden_width)
@@ -895,7 +924,7 @@ class GpdPlanner:
         if self.strategy == "random" and len(grasps):
             grasps = grasps[[int(self.rng.integers(len(grasps)))]]
         if len(grasps):  # what the planner knew of the hand it sends first
-            from .hand import panda_closing_region, panda_mirror_span, panda_round_fit
+            from .hand import panda_closing_region, panda_lever, panda_mirror_span, panda_round_fit
 
             i = int(f.rows(grasps[:1])[0])
             above = f.cloud.points[above_table(f.cloud.points, f.table_plane)]
@@ -911,6 +940,8 @@ class GpdPlanner:
                                   "tilt": round(float(closing_tilt(f.grasps.T_cloud_hand[i:i + 1], f.table_plane)[0]), 4),
                                   "mirror_span": round(float(mirror[0]), 5),
                                   "view_cos": round(float(view_cosine(f.grasps.T_cloud_hand[i:i + 1], camera)[0]), 4),
+                                  "lever": round(float(panda_lever(f.grasps.T_cloud_hand[i:i + 1], above, -np.asarray(
+                                      f.config.selection.up_direction or (0.0, 0.0, 1.0), dtype=np.float64))[0]), 5),
                                   "round": None if not fit.fitted[0] else {
                                       "radius": round(float(fit.radius[0]), 5),
                                       "beyond_tips": round(float(fit.centre_x[0]) - tip, 5),
@@ -941,7 +972,7 @@ class GpdPlanner:
         """Selection (step 6) over the :meth:`passes` in turn until one leaves a grasp, each pass's
         hands away from remembered failures first (:meth:`outcome`; one go per pass while none
         is remembered) and, within those, in the groups of :meth:`_orders` (the preferences for
-        seen inner faces and level closing). Returns, for the pass that left a grasp (the last
+        seen inner faces, level closing and a short lever). Returns, for the pass that left a grasp (the last
         pass when none did): the index of its tier in :meth:`tiers`, whether it held the hands
         away from failures, the hands it admitted (M,) bool, the :class:`~gpd.selection.Selection`, the tier's limits
         (min overlap, max unseen, max face unseen, min contact depth, max width, min width; None: no
@@ -984,11 +1015,13 @@ class GpdPlanner:
     def _orders(self, f: FeasibleHands) -> list[np.ndarray]:
         """The groups (each (M,) bool) that each selection pass tries in turn: with
         ``prefer_face_unseen``, the hands whose inner faces are at most that share unseen, then
-        the rest; within each, with ``prefer_level``, the level hands, then the rest. One group
-        of all the hands without either preference."""
+        the rest; within each, with ``prefer_level``, the level hands, then the rest; within each,
+        with ``max_lever``, the hands with a short lever, then the rest. One group of all the
+        hands without any of these preferences."""
         groups = [np.ones(len(f.grasps), dtype=bool)]
         prefs = [f.seen(None, self.prefer_face_unseen) if self.prefer_face_unseen is not None else None,
-                 f.level(self.prefer_level) if self.prefer_level is not None else None]
+                 f.level(self.prefer_level) if self.prefer_level is not None else None,
+                 f.short_lever(self.max_lever) if self.max_lever is not None and len(f.grasps) else None]
         for mask in prefs:
             if mask is not None:
                 groups = [g & m for g in groups for m in (mask, ~mask)]
@@ -1299,4 +1332,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "HIDDEN_WIDTH", "view_cosine", "fits_the_view", "ROUND_WIDTH", "MAX_MIRROR_SPAN", "MAX_ROUND_LEAN", "MIN_SPAN", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "THIN_LAST", "Observation", "SCORE_FITTED", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "HIDDEN_WIDTH", "view_cosine", "fits_the_view", "ROUND_WIDTH", "MAX_MIRROR_SPAN", "MAX_LEVER", "MAX_ROUND_LEAN", "MIN_SPAN", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "THIN_LAST", "Observation", "SCORE_FITTED", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
