@@ -381,7 +381,10 @@ PREFER_LEVEL = None
 #: ``max_lever``), after the level preference. Why: in pybullet two pads hold a curved object at
 #: a point each and resist little torque about their line; in 5 x 10 single-view test piles
 #: (R5 of experiments/README.md) the hands whose target's true centre of mass hung 60 mm or more
-#: off that line lifted 17 of 28, those under 30 mm 136 of 162.
+#: off that line lifted 17 of 28, those under 30 mm 136 of 162. Off: the held-out rounds 10-29
+#: showed the lever as a mark of long or tall objects held at an end (mostly misses), and with
+#: 45 mm the same 5 x 10 piles gave GSR 81.1 +/- 6.9 and DR 81.5 against 80.7 and 79.4, within
+#: the noise (experiments/README.md, M5).
 MAX_LEVER = None
 
 #: A share in [0, 1], or None (off): within each selection pass, the hands with at most this share
