@@ -545,17 +545,21 @@ class FeasibleHands:
             return np.ones(len(self.overlap), dtype=bool)
         return closing_tilt(self.grasps.T_cloud_hand, self.table_plane) <= max_tilt
 
-    def short_lever(self, max_lever: float | None) -> np.ndarray:
-        """(M,) bool: the hands whose lever (:func:`gpd.sim.hand.panda_lever` on the points over
-        the table plane, gravity along the config's ``up_direction`` reversed) is at most
-        ``max_lever`` metres (None: all)."""
-        if max_lever is None:
-            return np.ones(len(self.overlap), dtype=bool)
+    def lever(self, rows=None) -> np.ndarray:
+        """(M,) metres, or one per index of ``rows``: each hand's lever (:func:`gpd.sim.hand.panda_lever`
+        on the points over the table plane, gravity along the config's ``up_direction`` reversed)."""
         from .hand import panda_lever
 
         up = self.config.selection.up_direction if self.config.selection.up_direction is not None else (0.0, 0.0, 1.0)
         above = self.cloud.points[above_table(self.cloud.points, self.table_plane)]
-        return panda_lever(self.grasps.T_cloud_hand, above, -np.asarray(up, dtype=np.float64)) <= max_lever
+        T = self.grasps.T_cloud_hand if rows is None else self.grasps.T_cloud_hand[rows]
+        return panda_lever(T, above, -np.asarray(up, dtype=np.float64))
+
+    def short_lever(self, max_lever: float | None) -> np.ndarray:
+        """(M,) bool: the hands whose :meth:`lever` is at most ``max_lever`` metres (None: all)."""
+        if max_lever is None:
+            return np.ones(len(self.overlap), dtype=bool)
+        return self.lever() <= max_lever
 
     def fits_as_scored(self, max_extra_span: float | None) -> np.ndarray:
         """(M,) bool: the hands whose fingers, at the fitted pose, close on at most
@@ -927,7 +931,7 @@ class GpdPlanner:
         if self.strategy == "random" and len(grasps):
             grasps = grasps[[int(self.rng.integers(len(grasps)))]]
         if len(grasps):  # what the planner knew of the hand it sends first
-            from .hand import panda_closing_region, panda_lever, panda_mirror_span, panda_round_fit
+            from .hand import panda_closing_region, panda_mirror_span, panda_round_fit
 
             i = int(f.rows(grasps[:1])[0])
             above = f.cloud.points[above_table(f.cloud.points, f.table_plane)]
@@ -943,8 +947,7 @@ class GpdPlanner:
                                   "tilt": round(float(closing_tilt(f.grasps.T_cloud_hand[i:i + 1], f.table_plane)[0]), 4),
                                   "mirror_span": round(float(mirror[0]), 5),
                                   "view_cos": round(float(view_cosine(f.grasps.T_cloud_hand[i:i + 1], camera)[0]), 4),
-                                  "lever": round(float(panda_lever(f.grasps.T_cloud_hand[i:i + 1], above, -np.asarray(
-                                      f.config.selection.up_direction or (0.0, 0.0, 1.0), dtype=np.float64))[0]), 5),
+                                  "lever": round(float(f.lever([i])[0]), 5),
                                   "round": None if not fit.fitted[0] else {
                                       "radius": round(float(fit.radius[0]), 5),
                                       "beyond_tips": round(float(fit.centre_x[0]) - tip, 5),
