@@ -406,6 +406,12 @@ PREFER_FACE_UNSEEN = None
 TABLE_CLEARANCE = 0.005
 
 
+def _up_direction(config: Config) -> np.ndarray:
+    """(3,) the config's selection ``up_direction`` (world +z when it has none), as float64."""
+    up = config.selection.up_direction
+    return np.asarray((0.0, 0.0, 1.0) if up is None else up, dtype=np.float64)
+
+
 def above_table(points: np.ndarray, table_plane: np.ndarray | None, clearance: float = TABLE_CLEARANCE) -> np.ndarray:
     """(N,) bool: the ``points`` (N, 3, metres) more than ``clearance`` metres above
     ``table_plane`` (4,: unit normal up, offset), all of them when it is None."""
@@ -550,10 +556,9 @@ class FeasibleHands:
         on the points over the table plane, gravity along the config's ``up_direction`` reversed)."""
         from .hand import panda_lever
 
-        up = self.config.selection.up_direction if self.config.selection.up_direction is not None else (0.0, 0.0, 1.0)
         above = self.cloud.points[above_table(self.cloud.points, self.table_plane)]
         T = self.grasps.T_cloud_hand if rows is None else self.grasps.T_cloud_hand[rows]
-        return panda_lever(T, above, -np.asarray(up, dtype=np.float64))
+        return panda_lever(T, above, -_up_direction(self.config))
 
     def short_lever(self, max_lever: float | None) -> np.ndarray:
         """(M,) bool: the hands whose :meth:`lever` is at most ``max_lever`` metres (None: all)."""
@@ -1155,8 +1160,8 @@ class GpdPlanner:
             scored, overlap, span, rows, slid = _masked(narrow, scored, overlap, span, rows, slid)
         if (self.hidden_width is not None and len(scored) and cfg.selection.max_width is not None
                 and len(obs.T_world_cameras) == 1):  # fused views see round the far side
-            up = cfg.selection.up_direction if cfg.selection.up_direction is not None else (0.0, 0.0, 1.0)
-            fits = fits_the_view(scored.T_cloud_hand, span, camera, self.hidden_width, cfg.selection.max_width, up)
+            fits = fits_the_view(scored.T_cloud_hand, span, camera, self.hidden_width, cfg.selection.max_width,
+                                 _up_direction(cfg))
             scored, overlap, span, rows, slid = _masked(fits, scored, overlap, span, rows, slid)
         round_width = self.round_width and cfg.selection.max_width is not None
         if (self.max_round_lean is not None or round_width) and len(scored):
