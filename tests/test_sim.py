@@ -430,7 +430,7 @@ def test_gpd_planner_prefers_hands_whose_inner_faces_were_seen():
     assert planner.last["max_face_unseen"] == MAX_FACE_UNSEEN
     assert planner.last["first"] == {"overlap": 0.03, "unseen": 0.0, "face_unseen": 0.0, "contact_depth": None,
                                      "span": None, "tip_height": None, "tilt": 0.0, "mirror_span": 0.0, "view_cos": 0.0,
-                                     "lever": 0.0, "round": None, "slide": None}
+                                     "lever": 0.0, "pad_tilt": 0.0, "round": None, "slide": None}
     off = _fixed_planner(g, overlap, unseen, face, max_face_unseen=None)
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
     assert off.last["first"]["face_unseen"] == 0.5
@@ -1231,6 +1231,82 @@ def test_target_com_is_the_targets_centre_of_mass_in_the_hand_frame():
         assert res.target is None and res.target_com is None and res.to_dict()["target_com"] is None
 
 
+def _top_face(width: float, length: float, yaw: float, z: float = 0.02, step: float = 0.0005) -> np.ndarray:
+    """Points on the top face of a box ``width`` along world y and ``length`` along x (metres),
+    turned by ``yaw`` radians about the vertical, at height ``z``: a grid over the face and its
+    outline traced finely, so that the extremes a hand sees lie on the edges."""
+    xs, ys = np.arange(-length / 2, length / 2 + 1e-9, step), np.arange(-width / 2, width / 2 + 1e-9, step)
+    grid = np.array([[x, y] for x in xs for y in ys])
+    c, s = np.cos(yaw), np.sin(yaw)
+    xy = grid @ np.array([[c, s], [-s, c]])
+    return np.column_stack([xy, np.full(len(xy), z)])
+
+
+def test_panda_pad_tilt_is_the_turn_of_the_faces_the_pads_close_on():
+    """A hand from above closing across a box's top face (its axis along the box's length): the
+    faces it closes on are square to it (0) and, with the box turned by a about the vertical,
+    tilted by a across the pads' width, on either closing sign and under random rigid motions;
+    a box held across a corner (its apex at a pad half's edge) gives 45 degrees; a rod seen only
+    in one half of the pads' width gives 0 (too few points to tell)."""
+    from gpd.sim.hand import panda_pad_tilt
+
+    T = np.stack([top_grasp(0.0, 0.0, 0.05), top_grasp(0.0, 0.0, 0.05, closing=(0.0, -1.0, 0.0))])
+    np.testing.assert_allclose(panda_pad_tilt(T, _top_face(0.04, 0.12, 0.0)), [0.0, 0.0], atol=1e-9)
+    rng = np.random.default_rng(4)
+    for deg in (20.0, 35.0):
+        a = np.radians(deg)
+        face = _top_face(0.04, 0.12, a)
+        np.testing.assert_allclose(panda_pad_tilt(T, face), [a, a], atol=np.radians(1.0))
+        M = np.eye(4)
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        M[:3, :3] = q * np.sign(np.linalg.det(q))
+        M[:3, 3] = rng.uniform(-1.0, 1.0, 3)
+        np.testing.assert_allclose(panda_pad_tilt(M @ T, face @ M[:3, :3].T + M[:3, 3]), [a, a], atol=np.radians(1.0))
+    # a 4 cm square turned 45 degrees: its corner on the +y side at y = 20 sqrt(2) mm; a hand whose
+    # axis (world x here) puts that corner at the pads' lower edge (hand z = -10.5 mm)
+    square = _top_face(0.04, 0.04, np.radians(45.0))
+    corner = top_grasp(0.0105, 0.0, 0.05)
+    assert panda_pad_tilt(corner[None], square)[0] == pytest.approx(np.radians(45.0), abs=np.radians(1.0))
+    rod = np.array([[x, y, 0.02] for x in np.arange(0.002, 0.008, 0.0005) for y in np.arange(-0.01, 0.01, 0.0005)])
+    assert panda_pad_tilt(T[:1], rod)[0] == 0.0
+
+
+def test_gpd_planner_max_pad_tilt_drops_exactly_the_hands_on_turned_faces():
+    """A box 5 x 9 x 3 cm lying turned 30 degrees, one side view: most hands close on faces
+    square to their pads within the cloud's noise and a few across its corners; the tilt limit
+    keeps exactly the hands whose :func:`panda_pad_tilt` is within it, the sent hand records its
+    tilt, and a limit outside (0, pi/2) is refused."""
+    from gpd.sim.cameras import capture_world
+    from gpd.sim.clutter import camera_poses
+    from gpd.sim.hand import panda_pad_tilt
+    from gpd.sim.planners import above_table, planner_from_name
+
+    with SimWorld() as world:
+        T = np.eye(4)
+        c, s = np.cos(np.radians(30.0)), np.sin(np.radians(30.0))
+        T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+        T[:3, 3] = [0.0, 0.0, 0.015]
+        world.add_object(trimesh.creation.box(extents=(0.05, 0.09, 0.03)), T, "box")
+        world.settle()
+        cams = camera_poses("side", [0.0, 0.0, 0.05])
+        obs = Observation(capture_world(world, cams, np.random.default_rng(6)), (-0.15, 0.15, -0.15, 0.15, 0.0, 0.3), cams)
+    plain = planner_from_name("gpd", np.random.default_rng(7), samples=100, threads=1).feasible(obs, prune=True)
+    above = plain.cloud.points[above_table(plain.cloud.points, plain.table_plane)]
+    tilt = panda_pad_tilt(plain.grasps.T_cloud_hand, above)
+    limit = np.arctan(0.8)
+    assert np.median(tilt) < np.radians(10.0) and 0 < (tilt > limit).sum() < len(tilt) / 4
+    limited = planner_from_name("gpd", np.random.default_rng(7), samples=100, threads=1,
+                                max_pad_tilt=limit).feasible(obs, prune=True)
+    np.testing.assert_array_equal(limited.grasps.T_cloud_hand, plain.grasps.T_cloud_hand[tilt <= limit])
+    planner = planner_from_name("gpd", np.random.default_rng(7), samples=100, threads=1)
+    sent = planner(obs)
+    assert len(sent)
+    assert planner.last["first"]["pad_tilt"] == pytest.approx(panda_pad_tilt(sent.T_cloud_hand[:1], above)[0], abs=1e-4)
+    for bad in (0.0, np.pi / 2):
+        with pytest.raises(ValueError, match="max_pad_tilt"):
+            planner_from_name("antipodal", np.random.default_rng(0), max_pad_tilt=bad)
+
+
 def test_panda_lever_is_the_seen_objects_moment_arm_about_the_pads_line():
     """Points on the top face of a bar 12 cm long along world x: a hand from above at its middle
     has no lever, one 3 cm along it a lever of exactly 3 cm, with either closing sign and under a
@@ -1691,7 +1767,8 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
                                       ("slide_when_empty", None, 0.01), ("max_round_lean", None, 0.35),
                                       ("min_span", None, 0.004), ("reflections", [], ["closing"]), ("score_fitted", False, True),
                                       ("success_opening", 0.008, 0.0), ("hidden_width", None, 0.01),
-                                      ("round_width", False, True), ("cluster", False, True), ("max_lever", None, 0.045)):
+                                      ("round_width", False, True), ("cluster", False, True), ("max_lever", None, 0.045),
+                                      ("max_pad_tilt", None, 0.675)):
         assert merge_results([a, {**newer_b, key: earlier_value}], ["a.json", "b.json"])["overall"] == m["overall"]
         with pytest.raises(GpdInputError, match=rf"^b\.json: {key} differs"):
             merge_results([a, {**newer_b, key: other}], ["a.json", "b.json"])
@@ -1875,6 +1952,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["max_mirror_span"] is None and res["depth_every_tier"] is False and res["slide_when_empty"] is None
     assert res["max_round_lean"] is None and res["min_span"] is None and res["reflections"] == []
     assert res["score_fitted"] is False and res["cluster"] is False and res["max_lever"] is None
+    assert res["max_pad_tilt"] is None
     assert res["success_opening"] == 0.008  # VGN's 10% of the Panda's opening, in metres
     assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
     assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])

@@ -196,6 +196,9 @@ def cmd_bench_clutter(args) -> int:
     if args.max_round_lean_deg is not None and not 0 <= args.max_round_lean_deg < 90:
         raise GpdInputError(f"--max-round-lean-deg: must be at least 0 and under 90 degrees, got {args.max_round_lean_deg:g}")
     max_round_lean = None if args.max_round_lean_deg is None else math.radians(args.max_round_lean_deg)
+    if args.max_pad_tilt_deg is not None and not 0 < args.max_pad_tilt_deg < 90:
+        raise GpdInputError(f"--max-pad-tilt-deg: must be over 0 and under 90 degrees, got {args.max_pad_tilt_deg:g}")
+    max_pad_tilt = None if args.max_pad_tilt_deg is None else math.radians(args.max_pad_tilt_deg)
     min_span = _mm_or_off("--min-span-mm", args.min_span_mm, 80, "the floor")
     max_lever = _mm_or_off("--max-lever-mm", args.max_lever_mm, 300, "the preference")
     reflections = parse_reflections("--reflect", args.reflect)
@@ -278,6 +281,7 @@ def cmd_bench_clutter(args) -> int:
                                 prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
                                 max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier,
                                 slide_when_empty=slide_when_empty, max_round_lean=max_round_lean,
+                                max_pad_tilt=max_pad_tilt,
                                 min_span=min_span, reflections=reflections, score_fitted=args.score_fitted,
                                 hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster,
                                 max_lever=max_lever)
@@ -311,7 +315,8 @@ def cmd_bench_clutter(args) -> int:
                floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
                prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
                max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier, slide_when_empty=slide_when_empty,
-               max_round_lean=max_round_lean, min_span=min_span, reflections=list(reflections), score_fitted=args.score_fitted,
+               max_round_lean=max_round_lean, min_span=min_span, max_pad_tilt=max_pad_tilt,
+               reflections=list(reflections), score_fitted=args.score_fitted,
                hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster, max_lever=max_lever,
                search_floor=search_floor,
                objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
@@ -352,7 +357,8 @@ def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, HIDDEN_WIDTH, ROUND_WIDTH, MAX_MIRROR_SPAN,
-                                DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN, MIN_SPAN, REFLECTIONS, SCORE_FITTED, MAX_LEVER)
+                                DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN, MIN_SPAN, REFLECTIONS, SCORE_FITTED, MAX_LEVER,
+                                MAX_PAD_TILT)
     from ..sim.execute import SUCCESS_OPENING
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
@@ -486,6 +492,11 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "slid along its hand axis, up to this many millimetres, to where it clears what it touched "
                         "(a tray's wall beside an object; default " + ("0: off" if SLIDE_WHEN_EMPTY is None
                                                                        else f"{SLIDE_WHEN_EMPTY * 1000:g}") + ")")
+    c.add_argument("--max-pad-tilt-deg", type=float, metavar="DEG",
+                   default=None if MAX_PAD_TILT is None else math.degrees(MAX_PAD_TILT),
+                   help="drop the grasps whose pads would close on a surface turned more than this from facing "
+                        "them across their width, as a box held across a corner (38.7 = atan 0.8, the bench's "
+                        "friction cone; default " + ("off" if MAX_PAD_TILT is None else f"{math.degrees(MAX_PAD_TILT):g}") + ")")
     c.add_argument("--max-round-lean-deg", type=float, metavar="DEG",
                    default=None if MAX_ROUND_LEAN is None else math.degrees(MAX_ROUND_LEAN),
                    help="drop the grasps for which a circle fits the cloud in the closing plane (a ball, a fruit, a "

@@ -384,6 +384,40 @@ def panda_lever(T_cloud_hand: np.ndarray, points: np.ndarray, down=(0.0, 0.0, -1
     return out
 
 
+def panda_pad_tilt(T_cloud_hand: np.ndarray, points: np.ndarray, max_opening: float = PANDA_MAX_OPENING,
+                   min_points: int = 3) -> np.ndarray:
+    """(M,) radians: how far the object's surface that each pad closes on turns away from facing
+    it across the pad's width, estimated from the cloud, for each GPD hand pose ``T_cloud_hand``
+    (M, 4, 4); the larger of the two pads'. 0 where either half of the pads holds fewer than
+    ``min_points`` of ``points`` (N, 3, same frame, metres; the table left out).
+
+    The points between the open fingers (:func:`panda_closing_region`) are split at the pads'
+    middle into the two halves of the fingers' thickness (hand z below and above 0). On each side
+    a pad first meets, in each half, the point furthest towards it along the closing direction;
+    when those two extremes differ by ``d``, the surface rises across the half-thickness ``h`` by
+    ``d`` and the tilt is ``atan(d / h)``: 0 for a face square to the closing direction (a box
+    side, a cylinder held at its widest section), 45 degrees for a box held across a corner. A pad
+    pressing on a surface tilted beyond the friction cone's half-angle (``atan`` of the pad's and
+    the object's coefficients' product) pushes the object sideways out of the grip along the hand
+    axis.
+    """
+    from ..sampling.collision import hand_local_points
+
+    T = np.asarray(T_cloud_hand, dtype=np.float64).reshape(-1, 4, 4)
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    out = np.zeros(len(T))
+    lo, hi = panda_closing_region(max_opening)
+    half = float(hi[2])
+    for k, p in hand_local_points(T, points, lo, hi):
+        p = p[np.all((p >= lo) & (p <= hi), axis=1)]
+        below = p[:, 2] < 0.0
+        if below.sum() < min_points or (~below).sum() < min_points:
+            continue
+        tilts = [abs(float((s * p[below, 1]).max() - (s * p[~below, 1]).max())) for s in (1.0, -1.0)]
+        out[k] = math.atan(max(tilts) / half)
+    return out
+
+
 def panda_mirror_span(T_cloud_hand: np.ndarray, points: np.ndarray, camera: np.ndarray,
                       top_band: float = 0.003, max_opening: float = PANDA_MAX_OPENING) -> np.ndarray:
     """(M,) metres: how wide what lies between the open Panda's fingers would be if its far side

@@ -277,6 +277,17 @@ MAX_ROUND_LEAN = None
 #: often as it wasted an attempt (experiments/README.md).
 MIN_SPAN = None
 
+#: Radians or None (off): drop the fitted, collision-free hands whose pads would close on a
+#: surface turned more than this from facing them across the pads' width
+#: (:func:`gpd.sim.hand.panda_pad_tilt`, ``max_pad_tilt``). A pad pressing on a face tilted beyond
+#: the friction cone's half-angle pushes the object sideways out of the grip: ``atan(0.8)``,
+#: 38.7 degrees, is that angle for the bench's pads (1.0) on its objects (0.8), as pybullet
+#: combines them. Why: in 150 rounds of packed VGN scenes on the YCB test objects (rounds 10-39
+#: of experiments/README.md) the pudding box, lying flat, failed 10 times, on hands from above
+#: held across one of its corners, and in a replayed round those hands' pads met faces turned
+#: 41-46 degrees against 5 and 11 for the hands that lifted their objects.
+MAX_PAD_TILT = None
+
 #: Whether the planner scores each fitted, collision-free hand again at the pose the Panda will
 #: take (pushed in and centred) and ranks it by the mean of that score and the detector pose's
 #: (:class:`GpdPlanner` ``score_fitted``, ``gpd bench clutter --score-fitted``). On the first
@@ -735,6 +746,10 @@ class GpdPlanner:
             way in are dropped before selection.
         min_span: metres or None (:data:`MIN_SPAN`); the fitted, collision-free hands whose span
             between the fingers is under this are dropped before selection.
+        max_pad_tilt: radians in (0, pi/2) or None (:data:`MAX_PAD_TILT`); the fitted,
+            collision-free hands whose pads would close on a surface tilted more than this across
+            their width (:func:`gpd.sim.hand.panda_pad_tilt`: a box held across a corner) are
+            dropped before selection.
         depth_every_tier: whether every tier, not only the first, asks for ``min_contact_depth``
             (:data:`DEPTH_EVERY_TIER`; nothing without ``min_contact_depth``).
         score_fitted: whether each fitted, collision-free hand is scored again on its image at the
@@ -799,6 +814,7 @@ class GpdPlanner:
                  far_shift: float | None = FAR_SHIFT, max_mirror_span: float | None = MAX_MIRROR_SPAN,
                  depth_every_tier: bool = DEPTH_EVERY_TIER, slide_when_empty: float | None = SLIDE_WHEN_EMPTY,
                  max_round_lean: float | None = MAX_ROUND_LEAN, min_span: float | None = MIN_SPAN,
+                 max_pad_tilt: float | None = MAX_PAD_TILT,
                  score_fitted: bool = SCORE_FITTED, hidden_width: float | None = HIDDEN_WIDTH,
                  round_width: bool = ROUND_WIDTH):
         if strategy not in ("select", "random"):
@@ -871,6 +887,9 @@ class GpdPlanner:
         if min_span is not None and not min_span > 0:
             raise ValueError(f"GpdPlanner: min_span must be positive metres, got {min_span}")
         self.min_span = None if min_span is None else float(min_span)
+        if max_pad_tilt is not None and not 0 < max_pad_tilt < math.pi / 2:
+            raise ValueError(f"GpdPlanner: max_pad_tilt must lie within (0, pi/2) radians, got {max_pad_tilt}")
+        self.max_pad_tilt = None if max_pad_tilt is None else float(max_pad_tilt)
         self.depth_every_tier = bool(depth_every_tier)
         if score_fitted and not scorer.needs_images:
             raise ValueError("GpdPlanner: score_fitted needs a scorer that scores images")
@@ -936,7 +955,7 @@ class GpdPlanner:
         if self.strategy == "random" and len(grasps):
             grasps = grasps[[int(self.rng.integers(len(grasps)))]]
         if len(grasps):  # what the planner knew of the hand it sends first
-            from .hand import panda_closing_region, panda_mirror_span, panda_round_fit
+            from .hand import panda_closing_region, panda_mirror_span, panda_pad_tilt, panda_round_fit
 
             i = int(f.rows(grasps[:1])[0])
             above = f.cloud.points[above_table(f.cloud.points, f.table_plane)]
@@ -953,6 +972,7 @@ class GpdPlanner:
                                   "mirror_span": round(float(mirror[0]), 5),
                                   "view_cos": round(float(view_cosine(f.grasps.T_cloud_hand[i:i + 1], camera)[0]), 4),
                                   "lever": round(float(f.lever([i])[0]), 5),
+                                  "pad_tilt": round(float(panda_pad_tilt(f.grasps.T_cloud_hand[i:i + 1], above)[0]), 4),
                                   "round": None if not fit.fitted[0] else {
                                       "radius": round(float(fit.radius[0]), 5),
                                       "beyond_tips": round(float(fit.centre_x[0]) - tip, 5),
@@ -1177,6 +1197,11 @@ class GpdPlanner:
             scored, overlap, span, rows, slid = _masked(ok, scored, overlap, span, rows, slid)
         if self.min_span is not None and len(scored):
             scored, overlap, span, rows, slid = _masked(span >= self.min_span, scored, overlap, span, rows, slid)
+        if self.max_pad_tilt is not None and len(scored):
+            from .hand import panda_pad_tilt
+
+            square = panda_pad_tilt(scored.T_cloud_hand, above) <= self.max_pad_tilt
+            scored, overlap, span, rows, slid = _masked(square, scored, overlap, span, rows, slid)
         if self.score_fitted and len(scored):  # the pose the Panda will take, scored too
             again = score_candidates(scored, cand.cloud, cfg, self.scorer, tree=cand.tree)[0].score
             scored = scored.with_scores((scored.score + again) / 2)
@@ -1343,4 +1368,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "HIDDEN_WIDTH", "view_cosine", "fits_the_view", "ROUND_WIDTH", "MAX_MIRROR_SPAN", "MAX_LEVER", "MAX_ROUND_LEAN", "MIN_SPAN", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "THIN_LAST", "Observation", "SCORE_FITTED", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "HIDDEN_WIDTH", "view_cosine", "fits_the_view", "ROUND_WIDTH", "MAX_MIRROR_SPAN", "MAX_LEVER", "MAX_ROUND_LEAN", "MIN_SPAN", "MAX_PAD_TILT", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "THIN_LAST", "Observation", "SCORE_FITTED", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
