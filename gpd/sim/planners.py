@@ -286,8 +286,8 @@ MIN_SPAN = None
 #: of experiments/README.md) the pudding box, lying flat, failed 10 times, on hands from above
 #: held across one of its corners, and in a replayed round those hands' pads met faces turned
 #: 41-46 degrees against 5 and 11 for the hands that lifted their objects. Off: at 38.7 degrees
-#: 5 x 20 packed rounds gave GSR 94.2 +/- 2.1 against 93.5 +/- 2.4 and 3 x 10 piles 84.9 +/- 1.9
-#: against 82.4 +/- 2.1, both within the noise; not yet run on all five pile seeds or held-out
+#: 5 x 20 packed rounds gave GSR 94.2 +/- 2.1 against 93.5 +/- 2.4 and 5 x 10 piles 83.1 +/- 2.7
+#: (DR 81.4) against 80.7 +/- 5.9 (79.4), both within the noise; not yet run on held-out pile
 #: rounds (experiments/README.md).
 MAX_PAD_TILT = None
 
