@@ -1233,8 +1233,9 @@ def test_target_com_is_the_targets_centre_of_mass_in_the_hand_frame():
 
 def _top_face(width: float, length: float, yaw: float, z: float = 0.02, step: float = 0.0005) -> np.ndarray:
     """Points on the top face of a box ``width`` along world y and ``length`` along x (metres),
-    turned by ``yaw`` radians about the vertical, at height ``z``: a grid over the face and its
-    outline traced finely, so that the extremes a hand sees lie on the edges."""
+    turned by ``yaw`` radians about the vertical, at height ``z``: a grid of ``step`` whose first
+    and last rows and columns lie on the edges (sizes that are multiples of ``2 step``), so that
+    the extremes a hand sees lie on them."""
     xs, ys = np.arange(-length / 2, length / 2 + 1e-9, step), np.arange(-width / 2, width / 2 + 1e-9, step)
     grid = np.array([[x, y] for x in xs for y in ys])
     c, s = np.cos(yaw), np.sin(yaw)
