@@ -132,6 +132,31 @@ def test_write_pcd_rejects_bad_fields_and_leaves_no_file(tmp_path):
     assert _files(tmp_path) == []
 
 
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="named pipes are POSIX only")
+def test_writing_onto_a_pipe_or_device_writes_through_it_and_leaves_it_in_place(tmp_path):
+    """A path that is not a regular file (``/dev/null``, ``/dev/stdout``, a named pipe) is written
+    to, never renamed over: a rename would put a regular file where the device was."""
+    import stat
+    import threading
+
+    from gpd.io.grasps import write_json_atomic
+
+    pipe = tmp_path / "out.fifo"
+    fields = {"x": np.arange(3, dtype=np.float32), "y": np.zeros(3, np.float32), "z": np.ones(3, np.float32)}
+    for write, check in ((lambda: write_json_atomic(str(pipe), {"a": 1}), lambda b: json.loads(b) == {"a": 1}),
+                         (lambda: write_pcd(str(pipe), fields, 3), lambda b: b.startswith(b"# .PCD v0.7"))):
+        os.mkfifo(pipe)
+        got = []
+        reader = threading.Thread(target=lambda: got.append(pipe.read_bytes()), daemon=True)
+        reader.start()
+        write()
+        reader.join(timeout=10)
+        assert not reader.is_alive() and check(got[0])
+        assert stat.S_ISFIFO(os.stat(pipe).st_mode)
+        assert _files(tmp_path) == ["out.fifo"]  # no temporary file beside it
+        pipe.unlink()
+
+
 # --- LZF ---------------------------------------------------------------------------------------
 
 def _lzf_inputs():

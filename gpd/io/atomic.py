@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
 from typing import Callable
 
@@ -40,9 +41,22 @@ def write_atomic(path, write: Callable, binary: bool = True) -> None:
 
     The file gets the usual permissions (0666 less the umask; ``mkstemp`` alone would give 0600).
     On any failure the temporary file is removed and an OSError becomes a one-line GpdInputError
-    naming ``path``.
+    naming ``path``. A ``path`` that exists and is not a regular file (``/dev/null``,
+    ``/dev/stdout``, a named pipe) is written to directly: renaming onto it would put a regular
+    file in the device's place.
     """
     path = check_destination(path)
+    try:
+        special = not stat.S_ISREG(os.stat(path).st_mode)
+    except FileNotFoundError:
+        special = False
+    if special:
+        try:
+            with open(path, "wb" if binary else "w") as f:
+                write(f)
+        except OSError as e:
+            raise GpdInputError(f"{path}: cannot write ({e.strerror or e})") from None
+        return
     directory = os.path.dirname(os.path.abspath(path))
     try:
         fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1], dir=directory)

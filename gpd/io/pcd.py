@@ -6,14 +6,13 @@ the caller can count them against the header.
 """
 from __future__ import annotations
 
-import os
 import struct
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import GpdInputError
+from .atomic import write_atomic
 from .files import read_bytes
 
 _TYPES = {("F", 4): "<f4", ("F", 8): "<f8", ("U", 1): "<u1", ("U", 2): "<u2", ("U", 4): "<u4",
@@ -284,6 +283,7 @@ def write_pcd(path: str, fields: dict, width: int, height: int = 1, data: str = 
 
     Raises:
         ValueError: on fields of the wrong length or dtype, a bad ``data`` kind or viewpoint.
+        GpdInputError: when ``path`` cannot be written (:func:`gpd.io.atomic.write_atomic`).
     """
     if data not in _DATA_KINDS:
         raise ValueError(f"data must be one of {_DATA_KINDS}, got {data!r}")
@@ -342,14 +342,4 @@ def write_pcd(path: str, fields: dict, width: int, height: int = 1, data: str = 
         raw = b"".join(c.tobytes() for c in cols)
         comp = lzf_compress(raw)
         body = struct.pack("<II", len(comp), len(raw)) + comp
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".pcd", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(header)
-            f.write(body)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_atomic(path, lambda f: f.write(header + body))
