@@ -3,6 +3,7 @@ each stopping rule of both protocols, the metrics on a hand-made log, and one ti
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -1280,7 +1281,7 @@ def test_gpd_planner_max_pad_tilt_drops_exactly_the_hands_on_turned_faces():
     from gpd.sim.cameras import capture_world
     from gpd.sim.clutter import camera_poses
     from gpd.sim.hand import panda_pad_tilt
-    from gpd.sim.planners import above_table, planner_from_name
+    from gpd.sim.planners import MAX_PAD_TILT, above_table, planner_from_name
 
     with SimWorld() as world:
         T = np.eye(4)
@@ -1291,7 +1292,8 @@ def test_gpd_planner_max_pad_tilt_drops_exactly_the_hands_on_turned_faces():
         world.settle()
         cams = camera_poses("side", [0.0, 0.0, 0.05])
         obs = Observation(capture_world(world, cams, np.random.default_rng(6)), (-0.15, 0.15, -0.15, 0.15, 0.0, 0.3), cams)
-    plain = planner_from_name("gpd", np.random.default_rng(7), samples=100, threads=1).feasible(obs, prune=True)
+    plain = planner_from_name("gpd", np.random.default_rng(7), samples=100, threads=1,
+                              max_pad_tilt=None).feasible(obs, prune=True)
     above = plain.cloud.points[above_table(plain.cloud.points, plain.table_plane)]
     tilt = panda_pad_tilt(plain.grasps.T_cloud_hand, above)
     limit = np.arctan(0.8)
@@ -1300,6 +1302,7 @@ def test_gpd_planner_max_pad_tilt_drops_exactly_the_hands_on_turned_faces():
                                 max_pad_tilt=limit).feasible(obs, prune=True)
     np.testing.assert_array_equal(limited.grasps.T_cloud_hand, plain.grasps.T_cloud_hand[tilt <= limit])
     planner = planner_from_name("gpd", np.random.default_rng(7), samples=100, threads=1)
+    assert planner.max_pad_tilt == MAX_PAD_TILT == np.radians(38.7)  # the default: on, at the friction cone
     sent = planner(obs)
     assert len(sent)
     assert planner.last["first"]["pad_tilt"] == pytest.approx(panda_pad_tilt(sent.T_cloud_hand[:1], above)[0], abs=1e-4)
@@ -1679,13 +1682,22 @@ def test_summarise_hand_made_log():
         {"planned": False, "success": False, "failure": "no_grasp", "planner": {"funnel": funnel}},
         {"planned": False, "success": False, "failure": "no_grasp", "planner": {"funnel": funnel | {"score": 5, "panda_free": 0}}},
         {"planned": False, "success": False, "failure": "no_grasp", "planner": {"funnel": funnel | {"score": 5, "panda_free": 2}}},
-        {"planned": False, "success": False, "failure": "no_grasp", "planner": {"funnel": funnel | {"candidates": 0}}}]
+        {"planned": False, "success": False, "failure": "no_grasp", "planner": {"funnel": funnel | {"candidates": 0}}},
+        # recorded since the shape limits were counted: the pad tilt (on by default) left none, or some
+        {"planned": False, "success": False, "failure": "no_grasp",
+         "planner": {"funnel": funnel | {"score": 5, "panda_free": 2, "shape_limits": 0}}},
+        {"planned": False, "success": False, "failure": "no_grasp",
+         "planner": {"funnel": funnel | {"score": 5, "panda_free": 2, "shape_limits": 1}}}]
+    # a file without shape_limits (made before it was counted) passes over it: "tiers", as then
     assert [clutter.empty_plan_stage(a) for a in rounds[1]["attempts"][1:]] == ["unknown", "score", "panda_free", "tiers",
-                                                                              "candidates"]
+                                                                              "candidates", "shape_limits", "tiers"]
+    from gpd.sim.planners import FUNNEL_STAGES
+
+    assert clutter.EMPTY_PLAN_STAGES == FUNNEL_STAGES + ("tiers", "unknown")
     s = clutter.summarise(rounds)
-    assert s["empty_plans"] == 5
-    assert s["empty_plan_stages"] == {"candidates": 1, "score": 1, "panda_free": 1, "tiers": 1, "unknown": 1}
-    assert list(s["empty_plan_stages"]) == ["candidates", "score", "panda_free", "tiers", "unknown"]  # the funnel's order
+    assert s["empty_plans"] == 7
+    assert s["empty_plan_stages"] == {"candidates": 1, "score": 1, "panda_free": 1, "shape_limits": 1, "tiers": 2, "unknown": 1}
+    assert list(s["empty_plan_stages"]) == ["candidates", "score", "panda_free", "shape_limits", "tiers", "unknown"]  # the funnel's order
     assert (s["objects"], s["attempts"], s["successes"], s["removed"]) == (5, 4, 2, 2)
     assert s["success_rate"] == 0.5 and s["cleared_rate"] == 0.4
     assert s["failures"] == {"missed": 1, "slipped": 1}
@@ -1953,7 +1965,7 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["max_mirror_span"] is None and res["depth_every_tier"] is False and res["slide_when_empty"] is None
     assert res["max_round_lean"] is None and res["min_span"] is None and res["reflections"] == []
     assert res["score_fitted"] is False and res["cluster"] is False and res["max_lever"] is None
-    assert res["max_pad_tilt"] is None
+    assert res["max_pad_tilt"] == math.radians(38.7)  # on by default: the friction cone's atan 0.8, to 0.1 degree
     assert res["success_opening"] == 0.008  # VGN's 10% of the Panda's opening, in metres
     assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
     assert res["overall"]["empty_plans"] == sum(not a["planned"] for a in res["per_seed"][0]["rounds"][0]["attempts"])
@@ -1974,7 +1986,7 @@ def _untimed(value):
 def test_cli_bench_clutter_workers_play_the_same_rounds(tmp_path):
     """Two rounds of two seeds spread over two worker processes are the rounds one process plays,
     listed in the same order, with the same totals, and the workers write the snapshots;
-    --workers is recorded and checked."""
+    --workers is recorded and checked, and so is --max-pad-tilt-deg 0 (the default limit off)."""
     kit = os.path.join(ROOT, "..", "shared", "data", "meshes", "kit")
     if not os.path.isdir(kit):
         pytest.skip("../shared/data is not beside the checkout")
@@ -1986,13 +1998,14 @@ def test_cli_bench_clutter_workers_play_the_same_rounds(tmp_path):
         video = ["--video", str(tmp_path / "vid")] if workers == "2" else []
         r = subprocess.run([GPD, "bench", "clutter", "--objects", str(listing), "--rounds", "2", "--seeds", "2",
                             "--objects-per-round", "1", "--planner", "antipodal", "--samples", "40", "--scene", "packed",
-                            "--threads", "1", "--workers", workers, "--json", str(out)] + video,
+                            "--threads", "1", "--workers", workers, "--max-pad-tilt-deg", "0", "--json", str(out)] + video,
                            capture_output=True, text=True, cwd=ROOT)
         assert r.returncode == 0, r.stderr
         assert r.stderr.count(" round ") >= 4  # a progress line per round, from the parent
         runs[workers] = json.loads(out.read_text())
     one, two = runs["1"], runs["2"]
     assert (one["workers"], two["workers"]) == (1, 2)
+    assert one["max_pad_tilt"] is None and two["max_pad_tilt"] is None  # 0 turns the default limit off
     assert [[rd["index"] for rd in p["rounds"]] for p in two["per_seed"]] == [[0, 1], [0, 1]]
     assert _untimed(one["per_seed"]) == _untimed(two["per_seed"])
     assert _untimed(one["overall"]) == _untimed(two["overall"])
@@ -2058,7 +2071,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
                         ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
                         ("--pool-width-mm", "0"), ("--pool-width-mm", "81"),
-                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--slide-when-empty-mm", "1"), ("--slide-when-empty-mm", "41"), ("--max-round-lean-deg", "-1"), ("--max-round-lean-deg", "90"), ("--min-span-mm", "-1"), ("--min-span-mm", "81"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000"), ("--reflect", "approach"), ("--reflect", "axis,axis")):
+                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--slide-when-empty-mm", "1"), ("--slide-when-empty-mm", "41"), ("--max-round-lean-deg", "-1"), ("--max-round-lean-deg", "90"), ("--max-pad-tilt-deg", "-1"), ("--max-pad-tilt-deg", "90"), ("--min-span-mm", "-1"), ("--min-span-mm", "81"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000"), ("--reflect", "approach"), ("--reflect", "axis,axis")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],

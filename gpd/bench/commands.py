@@ -196,9 +196,9 @@ def cmd_bench_clutter(args) -> int:
     if args.max_round_lean_deg is not None and not 0 <= args.max_round_lean_deg < 90:
         raise GpdInputError(f"--max-round-lean-deg: must be at least 0 and under 90 degrees, got {args.max_round_lean_deg:g}")
     max_round_lean = None if args.max_round_lean_deg is None else math.radians(args.max_round_lean_deg)
-    if args.max_pad_tilt_deg is not None and not 0 < args.max_pad_tilt_deg < 90:
-        raise GpdInputError(f"--max-pad-tilt-deg: must be over 0 and under 90 degrees, got {args.max_pad_tilt_deg:g}")
-    max_pad_tilt = None if args.max_pad_tilt_deg is None else math.radians(args.max_pad_tilt_deg)
+    if not 0 <= args.max_pad_tilt_deg < 90:
+        raise GpdInputError(f"--max-pad-tilt-deg: must be at least 0 and under 90 degrees, got {args.max_pad_tilt_deg:g}")
+    max_pad_tilt = None if args.max_pad_tilt_deg == 0 else math.radians(args.max_pad_tilt_deg)
     min_span = _mm_or_off("--min-span-mm", args.min_span_mm, 80, "the floor")
     max_lever = _mm_or_off("--max-lever-mm", args.max_lever_mm, 300, "the preference")
     reflections = parse_reflections("--reflect", args.reflect)
@@ -493,10 +493,11 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "(a tray's wall beside an object; default " + ("0: off" if SLIDE_WHEN_EMPTY is None
                                                                        else f"{SLIDE_WHEN_EMPTY * 1000:g}") + ")")
     c.add_argument("--max-pad-tilt-deg", type=float, metavar="DEG",
-                   default=None if MAX_PAD_TILT is None else math.degrees(MAX_PAD_TILT),
+                   default=0.0 if MAX_PAD_TILT is None else round(math.degrees(MAX_PAD_TILT), 6),
                    help="drop the grasps whose pads would close on a surface turned more than this from facing "
                         "them across their width, as a box held across a corner (38.7 = atan 0.8, the bench's "
-                        "friction cone; default " + ("off" if MAX_PAD_TILT is None else f"{math.degrees(MAX_PAD_TILT):g}") + ")")
+                        "friction cone; default " + ("0: off" if MAX_PAD_TILT is None
+                                                     else f"{math.degrees(MAX_PAD_TILT):g}; 0 is off") + ")")
     c.add_argument("--max-round-lean-deg", type=float, metavar="DEG",
                    default=None if MAX_ROUND_LEAN is None else math.degrees(MAX_ROUND_LEAN),
                    help="drop the grasps for which a circle fits the cloud in the closing plane (a ball, a fruit, a "

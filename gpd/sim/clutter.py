@@ -286,7 +286,8 @@ def failure_counts(attempts: Sequence[dict]) -> dict[str, int]:
 
 
 #: Why a planner call came back empty (:func:`empty_plan_stage`), in the funnel's order.
-EMPTY_PLAN_STAGES = ("candidates", "clear_of_obstacles", "width", "approach", "score", "panda_free", "tiers", "unknown")
+EMPTY_PLAN_STAGES = ("candidates", "clear_of_obstacles", "width", "approach", "score", "panda_free", "shape_limits",
+                     "tiers", "unknown")
 
 
 def empty_plan_stage(attempt: dict) -> str:
@@ -295,14 +296,15 @@ def empty_plan_stage(attempt: dict) -> str:
     ``attempt["planner"]["funnel"]``) that counted none, e.g. ``"score"`` when hands within the
     width and approach limits were found but none scored at the floor; ``"tiers"`` when the
     Panda could reach some but none met a selection tier; ``"unknown"`` when the planner kept
-    no funnel (another planner, or a results file made before the funnel was recorded)."""
+    no funnel (another planner, or a results file made before the funnel was recorded). A stage
+    the file did not record (``shape_limits``, before it was counted) is passed over."""
     from .planners import FUNNEL_STAGES
 
     funnel = (attempt.get("planner") or {}).get("funnel")
     if not isinstance(funnel, dict):
         return "unknown"
     for stage in FUNNEL_STAGES:
-        if not funnel.get(stage):
+        if stage in funnel and not funnel[stage]:
             return stage
     return "tiers"
 

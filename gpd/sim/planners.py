@@ -57,7 +57,7 @@ class Observation:
 
 
 #: The counted stages of :attr:`FeasibleHands.funnel`, in order (each at most the one before).
-FUNNEL_STAGES = ("candidates", "clear_of_obstacles", "width", "approach", "score", "panda_free")
+FUNNEL_STAGES = ("candidates", "clear_of_obstacles", "width", "approach", "score", "panda_free", "shape_limits")
 
 #: Widest object the simulated Panda (0.08 m opening) is asked to grasp, metres: 1.5 cm of margin,
 #: because a single view sees only the near side of an object, so the width measured between the
@@ -281,15 +281,16 @@ MIN_SPAN = None
 #: surface turned more than this from facing them across the pads' width
 #: (:func:`gpd.sim.hand.panda_pad_tilt`, ``max_pad_tilt``). A pad pressing on a face tilted beyond
 #: the friction cone's half-angle pushes the object sideways out of the grip: ``atan(0.8)``,
-#: 38.7 degrees, is that angle for the bench's pads (1.0) on its objects (0.8), as pybullet
-#: combines them. Why: in 150 rounds of packed VGN scenes on the YCB test objects (rounds 10-39
-#: of experiments/README.md) the pudding box, lying flat, failed 10 times, on hands from above
-#: held across one of its corners, and in a replayed round those hands' pads met faces turned
-#: 41-46 degrees against 5 and 11 for the hands that lifted their objects. Off: at 38.7 degrees
-#: 5 x 20 packed rounds gave GSR 94.2 +/- 2.1 against 93.5 +/- 2.4 and 5 x 10 piles 83.1 +/- 2.7
-#: (DR 81.4) against 80.7 +/- 5.9 (79.4), both within the noise; not yet run on held-out pile
-#: rounds (experiments/README.md).
-MAX_PAD_TILT = None
+#: 38.66 degrees, is that angle for the bench's pads (1.0) on its objects (0.8), as pybullet
+#: combines them; the default is that angle to the tenth of a degree, 38.7, the value measured.
+#: Why: in 150 rounds of packed VGN scenes on the YCB test objects the pudding box, lying flat,
+#: failed 10 times on hands from above held across one of its corners, and in a replayed round
+#: those hands' pads met faces turned 41-46 degrees against 5 and 11 for the hands that lifted
+#: their objects. On: on the YCB test objects, single side view, piles rounds 0-9 x 5 seeds gave
+#: GSR 83.1 +/- 2.7 against 80.7 +/- 5.9 off, and the held-out rounds 10-29 x 5 seeds 82.8 +/- 4.8
+#: against 79.3 +/- 4.7, higher on every seed (DR 78.7 against 77.9); packed rounds 10-29 x 5
+#: seeds 94.2 +/- 2.1 against 93.5 +/- 2.4 (experiments/README.md).
+MAX_PAD_TILT = math.radians(38.7)
 
 #: Whether the planner scores each fitted, collision-free hand again at the pose the Panda will
 #: take (pushed in and centred) and ranks it by the mean of that score and the detector pose's
@@ -477,10 +478,13 @@ class FeasibleHands:
         not ``feasible`` pruned): how many were found (``candidates``), had no known obstacle
         between the fingers (``clear_of_obstacles``), then passed selection's width test
         (``width``), then its approach cone (``approach``), then the score floor (``score``), and
-        how many of those the Panda could reach collision-free once fitted (``panda_free``, the
-        hands the selection tiers then choose from); ``best_score``, the highest score among the
-        hands within the width and approach limits (None when there were none). So an empty plan
-        tells whether the search, the limits, the classifier or the Panda's fit left nothing.
+        how many of those the Panda could reach collision-free once fitted (``panda_free``), and
+        how many of those the limits on the cloud between the fingers kept (``shape_limits``: the
+        pad tilt, on by default, and the optional mirror span, view allowance, circle fit and span
+        floor; the hands the selection tiers then choose from); ``best_score``, the highest score
+        among the hands within the width and approach limits (None when there were none). So an
+        empty plan tells whether the search, the limits, the classifier, the Panda's fit or the
+        shape limits left nothing.
     """
 
     grasps: Grasps
@@ -1205,6 +1209,7 @@ class GpdPlanner:
 
             square = panda_pad_tilt(scored.T_cloud_hand, above) <= self.max_pad_tilt
             scored, overlap, span, rows, slid = _masked(square, scored, overlap, span, rows, slid)
+        funnel["shape_limits"] = int(kept_anywhere[rows].sum())
         if self.score_fitted and len(scored):  # the pose the Panda will take, scored too
             again = score_candidates(scored, cand.cloud, cfg, self.scorer, tree=cand.tree)[0].score
             scored = scored.with_scores((scored.score + again) / 2)
