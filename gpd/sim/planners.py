@@ -289,7 +289,8 @@ MIN_SPAN = None
 #: their objects. On: on the YCB test objects, single side view, piles rounds 0-9 x 5 seeds gave
 #: GSR 83.1 +/- 2.7 against 80.7 +/- 5.9 off, and the held-out rounds 10-29 x 5 seeds 82.8 +/- 4.8
 #: against 79.3 +/- 4.7, higher on every seed (DR 78.7 against 77.9); packed rounds 10-29 x 5
-#: seeds 94.2 +/- 2.1 against 93.5 +/- 2.4 (experiments/README.md).
+#: seeds 94.2 +/- 2.1 against 93.5 +/- 2.4, and the held-out rounds 30-69 92.4 +/- 1.4 against
+#: 88.4 +/- 3.0, higher on every seed; the paper's tray 92.4% against 91.2% (experiments/README.md).
 MAX_PAD_TILT = math.radians(38.7)
 
 #: Whether the planner scores each fitted, collision-free hand again at the pose the Panda will
