@@ -131,6 +131,14 @@ def _mm_or_off(flag: str, value: float, upper: float, what: str = "it") -> float
     return None if value == 0 else value / 1000.0
 
 
+def _deg_or_off(flag: str, value: float, what: str = "it") -> float | None:
+    """A degree option in [0, 90) where 0 turns ``what`` off (None), in radians; a one-line error
+    otherwise."""
+    if not 0 <= value < 90:
+        raise GpdInputError(f"{flag}: must be at least 0 and under 90 degrees (0 turns {what} off), got {value:g}")
+    return None if value == 0 else math.radians(value)
+
+
 def _positive_mm(flag: str, value: float, upper: float, what: str = "") -> float:
     """A millimetre option in (0, ``upper``] (``what`` names the upper bound), in metres; a
     one-line error otherwise."""
@@ -189,16 +197,11 @@ def cmd_bench_clutter(args) -> int:
     if slide_when_empty is not None and slide_when_empty < SLIDE_STEP:
         raise GpdInputError(f"--slide-when-empty-mm: must be 0 (off) or at least the {SLIDE_STEP * 1000:g} mm step, "
                             f"got {args.slide_when_empty_mm:g}")
-    if not 0 <= args.prefer_level_deg < 90:
-        raise GpdInputError(f"--prefer-level-deg: must be at least 0 and under 90 degrees (0 turns the preference off), "
-                            f"got {args.prefer_level_deg:g}")
-    prefer_level = None if args.prefer_level_deg == 0 else math.radians(args.prefer_level_deg)
+    prefer_level = _deg_or_off("--prefer-level-deg", args.prefer_level_deg, "the preference")
     if args.max_round_lean_deg is not None and not 0 <= args.max_round_lean_deg < 90:
         raise GpdInputError(f"--max-round-lean-deg: must be at least 0 and under 90 degrees, got {args.max_round_lean_deg:g}")
     max_round_lean = None if args.max_round_lean_deg is None else math.radians(args.max_round_lean_deg)
-    if not 0 <= args.max_pad_tilt_deg < 90:
-        raise GpdInputError(f"--max-pad-tilt-deg: must be at least 0 and under 90 degrees, got {args.max_pad_tilt_deg:g}")
-    max_pad_tilt = None if args.max_pad_tilt_deg == 0 else math.radians(args.max_pad_tilt_deg)
+    max_pad_tilt = _deg_or_off("--max-pad-tilt-deg", args.max_pad_tilt_deg, "the limit")
     min_span = _mm_or_off("--min-span-mm", args.min_span_mm, 80, "the floor")
     max_lever = _mm_or_off("--max-lever-mm", args.max_lever_mm, 300, "the preference")
     reflections = parse_reflections("--reflect", args.reflect)
