@@ -157,6 +157,39 @@ def test_writing_onto_a_pipe_or_device_writes_through_it_and_leaves_it_in_place(
         pipe.unlink()
 
 
+@pytest.mark.skipif(not hasattr(os, "symlink"), reason="needs symbolic links")
+def test_writing_through_a_symlink_replaces_its_target_and_keeps_the_link_and_permissions(tmp_path):
+    """An output path that is a symbolic link stays one (a rename onto it would put a regular file
+    in the link's place): the file it points to is replaced, keeping its permission bits. A
+    dangling link gets its target created; one into a missing directory is a one-line error."""
+    import stat
+
+    from gpd.errors import GpdInputError
+    from gpd.io.grasps import write_json_atomic
+
+    store = tmp_path / "store"
+    store.mkdir()
+    real, link = store / "real.json", tmp_path / "latest.json"
+    real.write_text("{}")
+    os.chmod(real, 0o640)
+    link.symlink_to(real)
+    write_json_atomic(str(link), {"a": 1})
+    assert link.is_symlink() and os.readlink(link) == str(real)
+    assert json.loads(real.read_text()) == {"a": 1}
+    assert stat.S_IMODE(os.stat(real).st_mode) == 0o640
+    assert sorted(p.name for p in store.iterdir()) == ["real.json"]  # no temporary file left
+
+    dangling = tmp_path / "new.json"
+    dangling.symlink_to(store / "made.json")
+    write_json_atomic(str(dangling), {"b": 2})
+    assert dangling.is_symlink() and json.loads((store / "made.json").read_text()) == {"b": 2}
+
+    broken = tmp_path / "broken.json"
+    broken.symlink_to(tmp_path / "missing" / "x.json")
+    with pytest.raises(GpdInputError, match="broken.json: links to .*x.json, whose directory does not exist"):
+        write_json_atomic(str(broken), {"c": 3})
+
+
 # --- LZF ---------------------------------------------------------------------------------------
 
 def _lzf_inputs():

@@ -37,36 +37,44 @@ def _umask() -> int:
 
 
 def write_atomic(path, write: Callable, binary: bool = True) -> None:
-    """Call ``write(file)`` on a temporary file beside ``path``, then rename it to ``path``.
+    """Call ``write(file)`` on a temporary file beside ``path``, flush it to disk, then rename it
+    to ``path``.
 
     The file gets the usual permissions (0666 less the umask; ``mkstemp`` alone would give 0600).
     On any failure the temporary file is removed and an OSError becomes a one-line GpdInputError
     naming ``path``. A ``path`` that exists and is not a regular file (``/dev/null``,
     ``/dev/stdout``, a named pipe) is written to directly: renaming onto it would put a regular
-    file in the device's place.
+    file in the device's place. A symbolic link stays a link: the file it points to is the one
+    replaced (beside that file), as a shell's ``>`` would write it. A file that is replaced keeps
+    its permission bits.
     """
     path = check_destination(path)
     try:
-        special = not stat.S_ISREG(os.stat(path).st_mode)
+        mode = os.stat(path).st_mode
     except FileNotFoundError:
-        special = False
-    if special:
+        mode = None
+    if mode is not None and not stat.S_ISREG(mode):
         try:
             with open(path, "wb" if binary else "w") as f:
                 write(f)
         except OSError as e:
             raise GpdInputError(f"{path}: cannot write ({e.strerror or e})") from None
         return
-    directory = os.path.dirname(os.path.abspath(path))
+    target = os.path.realpath(path) if os.path.islink(path) else path
+    directory = os.path.dirname(os.path.abspath(target))
+    if not os.path.isdir(directory):
+        raise GpdInputError(f"{path}: links to {target}, whose directory does not exist")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1], dir=directory)
+        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(target)[1], dir=directory)
     except OSError as e:
         raise GpdInputError(f"{path}: cannot write in {directory} ({e.strerror or e})") from None
     try:
         with os.fdopen(fd, "wb" if binary else "w") as f:
             write(f)
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
+            f.flush()
+            os.fsync(f.fileno())  # on disk before the rename makes it the file
+        os.chmod(tmp, 0o666 & ~_umask() if mode is None else stat.S_IMODE(mode))
+        os.replace(tmp, target)
     except BaseException as e:
         if os.path.exists(tmp):
             os.unlink(tmp)

@@ -26,7 +26,6 @@ import math
 import os
 import pickle
 import re
-import secrets
 import zipfile
 from dataclasses import dataclass, field
 from typing import Any
@@ -37,6 +36,7 @@ import torch
 from ..config import ImageConfig
 from ..encoding.layout import channel_names, layout_name
 from ..errors import GpdInputError
+from ..io.atomic import write_atomic
 from ..types import HandGeometry
 from .lenet import LeNet
 
@@ -154,29 +154,10 @@ def _torch_reason(e: BaseException) -> str:
 
 
 def write_payload(path, payload: dict) -> None:
-    """``torch.save`` ``payload`` to ``path`` atomically: a temporary file in the same directory,
-    then ``os.replace``; a failed write leaves any old file untouched. GpdInputError when the file
-    cannot be written."""
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    tmp = os.path.join(directory, f".{os.path.basename(path)}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        # O_EXCL: never follow or reuse someone else's file; 0o666 & ~umask like any new file.
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                torch.save(payload, f)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
-    except OSError as e:
-        raise GpdInputError(f"{path}: cannot write the checkpoint ({e.strerror or _one_line(e)})") from None
+    """``torch.save`` ``payload`` to ``path`` atomically (:func:`gpd.io.atomic.write_atomic`: a
+    temporary file beside it, flushed, then renamed; a symbolic link stays a link); a failed write
+    leaves any old file untouched. GpdInputError when the file cannot be written."""
+    write_atomic(path, lambda f: torch.save(payload, f))
 
 
 def read_payload(path):
