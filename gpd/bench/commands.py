@@ -152,6 +152,11 @@ def _off_mm(metres: float | None) -> float:
     return 0.0 if metres is None else metres * 1000
 
 
+def _off_mm_words(metres: float | None) -> str:
+    """How a help text gives :func:`_off_mm`'s default: ``"0: off"`` or the millimetres."""
+    return "0: off" if metres is None else f"{metres * 1000:g}"
+
+
 def cmd_bench_clutter(args) -> int:
     from ..dataset.meshes import mesh_list
     from .clutter import CONTINGENCIES, object_pool, pool_width
@@ -471,30 +476,28 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "(default 0: no preference; 50 helped on the train objects and hurt on the test ones)")
     c.add_argument("--thin-last-mm", type=float, default=_off_mm(THIN_LAST),
                    help="try the grasps narrower than this many millimetres, as measured on the cloud, only when no "
-                        "selection pass leaves a wider one (default " + ("0: off" if THIN_LAST is None else f"{THIN_LAST * 1000:g}")
+                        "selection pass leaves a wider one (default " + _off_mm_words(THIN_LAST)
                         + "; 8 is the VGN success test's 10%% of the Panda's opening)")
     c.add_argument("--far-shift-mm", type=float, default=_off_mm(FAR_SHIFT),
                    help="after centring, slide each grasp up to this many millimetres along its closing direction "
                         "towards the side the cameras did not see, scaled by how far that direction points along "
                         "their ray, keeping 5 mm between the seen points and the near finger (default "
-                        + ("0: off" if FAR_SHIFT is None else f"{FAR_SHIFT * 1000:g}") + ")")
+                        + _off_mm_words(FAR_SHIFT) + ")")
     c.add_argument("--hidden-width-mm", type=float, default=_off_mm(HIDDEN_WIDTH), metavar="MM",
                    help="from a single view, drop the grasps whose width on the cloud plus this many millimetres, "
                         "times how far their closing direction points along the camera's ray (level), exceeds the "
                         "width limit: the view hides the far side of what it closes on (fused views get no "
                         "allowance; default "
-                        + ("0: off" if HIDDEN_WIDTH is None else f"{HIDDEN_WIDTH * 1000:g}") + ")")
+                        + _off_mm_words(HIDDEN_WIDTH) + ")")
     c.add_argument("--max-mirror-span-mm", type=float, default=_off_mm(MAX_MIRROR_SPAN),
                    help="drop the grasps whose span, with the far side taken as the near side's mirror image "
                         "(a single view sees a lying cylinder's far side only above its widest section), is wider "
-                        "than this many millimetres (default " + ("0: off" if MAX_MIRROR_SPAN is None
-                                                                  else f"{MAX_MIRROR_SPAN * 1000:g}")
+                        "than this many millimetres (default " + _off_mm_words(MAX_MIRROR_SPAN)
                         + "; 65 is the width limit)")
     c.add_argument("--slide-when-empty-mm", type=float, default=_off_mm(SLIDE_WHEN_EMPTY), metavar="MM",
                    help="when the searches leave no grasp, search once more with every hand the Panda check rejects "
                         "slid along its hand axis, up to this many millimetres, to where it clears what it touched "
-                        "(a tray's wall beside an object; default " + ("0: off" if SLIDE_WHEN_EMPTY is None
-                                                                       else f"{SLIDE_WHEN_EMPTY * 1000:g}") + ")")
+                        "(a tray's wall beside an object; default " + _off_mm_words(SLIDE_WHEN_EMPTY) + ")")
     c.add_argument("--max-pad-tilt-deg", type=float, metavar="DEG",
                    default=0.0 if MAX_PAD_TILT is None else round(math.degrees(MAX_PAD_TILT), 6),
                    help="drop the grasps whose pads would close on a surface turned more than this from facing "
@@ -510,7 +513,7 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--min-span-mm", type=float, default=_off_mm(MIN_SPAN), metavar="MM",
                    help="drop the grasps whose fingers, at the fitted pose, would close on less than this many "
                         "millimetres of cloud (an object held thinner than the success test's opening fails it; "
-                        "default " + ("0: off" if MIN_SPAN is None else f"{MIN_SPAN * 1000:g}") + ")")
+                        "default " + _off_mm_words(MIN_SPAN) + ")")
     c.add_argument("--reflect", default=",".join(REFLECTIONS) or "none", metavar="NAMES",
                    help="score each hand also on the images of its frame reflected across its closing plane "
                         "(closing), across its fingers' middle plane (axis) or both (closing+axis), comma separated, "
@@ -523,7 +526,7 @@ def _add_bench_clutter_parser(bsub) -> None:
     c.add_argument("--max-lever-mm", type=float, default=_off_mm(MAX_LEVER), metavar="MM",
                    help="within each selection pass, first the grasps whose object's weight, estimated from the "
                         "cloud's points joined to those between the fingers, hangs at most this many millimetres "
-                        "off the line between the pads (default " + ("0: off" if MAX_LEVER is None else f"{MAX_LEVER * 1000:g}") + ")")
+                        "off the line between the pads (default " + _off_mm_words(MAX_LEVER) + ")")
     c.add_argument("--cluster", action=argparse.BooleanOptionalAction, default=False,
                    help="the original's clustering in selection: hands with axes within 12 degrees and centres "
                         "within 5 cm and 5 mm of each other's axis form a cluster, and its best hand is ranked by the "
