@@ -40,7 +40,7 @@ def write_atomic(path, write: Callable, binary: bool = True) -> None:
     """Call ``write(file)`` on a temporary file beside ``path``, flush it to disk, then rename it
     to ``path``.
 
-    The file gets the usual permissions (0666 less the umask; ``mkstemp`` alone would give 0600).
+    A new file gets the usual permissions (0666 less the umask; ``mkstemp`` alone would give 0600).
     On any failure the temporary file is removed and an OSError becomes a one-line GpdInputError
     naming ``path``. A ``path`` that exists and is not a regular file (``/dev/null``,
     ``/dev/stdout``, a named pipe) is written to directly: renaming onto it would put a regular
