@@ -142,7 +142,10 @@ MAX_SEARCHES = 3
 #: None: off). Off: with 0.05 on the YCB test objects (5 x 10 VGN rounds, 3 searches) piles gave
 #: GSR 76.6 +/- 6.9 and DR 68.2 against 76.6 and 67.8 without, packed 85.0 +/- 11.3 and 68.5
 #: against 83.4 and 67.3. The 0.05 came from the retries on the same object in earlier runs:
-#: within 22 mm of the failed grasp 2 of 14 succeeded, beyond 55 mm 5 of 8.
+#: within 22 mm of the failed grasp 2 of 14 succeeded, beyond 55 mm 5 of 8. With the pad-tilt
+#: limit, over the 100 x 5 pile rounds, retries within 25 mm lifted 21 of 79 and those beyond 50 mm
+#: 100 of 138; yet 0.05 gave piles (rounds 0-29 x 5) GSR 82.8 +/- 3.8 and DR 80.0 against 82.9 and
+#: 79.6: 30 of its 83 retries had no hand farther away in their pass (experiments/README.md).
 AVOID_RADIUS = None
 
 #: Whether the selection tiers put the first tier's conditions (seen, inner faces seen, pads
