@@ -1589,12 +1589,39 @@ def test_round_ends_when_cleared():
     assert log["end"] == "cleared"
     assert sorted(log["removed"]) == sorted(log["objects"]) and len(log["objects"]) == 2
     assert all(a["success"] for a in log["attempts"])
+    assert log["left"] == []
 
 
 def test_round_ends_after_two_consecutive_failures_vgn():
     log = _round(AirPlanner(), clutter.vgn_protocol("packed"))
     assert log["end"] == "consecutive_failures"
     assert [a["failure"] for a in log["attempts"]] == ["missed", "missed"]
+    # nothing lifted: every object is left, where the packed scene stood it (no walls, inside)
+    assert [o["name"] for o in log["left"]] == log["objects"]
+    assert not any(o["on_wall"] or o["past_workspace"] for o in log["left"])
+
+
+def test_leftovers_on_analytic_boxes_in_a_tray():
+    """:func:`clutter.leftovers` on boxes at rest in a tray of 15 cm inner half side: its bounds
+    are the mesh's (a box on the floor: exactly its extents about its centre), a box 1 mm from
+    the wall rests on it and one 2 cm away does not, and a plank lying across the rim reaches
+    past the workspace while the boxes inside do not."""
+    with SimWorld() as world:
+        world.add_walls((0.0, 0.0), 0.15, 0.04)
+        T = np.eye(4)
+        for name, extents, xyz in (("middle", (0.04, 0.04, 0.04), (0.0, 0.0, 0.02)),
+                                   ("by_wall", (0.04, 0.04, 0.04), (0.15 - 0.021, 0.05, 0.02)),
+                                   ("near_wall", (0.04, 0.04, 0.04), (0.15 - 0.04, -0.06, 0.02)),
+                                   ("plank", (0.02, 0.12, 0.01), (-0.05, 0.14, 0.045))):
+            T[:3, 3] = xyz
+            world.add_object(trimesh.creation.box(extents=extents), T, name)
+        left = {o["name"]: o for o in clutter.leftovers(world, 0.15)}
+    assert list(left) == ["middle", "by_wall", "near_wall", "plank"]
+    np.testing.assert_allclose(left["middle"]["lo"], [-0.02, -0.02, 0.0], atol=1e-6)
+    np.testing.assert_allclose(left["middle"]["hi"], [0.02, 0.02, 0.04], atol=1e-6)
+    assert [left[k]["on_wall"] for k in left] == [False, True, False, True]
+    assert [left[k]["past_workspace"] for k in left] == [False, False, False, True]
+    assert clutter.WALL_CONTACT == 0.002
 
 
 def test_round_tells_a_closed_loop_planner_each_outcome():
@@ -1705,6 +1732,13 @@ def test_summarise_hand_made_log():
     assert s["held_thin"] == {"missed": 1}
     assert s["ends"] == {"cleared": 1, "no_grasp": 1}
     assert s["wrong_object"] == 1 and s["fell_out"] == 1 and s["seconds_per_round"] == 15.0
+    # rounds made before the leftovers were recorded: no counts rather than zeros
+    assert (s["left"], s["left_on_wall"], s["left_past_workspace"]) == (None, None, None)
+    rounds[0]["left"] = []
+    rounds[1]["left"] = [{"name": "d", "on_wall": True, "past_workspace": True},
+                         {"name": "e", "on_wall": True, "past_workspace": False}]
+    s = clutter.summarise(rounds)
+    assert (s["left"], s["left_on_wall"], s["left_past_workspace"]) == (2, 2, 1)
     assert clutter.mean_std([0.5, 1.0, None]) == (0.75, 0.25)
 
 

@@ -343,6 +343,9 @@ def _print_clutter(res: dict, label: str) -> None:
     print(format_table(res, label))
     print(f"failures: {o['failures']}; round endings: {o['ends']}; objects fallen out: {o['fell_out']}; "
           f"wrong object lifted: {o['wrong_object']}; {o['seconds_per_round']:.1f} s per round")
+    if o.get("left"):
+        print(f"objects left at the end: {o['left']}, {o['left_on_wall']} resting on a wall, "
+              f"{o['left_past_workspace']} reaching past the workspace")
     if o.get("empty_plans"):
         print(f"empty plans: {o['empty_plans']}, by the stage that left none: {o.get('empty_plan_stages', {})}")
     if o.get("squeezed"):

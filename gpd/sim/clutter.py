@@ -126,7 +126,8 @@ def camera_poses(kind: str, target) -> np.ndarray:
 @dataclass
 class RoundLog:
     """One round: the objects present after the scene settled (``scales``: the factor each one's
-    mesh was scaled by, in the same order), each attempt, and why it ended."""
+    mesh was scaled by, in the same order), each attempt, why it ended, and where the objects
+    it left lay then (``left``, :func:`leftovers`)."""
 
     index: int
     objects: list[str]
@@ -138,12 +139,37 @@ class RoundLog:
     dropped_at_setup: list[str] = field(default_factory=list)
     end: str = ""
     seconds: float = 0.0
+    left: list[dict] = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return {"index": self.index, "seed": self.seed, "objects": list(self.objects),
                 "scales": [round(float(v), 4) for v in self.scales], "attempts": list(self.attempts),
                 "removed": list(self.removed), "fell_out": list(self.fell_out),
-                "dropped_at_setup": list(self.dropped_at_setup), "end": self.end, "seconds": round(self.seconds, 2)}
+                "dropped_at_setup": list(self.dropped_at_setup), "end": self.end, "seconds": round(self.seconds, 2),
+                "left": [dict(o) for o in self.left]}
+
+
+#: Metres: an object left at the end of a round that comes this close to a wall rests on it
+#: (:func:`leftovers`).
+WALL_CONTACT = 0.002
+
+
+def leftovers(world, workspace_half: float, wall_contact: float = WALL_CONTACT) -> list[dict]:
+    """Where each object still in ``world`` (:class:`gpd.sim.world.SimWorld`) lies, as JSON-ready
+    dicts: ``name``; ``lo`` and ``hi``, its mesh's world-frame bounding box (metres, (3,)
+    each); ``on_wall``, whether its collision shape comes within ``wall_contact`` metres of a
+    wall (a tool leaning on the tray's rim); and ``past_workspace``, whether the box reaches more
+    than ``wall_contact`` past the square ``+/- workspace_half`` metres about the origin, where
+    the planner's cloud is cropped (so part of the object is never seen; the tray's inner walls
+    stand on that square, and an object pressed against one is not past it)."""
+    out = []
+    for o, mesh in zip(world.objects, world.meshes_in_world()):
+        lo, hi = mesh.bounds
+        on_wall = any(world.contacts(o.body, w, max_distance=wall_contact) for w in world.walls)
+        past = bool(np.any(np.abs(np.concatenate([lo[:2], hi[:2]])) > workspace_half + wall_contact))
+        out.append({"name": o.name, "lo": np.round(lo, 4).tolist(), "hi": np.round(hi, 4).tolist(),
+                    "on_wall": bool(on_wall), "past_workspace": past})
+    return out
 
 
 def cloud_has_objects(cloud, workspace, min_points: int = 50, above: float = 0.005) -> bool:
@@ -252,6 +278,7 @@ def run_round(planner: Callable[[Observation], object], meshes: Sequence, names:
             if protocol.same_failure_limit is not None and same[2] >= protocol.same_failure_limit:
                 log.end = "same_failure"
                 break
+        log.left = leftovers(world, protocol.workspace_half)
     log.seconds = time.perf_counter() - t0
     return log
 
@@ -318,7 +345,10 @@ def summarise(rounds: Sequence[dict]) -> dict:
     failure class) with a finger pushing the object out past the tips once closed
     (:func:`gpd.sim.hand.squeezed_out`; attempts logged before that was recorded count as not),
     and ``held_thin``: the failures by class after which an object was still held, closed to the
-    success threshold or less (:class:`gpd.sim.execute.AttemptResult`; the same for old logs)."""
+    success threshold or less (:class:`gpd.sim.execute.AttemptResult`; the same for old logs),
+    and the objects the rounds left (``left``) with how many rested on a wall (``left_on_wall``)
+    or reached past the workspace (``left_past_workspace``; :func:`leftovers`), all three None
+    when a round does not record them (a file made before they were)."""
     objects = sum(len(r["objects"]) for r in rounds)
     attempts = [a for r in rounds for a in r["attempts"] if a.get("planned", True)]
     empty = [a for r in rounds for a in r["attempts"] if not a.get("planned", True)]
@@ -338,6 +368,8 @@ def summarise(rounds: Sequence[dict]) -> dict:
     ends: dict[str, int] = {}
     for r in rounds:
         ends[r["end"]] = ends.get(r["end"], 0) + 1
+    recorded = all("left" in r for r in rounds)
+    left = [o for r in rounds for o in r.get("left", ())]
     return {"rounds": len(rounds), "objects": objects, "attempts": len(attempts), "successes": successes,
             "success_rate": successes / len(attempts) if attempts else None,
             "cleared_rate": removed / objects if objects else None, "removed": removed,
@@ -345,6 +377,9 @@ def summarise(rounds: Sequence[dict]) -> dict:
             "wrong_object": sum(1 for a in attempts if a.get("wrong_object")),
             "failures": failures, "squeezed": dict(sorted(squeezed.items())), "held_thin": held_thin,
             "ends": dict(sorted(ends.items())),
+            "left": len(left) if recorded else None,
+            "left_on_wall": sum(1 for o in left if o["on_wall"]) if recorded else None,
+            "left_past_workspace": sum(1 for o in left if o["past_workspace"]) if recorded else None,
             "empty_plans": len(empty),
             "empty_plan_stages": {k: stages[k] for k in EMPTY_PLAN_STAGES if k in stages},
             "seconds_per_round": float(np.mean([r["seconds"] for r in rounds])) if rounds else None}
@@ -494,6 +529,6 @@ def format_table(result: dict, label: str) -> str:
             f"{pct(o['cleared_rate'])} | {pm(o['gsr_mean'], o['gsr_std'])} | {pm(o['dr_mean'], o['dr_std'])} |")
 
 
-__all__ = ["EMPTY_PLAN_STAGES", "Protocol", "RoundLog", "VGN_OBJECT_SCALE", "camera_poses", "cloud_has_objects", "draw_objects",
+__all__ = ["EMPTY_PLAN_STAGES", "Protocol", "RoundLog", "VGN_OBJECT_SCALE", "WALL_CONTACT", "leftovers", "camera_poses", "cloud_has_objects", "draw_objects",
            "empty_plan_stage", "failure_counts", "format_table", "mean_std", "overall_summary",
            "paper_protocol", "play_round", "protocol_execution", "round_rng", "run_benchmark", "SUCCESS_OPENINGS", "run_round", "summarise", "vgn_protocol"]
