@@ -1815,7 +1815,7 @@ def test_merge_results_of_disjoint_seeds_recomputes_the_totals_and_the_spread():
                                       ("min_span", None, 0.004), ("reflections", [], ["closing"]), ("score_fitted", False, True),
                                       ("success_opening", 0.008, 0.0), ("hidden_width", None, 0.01),
                                       ("round_width", False, True), ("cluster", False, True), ("max_lever", None, 0.045),
-                                      ("max_pad_tilt", None, 0.675)):
+                                      ("max_pad_tilt", None, 0.675), ("rim", None, 0.05)):
         assert merge_results([a, {**newer_b, key: earlier_value}], ["a.json", "b.json"])["overall"] == m["overall"]
         with pytest.raises(GpdInputError, match=rf"^b\.json: {key} differs"):
             merge_results([a, {**newer_b, key: other}], ["a.json", "b.json"])
@@ -1998,7 +1998,9 @@ def test_cli_bench_clutter_tiny_round(tmp_path):
     assert res["first_round"] == 0 and res["thin_last"] is None and res["far_shift"] is None  # the defaults, recorded
     assert res["max_mirror_span"] is None and res["depth_every_tier"] is False and res["slide_when_empty"] is None
     assert res["max_round_lean"] is None and res["min_span"] is None and res["reflections"] == []
-    assert res["score_fitted"] is False and res["cluster"] is False and res["max_lever"] is None
+    assert res["score_fitted"] is False and res["cluster"] is False and res["max_lever"] is None and res["rim"] is None
+    left = res["per_seed"][0]["rounds"][0]["left"]  # the objects left, counted in the summary
+    assert res["overall"]["left"] == len(left) == 1 - res["overall"]["removed"] - res["overall"]["fell_out"]
     assert res["max_pad_tilt"] == math.radians(38.7)  # on by default: the friction cone's atan 0.8, to 0.1 degree
     assert res["success_opening"] == 0.008  # VGN's 10% of the Panda's opening, in metres
     assert (res["physics"]["vhacd_concavity"], res["physics"]["vhacd_resolution"]) == (0.0005, 1_000_000)
@@ -2105,7 +2107,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
                         ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
                         ("--pool-width-mm", "0"), ("--pool-width-mm", "81"),
-                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--slide-when-empty-mm", "1"), ("--slide-when-empty-mm", "41"), ("--max-round-lean-deg", "-1"), ("--max-round-lean-deg", "90"), ("--max-pad-tilt-deg", "-1"), ("--max-pad-tilt-deg", "90"), ("--min-span-mm", "-1"), ("--min-span-mm", "81"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000"), ("--reflect", "approach"), ("--reflect", "axis,axis")):
+                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--slide-when-empty-mm", "1"), ("--slide-when-empty-mm", "41"), ("--max-round-lean-deg", "-1"), ("--max-round-lean-deg", "90"), ("--max-pad-tilt-deg", "-1"), ("--max-pad-tilt-deg", "90"), ("--min-span-mm", "-1"), ("--min-span-mm", "81"), ("--rim-mm", "-1"), ("--rim-mm", "101"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000"), ("--reflect", "approach"), ("--reflect", "axis,axis")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],
@@ -2384,6 +2386,32 @@ def test_closing_region_holding_a_wall_is_detected():
     inside = top_grasp(0.0, 0.0, 0.045, closing=(1.0, 0.0, 0.0))    # 15 cm away from it
     got = obstacle_between_fingers(np.stack([across, inside]), [wall], HandGeometry())
     assert got.tolist() == [True, False]
+
+
+def test_rim_region_reaches_past_the_workspace_and_keeps_off_the_walls():
+    """:func:`rim_region` on analytic points beside a wall 1 cm thick whose inner face stands on
+    the workspace's side (x = 0.15): a point in the middle, one over the rim 3 cm outside, one 5 mm
+    from the wall's face and one on its top are judged by the grown box and the 1 cm clearance;
+    the same points with no obstacle, by the box alone. A planner refuses a rim that is not
+    positive metres."""
+    from gpd.sim.planners import RIM, RIM_CLEARANCE, planner_from_name, rim_region
+
+    assert RIM is None and RIM_CLEARANCE == 0.01
+    wall = trimesh.creation.box(extents=(0.01, 0.32, 0.04), transform=np.array(
+        [[1, 0, 0, 0.155], [0, 1, 0, 0], [0, 0, 1, 0.02], [0, 0, 0, 1.0]]))
+    ws = (-0.15, 0.15, -0.15, 0.15, 0.0, 0.3)
+    pts = np.array([[0.0, 0.0, 0.02],      # the middle of the tray
+                    [0.18, 0.0, 0.06],     # over the rim, 3 cm past the workspace, 2 cm over the wall
+                    [0.145, 0.0, 0.02],    # 5 mm from the wall's inner face
+                    [0.155, 0.0, 0.041],   # on the wall's top
+                    [0.22, 0.0, 0.06]])    # 7 cm past the workspace
+    roi = rim_region(pts, ws, 0.05, [wall])
+    assert roi.box == (-0.2, 0.2, -0.2, 0.2, 0.0, 0.3)
+    assert roi.contains(pts).tolist() == [True, True, False, False, False]
+    assert rim_region(pts, ws, 0.05).contains(pts).tolist() == [True, True, True, True, False]
+    for bad in (0.0, -0.01, float("nan")):
+        with pytest.raises(ValueError, match="rim"):
+            planner_from_name("antipodal", np.random.default_rng(0), reflections=(), rim=bad)
 
 
 def test_cloud_has_objects_counts_points_above_the_table():

@@ -199,6 +199,7 @@ def cmd_bench_clutter(args) -> int:
     max_mirror_span = _mm_or_off("--max-mirror-span-mm", args.max_mirror_span_mm, 80, "the limit")
     hidden_width = _mm_or_off("--hidden-width-mm", args.hidden_width_mm, 40, "the view's allowance")
     slide_when_empty = _mm_or_off("--slide-when-empty-mm", args.slide_when_empty_mm, 40, "the slide")
+    rim = _mm_or_off("--rim-mm", args.rim_mm, 100, "the rim")
     if slide_when_empty is not None and slide_when_empty < SLIDE_STEP:
         raise GpdInputError(f"--slide-when-empty-mm: must be 0 (off) or at least the {SLIDE_STEP * 1000:g} mm step, "
                             f"got {args.slide_when_empty_mm:g}")
@@ -292,7 +293,7 @@ def cmd_bench_clutter(args) -> int:
                                 max_pad_tilt=max_pad_tilt,
                                 min_span=min_span, reflections=reflections, score_fitted=args.score_fitted,
                                 hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster,
-                                max_lever=max_lever)
+                                max_lever=max_lever, rim=rim)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -326,7 +327,7 @@ def cmd_bench_clutter(args) -> int:
                max_round_lean=max_round_lean, min_span=min_span, max_pad_tilt=max_pad_tilt,
                reflections=list(reflections), score_fitted=args.score_fitted,
                hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster, max_lever=max_lever,
-               search_floor=search_floor,
+               rim=rim, search_floor=search_floor,
                objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label, workers=args.workers)
     _print_clutter(res, label)
@@ -369,7 +370,7 @@ def _add_bench_clutter_parser(bsub) -> None:
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, HIDDEN_WIDTH, ROUND_WIDTH, MAX_MIRROR_SPAN,
                                 DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN, MIN_SPAN, REFLECTIONS, SCORE_FITTED, MAX_LEVER,
-                                MAX_PAD_TILT)
+                                MAX_PAD_TILT, RIM, RIM_CLEARANCE)
     from ..sim.execute import SUCCESS_OPENING
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
@@ -497,6 +498,11 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "(a single view sees a lying cylinder's far side only above its widest section), is wider "
                         "than this many millimetres (default " + _off_mm_words(MAX_MIRROR_SPAN)
                         + "; 65 is the width limit)")
+    c.add_argument("--rim-mm", type=float, default=_off_mm(RIM), metavar="MM",
+                   help="sample up to this many millimetres past the workspace's sides, with the sample points "
+                        f"{RIM_CLEARANCE * 1000:g} mm or more from the walls, and crop the cloud as much wider: an "
+                        "object leaning on the tray's rim can be held by its part over the rim (default "
+                        + _off_mm_words(RIM) + "; at most 100)")
     c.add_argument("--slide-when-empty-mm", type=float, default=_off_mm(SLIDE_WHEN_EMPTY), metavar="MM",
                    help="when the searches leave no grasp, search once more with every hand the Panda check rejects "
                         "slid along its hand axis, up to this many millimetres, to where it clears what it touched "

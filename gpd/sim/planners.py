@@ -347,6 +347,17 @@ SLIDE_WHEN_EMPTY = None
 #: Metres: the step of ``slide_when_empty``'s slides.
 SLIDE_STEP = 0.0025
 
+#: Metres or None (off): how far past the workspace's sides the planner samples and crops its
+#: cloud, with the sample points kept :data:`RIM_CLEARANCE` clear of the known obstacles (the
+#: tray's walls), so that an object leaning on the tray's rim can be held by its part over the
+#: rim (``rim``). In the paper's tray, 4 of the 15 objects left in 25 trays (seeds 0-4 x 5, the
+#: default planner) reached past the workspace over a wall: a fork, a spoon, a sponge and a
+#: gelatin box (experiments/README.md).
+RIM = None
+
+#: Metres: with ``rim``, the sample points lie at least this far from every obstacle's surface.
+RIM_CLEARANCE = 0.01
+
 #: The score under which the simulated planners drop a scored hand before selection
 #: (:func:`sim_config` ``min_score``; the LeNet's output is a probability). 0.7 (with a 10 mm
 #: span check, :data:`MAX_EXTRA_SPAN`) left the first tier's success where it was (piles 86.4%
@@ -647,6 +658,26 @@ def _surface_grid(mesh, spacing: float) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros((0, 3))
 
 
+def rim_region(points: np.ndarray, workspace, rim: float, obstacles=(), clearance: float = RIM_CLEARANCE,
+               spacing: float = 0.004, radius: float = 0.003) -> RegionOfInterest:
+    """Where the planner with ``rim`` draws samples: the ``workspace`` box (xmin, xmax, ymin,
+    ymax, zmin, zmax, metres) grown by ``rim`` metres on its four sides, and there only within
+    ``radius`` of the ``points`` (N, 3, the observed cloud, same frame) that lie more than
+    ``clearance`` metres from every obstacle's surface (meshes; sampled on a grid of about
+    ``spacing`` metres, :func:`_surface_grid`), so that none is drawn on a tray's walls. With no
+    obstacles, the grown box alone."""
+    x0, x1, y0, y1, z0, z1 = (float(v) for v in workspace)
+    box = (x0 - rim, x1 + rim, y0 - rim, y1 + rim, z0, z1)
+    if not len(obstacles):
+        return RegionOfInterest.from_box(box)
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    surface = np.concatenate([_surface_grid(m, spacing) for m in obstacles])
+    gap, _ = cKDTree(surface).query(pts, k=1)
+    return RegionOfInterest(box=box, seeds=pts[gap > clearance], radius=radius)
+
+
 def workspace_unobserved(cloud: Cloud, workspace, margin: float = 0.05, voxel: float = 0.003, length: float = 0.10):
     """The unobserved volume (:func:`gpd.encoding.unobserved.unobserved_volume`: behind what the
     cameras saw, ``length`` metres deep, ``voxel`` metres cells) over ``workspace`` (xmin, xmax,
@@ -806,6 +837,9 @@ class GpdPlanner:
         roi_inset: samples are drawn only inside the workspace shrunk by this many metres (the
             region of interest), so that none lies on a tray's walls; and a grasp whose closing
             region holds part of a known obstacle (a wall between the fingers) is dropped.
+        rim: metres or None (:data:`RIM`); instead of ``roi_inset``, samples are drawn up to
+            this far past the workspace's sides, at least :data:`RIM_CLEARANCE` from every known
+            obstacle, and the cloud is cropped this much wider too (:func:`rim_region`).
     """
 
     def __init__(self, scorer, config: Config, rng: np.random.Generator, strategy: str = "select",
@@ -827,13 +861,16 @@ class GpdPlanner:
                  max_round_lean: float | None = MAX_ROUND_LEAN, min_span: float | None = MIN_SPAN,
                  max_pad_tilt: float | None = MAX_PAD_TILT,
                  score_fitted: bool = SCORE_FITTED, hidden_width: float | None = HIDDEN_WIDTH,
-                 round_width: bool = ROUND_WIDTH):
+                 round_width: bool = ROUND_WIDTH, rim: float | None = RIM):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
         self.strategy, self.margin = strategy, float(margin)
         self.panda_check = bool(panda_check)
         self.roi_inset = float(roi_inset)
+        if rim is not None and not (math.isfinite(rim) and rim > 0):
+            raise ValueError(f"GpdPlanner: rim must be positive metres or None, got {rim}")
+        self.rim = None if rim is None else float(rim)
         self.max_advance = float(max_advance)
         self.centre, self.min_overlap = bool(centre), float(min_overlap)
         self.fallback_overlap = None if fallback_overlap is None else float(fallback_overlap)
@@ -1139,7 +1176,9 @@ class GpdPlanner:
 
         if keep_images and not self.scorer.needs_images:
             raise ValueError("GpdPlanner.feasible: keep_images needs a scorer that scores images")
-        ws = np.asarray(obs.workspace, dtype=np.float64) + self.margin * np.array([-1, 1, -1, 1, -1, 1])
+        grow = np.array([-1, 1, -1, 1, -1, 1]) * np.array([1, 1, 1, 1, 0, 0])  # the sides, not the top or bottom
+        ws = (np.asarray(obs.workspace, dtype=np.float64) + self.margin * np.array([-1, 1, -1, 1, -1, 1])
+              + (0.0 if self.rim is None else self.rim) * grow)
         cfg = self.config.replace(preprocess=dataclasses.replace(self.config.preprocess, workspace=tuple(ws)))
         if self.strategy == "random":
             cfg = cfg.replace(selection=dataclasses.replace(cfg.selection, top_k=10 ** 9, height_weight=0.0,
@@ -1148,6 +1187,8 @@ class GpdPlanner:
         x0, x1, y0, y1, z0, z1 = obs.workspace
         d = self.roi_inset
         roi = RegionOfInterest.from_box((x0 + d, x1 - d, y0 + d, y1 - d, z0, z1))
+        if self.rim is not None:
+            roi = rim_region(obs.cloud.points, obs.workspace, self.rim, obs.obstacles)
         cand = find_candidates(obs.cloud, cfg, self.rng, roi=roi, label=not self.scorer.needs_images,
                                preprocessed=self._preprocessed(obs.cloud, cfg.preprocess))
         grasps = cand.grasps
@@ -1380,4 +1421,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "HIDDEN_WIDTH", "view_cosine", "fits_the_view", "ROUND_WIDTH", "MAX_MIRROR_SPAN", "MAX_LEVER", "MAX_ROUND_LEAN", "MIN_SPAN", "MAX_PAD_TILT", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "THIN_LAST", "Observation", "SCORE_FITTED", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "HIDDEN_WIDTH", "view_cosine", "fits_the_view", "ROUND_WIDTH", "MAX_MIRROR_SPAN", "MAX_LEVER", "MAX_ROUND_LEAN", "MIN_SPAN", "MAX_PAD_TILT", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "RIM", "RIM_CLEARANCE", "rim_region", "THIN_LAST", "Observation", "SCORE_FITTED", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
