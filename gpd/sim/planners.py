@@ -640,8 +640,12 @@ def obstacle_between_fingers(T_cloud_hand: np.ndarray, obstacles, hand, spacing:
     (:func:`gpd.sampling.collision.points_in_boxes` with the closing region as the only box)."""
     from ..sampling.collision import points_in_boxes
 
-    pts = np.concatenate([_surface_grid(m, spacing) for m in obstacles]) if len(obstacles) else np.zeros((0, 3))
-    return points_in_boxes(T_cloud_hand, pts, [hand.closing_region()])
+    return points_in_boxes(T_cloud_hand, _obstacle_surface(obstacles, spacing), [hand.closing_region()])
+
+
+def _obstacle_surface(obstacles, spacing: float) -> np.ndarray:
+    """(K, 3) points on the surfaces of all ``obstacles`` (meshes), :func:`_surface_grid` of each."""
+    return np.concatenate([_surface_grid(m, spacing) for m in obstacles]) if len(obstacles) else np.zeros((0, 3))
 
 
 def _surface_grid(mesh, spacing: float) -> np.ndarray:
@@ -673,8 +677,7 @@ def rim_region(points: np.ndarray, workspace, rim: float, obstacles=(), clearanc
     from scipy.spatial import cKDTree
 
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    surface = np.concatenate([_surface_grid(m, spacing) for m in obstacles])
-    gap, _ = cKDTree(surface).query(pts, k=1)
+    gap, _ = cKDTree(_obstacle_surface(obstacles, spacing)).query(pts, k=1)
     return RegionOfInterest(box=box, seeds=pts[gap > clearance], radius=radius)
 
 
@@ -1176,9 +1179,9 @@ class GpdPlanner:
 
         if keep_images and not self.scorer.needs_images:
             raise ValueError("GpdPlanner.feasible: keep_images needs a scorer that scores images")
-        grow = np.array([-1, 1, -1, 1, -1, 1]) * np.array([1, 1, 1, 1, 0, 0])  # the sides, not the top or bottom
+        sides = np.array([-1, 1, -1, 1, 0, 0])  # the rim grows the crop on the sides, not the top or bottom
         ws = (np.asarray(obs.workspace, dtype=np.float64) + self.margin * np.array([-1, 1, -1, 1, -1, 1])
-              + (0.0 if self.rim is None else self.rim) * grow)
+              + (0.0 if self.rim is None else self.rim) * sides)
         cfg = self.config.replace(preprocess=dataclasses.replace(self.config.preprocess, workspace=tuple(ws)))
         if self.strategy == "random":
             cfg = cfg.replace(selection=dataclasses.replace(cfg.selection, top_k=10 ** 9, height_weight=0.0,
@@ -1186,8 +1189,9 @@ class GpdPlanner:
         # Algorithm 1 as gpd detect runs it, with the robot's own check between scoring and selection
         x0, x1, y0, y1, z0, z1 = obs.workspace
         d = self.roi_inset
-        roi = RegionOfInterest.from_box((x0 + d, x1 - d, y0 + d, y1 - d, z0, z1))
-        if self.rim is not None:
+        if self.rim is None:
+            roi = RegionOfInterest.from_box((x0 + d, x1 - d, y0 + d, y1 - d, z0, z1))
+        else:
             roi = rim_region(obs.cloud.points, obs.workspace, self.rim, obs.obstacles)
         cand = find_candidates(obs.cloud, cfg, self.rng, roi=roi, label=not self.scorer.needs_images,
                                preprocessed=self._preprocessed(obs.cloud, cfg.preprocess))
