@@ -2409,6 +2409,9 @@ def test_rim_region_reaches_past_the_workspace_and_keeps_off_the_walls():
     assert roi.box == (-0.2, 0.2, -0.2, 0.2, 0.0, 0.3)
     assert roi.contains(pts).tolist() == [True, True, False, False, False]
     assert rim_region(pts, ws, 0.05).contains(pts).tolist() == [True, True, True, True, False]
+    # The seeds are exactly the points inside the grown box and clear of the wall: the middle
+    # and the point over the rim (the one 7 cm out is no seed).
+    assert roi.seeds.tolist() == pts[:2].tolist()
     for bad in (0.0, -0.01, float("nan")):
         with pytest.raises(ValueError, match="rim"):
             planner_from_name("antipodal", np.random.default_rng(0), reflections=(), rim=bad)

@@ -677,7 +677,11 @@ def rim_region(points: np.ndarray, workspace, rim: float, obstacles=(), clearanc
     from scipy.spatial import cKDTree
 
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    gap, _ = cKDTree(_obstacle_surface(obstacles, spacing)).query(pts, k=1)
+    lo, hi = np.array(box[0::2]) - radius, np.array(box[1::2]) + radius
+    pts = pts[np.all((pts >= lo) & (pts <= hi), axis=1)]
+    # Bounded: a point with no surface point within the clearance gets inf at once, where an
+    # unbounded nearest-neighbour search from far off the walls visits much of the tree.
+    gap, _ = cKDTree(_obstacle_surface(obstacles, spacing)).query(pts, k=1, distance_upper_bound=clearance * (1 + 1e-9) + 1e-12)
     return RegionOfInterest(box=box, seeds=pts[gap > clearance], radius=radius)
 
 
