@@ -2412,6 +2412,11 @@ def test_rim_region_reaches_past_the_workspace_and_keeps_off_the_walls():
     # The seeds are exactly the points inside the grown box and clear of the wall: the middle
     # and the point over the rim (the one 7 cm out is no seed).
     assert roi.seeds.tolist() == pts[:2].tolist()
+    # The square the crop and the unobserved volume are built over: grown on the sides only.
+    ws_arr = np.array(ws)
+    assert planner_from_name("antipodal", np.random.default_rng(0), reflections=(), rim=0.05).reach(ws).tolist() == [
+        -0.2, 0.2, -0.2, 0.2, 0.0, 0.3]
+    assert (planner_from_name("antipodal", np.random.default_rng(0), reflections=()).reach(ws) == ws_arr).all()
     for bad in (0.0, -0.01, float("nan")):
         with pytest.raises(ValueError, match="rim"):
             planner_from_name("antipodal", np.random.default_rng(0), reflections=(), rim=bad)

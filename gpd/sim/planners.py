@@ -846,7 +846,9 @@ class GpdPlanner:
             region holds part of a known obstacle (a wall between the fingers) is dropped.
         rim: metres or None (:data:`RIM`); instead of ``roi_inset``, samples are drawn up to
             this far past the workspace's sides, at least :data:`RIM_CLEARANCE` from every known
-            obstacle, and the cloud is cropped this much wider too (:func:`rim_region`).
+            obstacle, and the cloud is cropped this much wider too (:func:`rim_region`); the
+            unobserved volume the tiers read (``max_unseen``) is built over that wider square
+            as well, since space outside it counts as seen (:meth:`reach`).
     """
 
     def __init__(self, scorer, config: Config, rng: np.random.Generator, strategy: str = "select",
@@ -1183,9 +1185,8 @@ class GpdPlanner:
 
         if keep_images and not self.scorer.needs_images:
             raise ValueError("GpdPlanner.feasible: keep_images needs a scorer that scores images")
-        sides = np.array([-1, 1, -1, 1, 0, 0])  # the rim grows the crop on the sides, not the top or bottom
-        ws = (np.asarray(obs.workspace, dtype=np.float64) + self.margin * np.array([-1, 1, -1, 1, -1, 1])
-              + (0.0 if self.rim is None else self.rim) * sides)
+        reach = self.reach(obs.workspace)
+        ws = reach + self.margin * np.array([-1, 1, -1, 1, -1, 1])
         cfg = self.config.replace(preprocess=dataclasses.replace(self.config.preprocess, workspace=tuple(ws)))
         if self.strategy == "random":
             cfg = cfg.replace(selection=dataclasses.replace(cfg.selection, top_k=10 ** 9, height_weight=0.0,
@@ -1268,7 +1269,7 @@ class GpdPlanner:
             scored = scored.with_scores((scored.score + again) / 2)
         unseen, face = np.zeros(len(scored)), None
         if self.max_unseen is not None and len(scored):
-            volume = self._unobserved(cand.cloud, obs.workspace)
+            volume = self._unobserved(cand.cloud, reach)  # over the rim too: outside it counts as seen
             unseen = panda_unseen(scored.T_cloud_hand, volume)
             if self.max_face_unseen is not None:
                 face = panda_face_unseen(scored.T_cloud_hand, volume)
@@ -1297,6 +1298,13 @@ class GpdPlanner:
         if self._step1 is None or self._step1[0] is not cloud or self._step1[1] != config:
             self._step1 = (cloud, config, preprocess(cloud, config))
         return self._step1[2]
+
+    def reach(self, workspace) -> np.ndarray:
+        """(6,) metres, xmin xmax ymin ymax zmin zmax: the ``workspace`` grown by ``rim`` on its
+        four sides (not the top or bottom), or the workspace itself with no rim; the crop (plus
+        ``margin``) and the unobserved volume (:func:`workspace_unobserved`) are built over it."""
+        sides = np.array([-1.0, 1.0, -1.0, 1.0, 0.0, 0.0])
+        return np.asarray(workspace, dtype=np.float64) + (0.0 if self.rim is None else self.rim) * sides
 
     def _unobserved(self, cloud: Cloud, workspace):
         """:func:`workspace_unobserved` of the preprocessed ``cloud`` over ``workspace`` with the
