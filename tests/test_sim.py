@@ -2404,13 +2404,15 @@ def test_rim_region_reaches_past_the_workspace_and_keeps_off_the_walls():
                     [0.18, 0.0, 0.06],     # over the rim, 3 cm past the workspace, 2 cm over the wall
                     [0.145, 0.0, 0.02],    # 5 mm from the wall's inner face
                     [0.155, 0.0, 0.041],   # on the wall's top
-                    [0.22, 0.0, 0.06]])    # 7 cm past the workspace
+                    [0.22, 0.0, 0.06],     # 7 cm past the workspace
+                    [0.18, 0.0, 0.02],     # on the table outside the wall, 2.5 cm from its outer face
+                    [0.18, 0.05, 0.045]])  # outside, 5 mm over the wall's top: not clear of it
     roi = rim_region(pts, ws, 0.05, [wall])
     assert roi.box == (-0.2, 0.2, -0.2, 0.2, 0.0, 0.3)
-    assert roi.contains(pts).tolist() == [True, True, False, False, False]
-    assert rim_region(pts, ws, 0.05).contains(pts).tolist() == [True, True, True, True, False]
-    # The seeds are exactly the points inside the grown box and clear of the wall: the middle
-    # and the point over the rim (the one 7 cm out is no seed).
+    assert roi.contains(pts).tolist() == [True, True, False, False, False, False, False]
+    assert rim_region(pts, ws, 0.05).contains(pts).tolist() == [True, True, True, True, False, True, True]
+    # The seeds are exactly the points inside the grown box, clear of the wall, and outside the
+    # workspace only over the wall's top: the middle and the point over the rim.
     assert roi.seeds.tolist() == pts[:2].tolist()
     # The square the crop and the unobserved volume are built over: grown on the sides only.
     ws_arr = np.array(ws)

@@ -668,20 +668,25 @@ def rim_region(points: np.ndarray, workspace, rim: float, obstacles=(), clearanc
     ymax, zmin, zmax, metres) grown by ``rim`` metres on its four sides, and there only within
     ``radius`` of the ``points`` (N, 3, the observed cloud, same frame) that lie more than
     ``clearance`` metres from every obstacle's surface (meshes; sampled on a grid of about
-    ``spacing`` metres, :func:`_surface_grid`), so that none is drawn on a tray's walls. With no
-    obstacles, the grown box alone."""
+    ``spacing`` metres, :func:`_surface_grid`), so that none is drawn on a tray's walls; and,
+    outside the workspace's own square, only among the points more than ``clearance`` over the
+    obstacles' top, so that none is drawn on the table round a tray, only on what leans over
+    its rim. With no obstacles, the grown box alone."""
     x0, x1, y0, y1, z0, z1 = (float(v) for v in workspace)
     box = (x0 - rim, x1 + rim, y0 - rim, y1 + rim, z0, z1)
     if not len(obstacles):
         return RegionOfInterest.from_box(box)
     from scipy.spatial import cKDTree
 
+    surface = _obstacle_surface(obstacles, spacing)
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     lo, hi = np.array(box[0::2]) - radius, np.array(box[1::2]) + radius
     pts = pts[np.all((pts >= lo) & (pts <= hi), axis=1)]
+    inside = (pts[:, 0] >= x0) & (pts[:, 0] <= x1) & (pts[:, 1] >= y0) & (pts[:, 1] <= y1)
+    pts = pts[inside | (pts[:, 2] > surface[:, 2].max() + clearance)]
     # Bounded: a point with no surface point within the clearance gets inf at once, where an
     # unbounded nearest-neighbour search from far off the walls visits much of the tree.
-    gap, _ = cKDTree(_obstacle_surface(obstacles, spacing)).query(pts, k=1, distance_upper_bound=clearance * (1 + 1e-9) + 1e-12)
+    gap, _ = cKDTree(surface).query(pts, k=1, distance_upper_bound=clearance * (1 + 1e-9) + 1e-12)
     return RegionOfInterest(box=box, seeds=pts[gap > clearance], radius=radius)
 
 
