@@ -352,7 +352,9 @@ SLIDE_STEP = 0.0025
 #: tray's walls), so that an object leaning on the tray's rim can be held by its part over the
 #: rim (``rim``). In the paper's tray, 4 of the 15 objects left in 25 trays (seeds 0-4 x 5, the
 #: default planner) reached past the workspace over a wall: a fork, a spoon, a sponge and a
-#: gelatin box (experiments/README.md).
+#: gelatin box (experiments/README.md). With 0.05 the same 25 trays gave 90.3% success and 91.6%
+#: cleared against 92.4% and 92.9%: the fork and spoon over the rim were lifted, but the other
+#: draws lost more (within the noise), so it stays off.
 RIM = None
 
 #: Metres: with ``rim``, the sample points lie at least this far from every obstacle's surface.
