@@ -2405,7 +2405,7 @@ def test_rim_region_reaches_past_the_workspace_and_keeps_off_the_walls():
                     [0.145, 0.0, 0.02],    # 5 mm from the wall's inner face
                     [0.155, 0.0, 0.041],   # on the wall's top
                     [0.22, 0.0, 0.06],     # 7 cm past the workspace
-                    [0.18, 0.0, 0.02],     # on the table outside the wall, 2.5 cm from its outer face
+                    [0.18, 0.0, 0.02],     # outside the wall, 2 cm up, 2 cm from its outer face: under its top
                     [0.18, 0.05, 0.045]])  # outside, 5 mm over the wall's top: not clear of it
     roi = rim_region(pts, ws, 0.05, [wall])
     assert roi.box == (-0.2, 0.2, -0.2, 0.2, 0.0, 0.3)

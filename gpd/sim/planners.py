@@ -673,14 +673,14 @@ def rim_region(points: np.ndarray, workspace, rim: float, obstacles=(), clearanc
     ``spacing`` metres, :func:`_surface_grid`), so that none is drawn on a tray's walls; and,
     outside the workspace's own square, only among the points more than ``clearance`` over the
     obstacles' top, so that none is drawn on the table round a tray, only on what leans over
-    its rim. With no obstacles, the grown box alone."""
+    its rim. With no obstacles (or none with faces), the grown box alone."""
     x0, x1, y0, y1, z0, z1 = (float(v) for v in workspace)
     box = (x0 - rim, x1 + rim, y0 - rim, y1 + rim, z0, z1)
-    if not len(obstacles):
+    surface = _obstacle_surface(obstacles, spacing)
+    if not len(surface):
         return RegionOfInterest.from_box(box)
     from scipy.spatial import cKDTree
 
-    surface = _obstacle_surface(obstacles, spacing)
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     lo, hi = np.array(box[0::2]) - radius, np.array(box[1::2]) + radius
     pts = pts[np.all((pts >= lo) & (pts <= hi), axis=1)]
