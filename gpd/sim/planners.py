@@ -682,9 +682,8 @@ def rim_region(points: np.ndarray, workspace, rim: float, obstacles=(), clearanc
     from scipy.spatial import cKDTree
 
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    lo, hi = np.array(box[0::2]) - radius, np.array(box[1::2]) + radius
-    pts = pts[np.all((pts >= lo) & (pts <= hi), axis=1)]
-    inside = (pts[:, 0] >= x0) & (pts[:, 0] <= x1) & (pts[:, 1] >= y0) & (pts[:, 1] <= y1)
+    pts = pts[RegionOfInterest.from_box(np.array(box) + radius * np.array([-1, 1, -1, 1, -1, 1])).contains(pts)]
+    inside = RegionOfInterest.from_box((x0, x1, y0, y1, -np.inf, np.inf)).contains(pts)  # the workspace's square
     pts = pts[inside | (pts[:, 2] > surface[:, 2].max() + clearance)]
     # Bounded: a point with no surface point within the clearance gets inf at once, where an
     # unbounded nearest-neighbour search from far off the walls visits much of the tree.
