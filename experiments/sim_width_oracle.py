@@ -49,25 +49,10 @@ def remember_world(threads: int = 1) -> None:
     cameras.capture_world = capture_world
 
 
-def reaching_a_pad(T_world_hand: np.ndarray, meshes, reach: float) -> np.ndarray:
-    """(M,) bool: for each GPD hand pose (M, 4, 4, world frame), whether its target among
-    ``meshes`` (world frame) reaches ``reach`` metres or more from the hand's axis between the
-    open Panda's fingers (False with no target within 3 cm, or none of it there)."""
-    from gpd.sim.execute import target_indices
-    from gpd.sim.hand import panda_target_extent
-
-    T = np.asarray(T_world_hand, dtype=np.float64).reshape(-1, 4, 4)
-    out = np.zeros(len(T), dtype=bool)
-    target = target_indices(T, meshes)
-    for k in np.flatnonzero(target >= 0):
-        extent = panda_target_extent(T[k], meshes[int(target[k])])
-        out[k] = extent is not None and max(-extent[0], extent[1]) >= reach
-    return out
-
-
 def oracle_planner(rng: np.random.Generator, reach: float, **options):
     """The default planner (``planner_from_name("gpd", rng, **options)``) whose feasible hands
-    lose those :func:`reaching_a_pad` finds, in the simulation :func:`remember_world` saw."""
+    lose those :func:`gpd.sim.execute.target_reaches_pad` finds, in the simulation :func:`remember_world` saw."""
+    from gpd.sim.execute import target_reaches_pad
     from gpd.sim.planners import planner_from_name
 
     planner = planner_from_name("gpd", rng, **options)
@@ -76,7 +61,7 @@ def oracle_planner(rng: np.random.Generator, reach: float, **options):
 
     def oracle_feasible(obs, prune=False, keep_images=False, slide=None):
         f = feasible(obs, prune=prune, keep_images=keep_images, slide=slide)
-        bad = reaching_a_pad(f.grasps.T_cloud_hand, _TRUTH.get("meshes", []), reach)
+        bad = target_reaches_pad(f.grasps.T_cloud_hand, _TRUTH.get("meshes", []), reach)
         dropped[0] += int(bad.sum())
         return f.subset(~bad)
 
@@ -101,6 +86,7 @@ def main() -> int:
     from gpd.dataset.meshes import mesh_list
     from gpd.io.grasps import write_json_atomic
     from gpd.sim.clutter import format_table, run_benchmark, vgn_protocol
+    from gpd.sim.execute import PAD_REACH
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("objects", help="meshes: a folder or a list file")
@@ -108,7 +94,7 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--reach-mm", type=float, default=38.5, help="drop hands whose target reaches this far from the axis")
+    ap.add_argument("--reach-mm", type=float, default=PAD_REACH * 1000, help="drop hands whose target reaches this far from the axis")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--threads", type=int, default=1, help="torch threads per worker")
     ap.add_argument("--json", help="write the results here")

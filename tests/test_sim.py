@@ -1311,6 +1311,60 @@ def test_gpd_planner_max_pad_tilt_drops_exactly_the_hands_on_turned_faces():
             planner_from_name("antipodal", np.random.default_rng(0), max_pad_tilt=bad)
 
 
+def test_gpd_planner_fit_scorer_drops_the_hands_it_scores_under_min_fit():
+    """A fit model (here a stand-in that reads the images it is given) is asked about each hand
+    left after the shape limits, on the image that hand was scored on; the hands it gives less
+    than ``min_fit`` are dropped and the rest are exactly the plain planner's, the sent hand
+    records its probability, and a floor outside [0, 1) or a scorer without images is refused."""
+    from gpd.sim.cameras import capture_world
+    from gpd.sim.clutter import camera_poses
+    from gpd.sim.planners import MIN_FIT, GpdPlanner, planner_from_name
+
+    class ImageMean:
+        """P(fit): the mean of the image's first channel, over 255; remembers its inputs."""
+        needs_images = True
+
+        def __init__(self):
+            self.seen = []
+
+        def probabilities(self, grasps, images):
+            assert len(images) == len(grasps)
+            self.seen.append(np.array(images))
+            return images[:, 0].reshape(len(images), -1).mean(axis=1) / 255.0
+
+    with SimWorld() as world:
+        T = np.eye(4)
+        T[:3, 3] = [0.0, 0.0, 0.015]
+        world.add_object(trimesh.creation.box(extents=(0.05, 0.06, 0.03)), T, "box")
+        world.settle()
+        cams = camera_poses("side", [0.0, 0.0, 0.05])
+        obs = Observation(capture_world(world, cams, np.random.default_rng(6)), (-0.15, 0.15, -0.15, 0.15, 0.0, 0.3), cams)
+    plain = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1).feasible(obs, prune=True,
+                                                                                               keep_images=True)
+    assert plain.fit is None and len(plain.grasps) > 4
+    p = plain.images[:, 0].reshape(len(plain.images), -1).mean(axis=1) / 255.0
+    floor = float(np.median(p))
+    fit = ImageMean()
+    base = planner_from_name("gpd", np.random.default_rng(7), samples=60, threads=1)
+    planner = GpdPlanner(base.scorer, base.config, np.random.default_rng(7), fit_scorer=fit, min_fit=floor)
+    kept = planner.feasible(obs, prune=True)
+    np.testing.assert_array_equal(fit.seen[0], plain.images)  # the scored images of the hands the limits left
+    np.testing.assert_array_equal(kept.grasps.T_cloud_hand, plain.grasps.T_cloud_hand[p >= floor])
+    np.testing.assert_allclose(kept.fit, p[p >= floor])
+    assert kept.images is None  # kept for the fit model, not returned unless asked for
+    sender = GpdPlanner(base.scorer, base.config, np.random.default_rng(7), fit_scorer=ImageMean(), min_fit=floor)
+    assert len(sender(obs))
+    assert sender.last["first"]["fit"] >= round(floor, 4)
+    assert MIN_FIT == 0.5
+    for bad in (-0.1, 1.0):
+        with pytest.raises(ValueError, match="min_fit"):
+            GpdPlanner(base.scorer, base.config, np.random.default_rng(0), fit_scorer=fit, min_fit=bad)
+    with pytest.raises(ValueError, match="fit_scorer must score images"):
+        GpdPlanner(base.scorer, base.config, np.random.default_rng(0), fit_scorer=object())
+    with pytest.raises(ValueError, match="no fit model"):
+        planner_from_name("antipodal", np.random.default_rng(0), fit_model="any.pt")
+
+
 def test_panda_lever_is_the_seen_objects_moment_arm_about_the_pads_line():
     """Points on the top face of a bar 12 cm long along world x: a hand from above at its middle
     has no lever, one 3 cm along it a lever of exactly 3 cm, with either closing sign and under a
@@ -2107,7 +2161,8 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--prefer-level-deg", "-1"), ("--prefer-level-deg", "90"),
                         ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
                         ("--pool-width-mm", "0"), ("--pool-width-mm", "81"),
-                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--slide-when-empty-mm", "1"), ("--slide-when-empty-mm", "41"), ("--max-round-lean-deg", "-1"), ("--max-round-lean-deg", "90"), ("--max-pad-tilt-deg", "-1"), ("--max-pad-tilt-deg", "90"), ("--min-span-mm", "-1"), ("--min-span-mm", "81"), ("--rim-mm", "-1"), ("--rim-mm", "101"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000"), ("--reflect", "approach"), ("--reflect", "axis,axis")):
+                        ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--slide-when-empty-mm", "1"), ("--slide-when-empty-mm", "41"), ("--max-round-lean-deg", "-1"), ("--max-round-lean-deg", "90"), ("--max-pad-tilt-deg", "-1"), ("--max-pad-tilt-deg", "90"), ("--min-span-mm", "-1"), ("--min-span-mm", "81"), ("--rim-mm", "-1"), ("--rim-mm", "101"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000"), ("--reflect", "approach"), ("--reflect", "axis,axis"), ("--min-fit", "1"), ("--min-fit", "-0.1"),
+                        ("--fit-model", "no-such.pt")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],
@@ -2115,7 +2170,7 @@ def test_cli_bench_clutter_errors(tmp_path):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", *extra], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and "--object-scale" in r.stderr and "Traceback" not in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1
-    for flag in (["--reflect", "closing"], ["--score-fitted"]):  # the antipodal scorer scores no images
+    for flag in (["--reflect", "closing"], ["--score-fitted"], ["--fit-model", "README.md"]):  # the antipodal scorer scores no images
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", "--planner", "antipodal", *flag],
                            capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag[0] in r.stderr and len(r.stderr.strip().splitlines()) == 1

@@ -35,7 +35,8 @@ def test_sim_label_config_alternates_scenes_and_holds_out_both_kinds():
     for bad in ({"scene": "tray"}, {"objects": 0}, {"states": 0}, {"random": -1}, {"random": 0, "top": 0},
                 {"min_overlap": -0.001}, {"object_scale": (0.9, 0.8)}, {"val_every": 1.5}, {"planner": -1},
                 {"advance": "random"}, {"hard_only": 1, "advance": "planner"}, {"hard_only": True},
-                {"random": 0, "top": 0, "planner": 0}, {"shapes": "coarse"}):
+                {"random": 0, "top": 0, "planner": 0}, {"shapes": "coarse"}, {"label": "width"},
+                {"label": "fit", "advance": "planner"}, {"label": "fit", "planner": 2}):
         with pytest.raises(GpdInputError):
             SimLabelConfig(**bad)
     assert SimLabelConfig(random=0, top=0, planner=2, advance="planner", hard_only=True).hard_only
@@ -359,3 +360,67 @@ def test_shards_from_before_the_shapes_option_resume_as_pybullet_shapes(monkeypa
     assert _finished("x.h5", fine) is not None
     fine["physics"]["vhacd_concavity"] = 0.001
     assert _finished("x.h5", fine) is None
+
+
+def _top_grasp(x, y, z):
+    T = np.eye(4)
+    a, b = np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0])
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = a, b, np.cross(a, b), [x, y, z]
+    return T
+
+
+def test_fit_labels_say_whether_the_target_stays_clear_of_the_open_pads():
+    """Boxes 40 and 78 mm across standing on the table (the width oracle's fixture): a top-down
+    hand centred on the narrow one reaches 20 mm out, 10 mm off its middle 30 mm, both clear of the
+    pads (label 1); centred on the wide one its sides are 39 mm out, at the pads (label 0); a hand
+    over nothing has no target and fits. The images, poses and scores are the hands' own."""
+    from types import SimpleNamespace
+
+    from gpd.sim.execute import PAD_REACH
+    from gpd.sim.labels import _fit_labels
+    from gpd.types import Grasps
+
+    narrow = trimesh.creation.box(extents=(0.03, 0.04, 0.05))
+    narrow.apply_translation((0.0, 0.0, 0.025))
+    wide = trimesh.creation.box(extents=(0.03, 0.078, 0.05))
+    wide.apply_translation((0.3, 0.0, 0.025))
+    world = SimpleNamespace(meshes_in_world=lambda: [narrow, wide],
+                            objects=[SimpleNamespace(name="narrow"), SimpleNamespace(name="wide")])
+    T = np.stack([_top_grasp(0.0, 0.0, 0.07), _top_grasp(0.0, 0.01, 0.07), _top_grasp(0.3, 0.0, 0.07),
+                  _top_grasp(0.6, 0.0, 0.07)])
+    grasps = Grasps(T_cloud_hand=T, width=np.array([0.04, 0.04, 0.078, 0.0]), score=np.array([0.9, 0.8, 0.7, 0.6]),
+                    sample=T[:, :3, 3].copy(), antipodal=np.full(4, -1, np.int8))
+    images = np.arange(4, dtype=np.uint8)[:, None, None, None] * np.ones((4, 15, 60, 60), np.uint8)
+    f = SimpleNamespace(grasps=grasps, images=images, overlap=np.full(4, 0.02))
+    parts = {k: [] for k in ("images", "labels", "T", "width", "state")}
+    trials = []
+    _fit_labels(world, f, np.array([3, 2, 1, 0]), ["random", "random", "top", "top"], 1, 2, False, parts, trials)
+    assert PAD_REACH == 0.0385
+    np.testing.assert_array_equal(np.concatenate(parts["labels"]), [1, 0, 1, 1])
+    assert [t["target"] for t in trials] == [None, "wide", "narrow", "narrow"]
+    assert [t["reach"] for t in trials] == [None, pytest.approx(0.039), pytest.approx(0.03), pytest.approx(0.02)]
+    assert [t["success"] for t in trials] == [True, False, True, True] and {t["state"] for t in trials} == {1}
+    np.testing.assert_array_equal(np.concatenate(parts["images"])[:, 0, 0, 0], [3, 2, 1, 0])
+    np.testing.assert_array_equal(np.concatenate(parts["T"]), T[[3, 2, 1, 0]])
+    np.testing.assert_array_equal(np.concatenate(parts["width"]), [0.0, 0.078, 0.04, 0.04])
+
+
+def test_fit_label_scenes_execute_nothing(monkeypatch):
+    """A scene with ``label="fit"``: no hand is executed (the world is only looked at), every
+    exemplar's label is its trial's reach test, and each state after the first has one object
+    fewer (taken away at random)."""
+    import gpd.sim.execute as execute
+    from gpd.sim.execute import PAD_REACH
+    from gpd.sim.labels import label_scene
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a fit label executed a grasp")
+
+    monkeypatch.setattr(execute, "execute_grasp", refuse)
+    boxes = [(f"box{i}", trimesh.creation.box(extents=(0.03, 0.035 + 0.01 * i, 0.05))) for i in range(5)]
+    res = label_scene(0, boxes, SimLabelConfig(scene="packed", objects=3, states=2, random=6, top=2, label="fit"), seed=1)
+    assert len(res.labels) == len(res.trials) > 0
+    reach = [t["reach"] for t in res.trials]
+    assert [bool(v) for v in res.labels] == [r is None or r < PAD_REACH for r in reach]
+    assert [t["success"] for t in res.trials] == [bool(v) for v in res.labels]
+    assert set(res.state.tolist()) <= {0, 1} and len(res.T_world_camera) == len(set(res.state.tolist()))

@@ -63,10 +63,10 @@ def object_pool(paths, max_width: float = PANDA_MAX_OPENING, report=None) -> lis
 
 #: Result keys that :func:`merge_results` does not compare: what each run holds for itself (its
 #: seeds and rounds, their totals), where it read the objects from (``objects``, the skipped
-#: meshes' paths), the model's path (compared by file name; different checkouts put it in
+#: meshes' paths), the model's and the fit model's paths (compared by file name; different checkouts put it in
 #: different places) and how many processes played the rounds (``workers``: the rounds are the
 #: same).
-RUN_KEYS = ("per_seed", "overall", "seeds", "objects", "skipped_meshes", "model", "merged_from", "workers")
+RUN_KEYS = ("per_seed", "overall", "seeds", "objects", "skipped_meshes", "model", "fit_model", "merged_from", "workers")
 
 
 #: Settings a results file holds only since a later version, with the value that every run made
@@ -74,14 +74,14 @@ RUN_KEYS = ("per_seed", "overall", "seeds", "objects", "skipped_meshes", "model"
 #: benchmark begun before the key existed still merges with the seeds run after.
 #: ``pool_width``: every earlier pool took what the Panda's opening spans; ``search_floor``: off;
 #: ``first_round``: every earlier run began at round 0; ``thin_last``, ``far_shift``, ``max_mirror_span``,
-#: ``depth_every_tier``, ``slide_when_empty``, ``max_round_lean`` and ``min_span``: off; ``reflections``: none; ``score_fitted``, ``hidden_width``, ``round_width``, ``cluster``, ``max_lever``, ``max_pad_tilt`` and ``rim``: off;
+#: ``depth_every_tier``, ``slide_when_empty``, ``max_round_lean`` and ``min_span``: off; ``reflections``: none; ``score_fitted``, ``hidden_width``, ``round_width``, ``cluster``, ``max_lever``, ``max_pad_tilt``, ``rim`` and the fit model (``fit_model``, ``min_fit``): off;
 #: ``success_opening``: VGN's 8 mm; ``physics``: the objects' physics every
 #: earlier run had (:class:`gpd.sim.world.ObjectPhysics` as it was then, written out here so that a
 #: later change of its defaults does not change what an old file is taken to hold).
 ADDED_KEYS = {"pool_width": PANDA_MAX_OPENING, "search_floor": None, "first_round": 0, "thin_last": None, "far_shift": None,
               "max_mirror_span": None, "depth_every_tier": False, "slide_when_empty": None, "max_round_lean": None, "min_span": None,
               "reflections": [], "score_fitted": False, "success_opening": 0.008, "hidden_width": None, "round_width": False,
-              "cluster": False, "max_lever": None, "max_pad_tilt": None, "rim": None,
+              "cluster": False, "max_lever": None, "max_pad_tilt": None, "rim": None, "fit_model": None, "min_fit": None,
               "physics": {"mass": 0.1, "lateral_friction": 0.8, "rolling_friction": 0.005, "spinning_friction": 0.005,
                           "restitution": 0.0, "collision": "auto", "convex_fill": 0.9, "vhacd_resolution": 100_000,
                           "vhacd_concavity": 0.0025}}
@@ -125,9 +125,10 @@ def merge_results(results: list[dict], names: list[str]) -> dict:
         for k in sorted((set(first) | set(res)) - block, key=lambda k: (k != "protocol", k)):
             if res.get(k) != first.get(k):
                 raise GpdInputError(f"{name}: {k} differs from {names[0]}'s ({res.get(k)!r} against {first.get(k)!r})")
-        model = [None if r.get("model") is None else os.path.basename(r["model"]) for r in (res, first)]
-        if model[0] != model[1]:
-            raise GpdInputError(f"{name}: model differs from {names[0]}'s ({model[0]} against {model[1]})")
+        for key in ("model", "fit_model"):
+            model = [None if r.get(key) is None else os.path.basename(r[key]) for r in (res, first)]
+            if model[0] != model[1]:
+                raise GpdInputError(f"{name}: {key} differs from {names[0]}'s ({model[0]} against {model[1]})")
         for p in res["per_seed"]:
             for r in p["rounds"]:
                 if not isinstance(r.get("index"), int):

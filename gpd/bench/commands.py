@@ -259,6 +259,13 @@ def cmd_bench_clutter(args) -> int:
         raise GpdInputError("--reflect: only for the gpd and random planners (the antipodal scorer scores no images)")
     if planner_name == "antipodal" and args.score_fitted:
         raise GpdInputError("--score-fitted: only for the gpd and random planners (the antipodal scorer scores no images)")
+    if args.fit_model is not None:
+        if planner_name == "antipodal":
+            raise GpdInputError("--fit-model: only for the gpd and random planners (the antipodal scorer scores no images)")
+        if not os.path.isfile(args.fit_model):
+            raise GpdInputError(f"--fit-model {args.fit_model}: no such file")
+    if not 0 <= args.min_fit < 1:
+        raise GpdInputError(f"--min-fit: must be within [0, 1), got {args.min_fit:g}")
     if args.pool_width_mm is None:
         widest = pool_width(args.protocol, max_width)
     else:
@@ -293,7 +300,7 @@ def cmd_bench_clutter(args) -> int:
                                 max_pad_tilt=max_pad_tilt,
                                 min_span=min_span, reflections=reflections, score_fitted=args.score_fitted,
                                 hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster,
-                                max_lever=max_lever, rim=rim)
+                                max_lever=max_lever, rim=rim, fit_model=args.fit_model, min_fit=args.min_fit)
 
     total = args.rounds * args.seeds
     done = [0]
@@ -328,6 +335,8 @@ def cmd_bench_clutter(args) -> int:
                reflections=list(reflections), score_fitted=args.score_fitted,
                hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster, max_lever=max_lever,
                rim=rim, search_floor=search_floor,
+               fit_model=None if args.fit_model is None else os.path.abspath(args.fit_model),
+               min_fit=None if args.fit_model is None else args.min_fit,
                objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
                pool=[n for n, _ in pool], skipped_meshes=skipped, label=label, workers=args.workers)
     _print_clutter(res, label)
@@ -370,7 +379,7 @@ def _add_bench_clutter_parser(bsub) -> None:
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, HIDDEN_WIDTH, ROUND_WIDTH, MAX_MIRROR_SPAN,
                                 DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN, MIN_SPAN, REFLECTIONS, SCORE_FITTED, MAX_LEVER,
-                                MAX_PAD_TILT, RIM, RIM_CLEARANCE)
+                                MAX_PAD_TILT, MIN_FIT, RIM, RIM_CLEARANCE)
     from ..sim.execute import SUCCESS_OPENING
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
@@ -528,6 +537,12 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "(closing), across its fingers' middle plane (axis) or both (closing+axis), comma separated, "
                         "and average the network's probabilities: the same physical grasp seen in the mirror "
                         "(default " + (",".join(REFLECTIONS) or "none") + ")")
+    c.add_argument("--fit-model", metavar="PATH",
+                   help="a LeNet checkpoint trained on fit labels (gpd dataset sim --label fit): drop the grasps whose "
+                        "target it gives less than --min-fit chance of staying clear of the open pads, the width a "
+                        "single view hides (default none)")
+    c.add_argument("--min-fit", type=float, default=MIN_FIT,
+                   help=f"the fit model's probability floor (default {MIN_FIT:g}; only with --fit-model)")
     c.add_argument("--round-width", action=argparse.BooleanOptionalAction, default=ROUND_WIDTH,
                    help="drop the grasps whose closing plane's fitted circle (a ball, a fruit, a lying cup) is wider "
                         "across than the width limit, whatever part of it the view saw (default "

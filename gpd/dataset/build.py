@@ -507,7 +507,7 @@ def cmd_dataset_build(args) -> int:
 def add_sim_parser(dsub) -> None:
     """``gpd dataset sim``: labels by execution in the simulator (:mod:`gpd.sim.labels`; it
     imports neither pybullet nor torch until it labels)."""
-    from ..sim.labels import ADVANCES, SHAPES, SimLabelConfig
+    from ..sim.labels import ADVANCES, LABELS, SHAPES, SimLabelConfig
 
     d = {f.name: f.default for f in dataclasses.fields(SimLabelConfig)}
     s = dsub.add_parser("sim", help="label the clutter planner's hands by executing them in pybullet (Panda hand); "
@@ -538,6 +538,10 @@ def add_sim_parser(dsub) -> None:
                    help="the objects' collision shapes: pybullet, pybullet's V-HACD defaults (the shipped sim "
                         "model's labels); fine, the clutter benchmark's finer V-HACD pieces "
                         f"(default {d['shapes']})")
+    s.add_argument("--label", choices=LABELS, default=d["label"],
+                   help="what a label says: execution, whether the Panda lifted an object; fit, whether the hand's "
+                        "target stays clear of the open pads (the simulator's ground truth of the width; nothing "
+                        f"is executed; for gpd bench clutter --fit-model) (default {d['label']})")
     s.add_argument("--model", help="LeNet checkpoint that scores the hands (default the clutter planner's, "
                                    "models/gpd_lenet_15_sim.pt)")
     s.add_argument("--workers", type=int, default=1)
@@ -552,7 +556,8 @@ def cmd_dataset_sim(args) -> int:
     scale = None if args.object_scale is None else tuple(args.object_scale)
     config = SimLabelConfig(scene=args.scene, objects=args.objects_per_scene, states=args.states,
                             random=args.random, top=args.top, object_scale=scale, planner=args.planner_hands,
-                            advance=args.advance, hard_only=args.hard_only, shapes=args.shapes)
+                            advance=args.advance, hard_only=args.hard_only, shapes=args.shapes,
+                            label=args.label)
     if args.model is not None and not os.path.isfile(args.model):
         raise GpdInputError(f"{args.model}: no such model file")
     t = time.perf_counter()

@@ -25,6 +25,10 @@ reaches it (the planner's first grasp executed, failures remembered), with ``pla
 per state from the planner's own order, and with ``hard_only`` only the states whose first
 pass is empty are labelled (:class:`SimLabelConfig`).
 
+With ``label="fit"`` (:data:`LABELS`) nothing is executed: each picked hand is labelled by
+whether its target stays clear of the open pads in the simulation as the camera saw it (the
+width oracle's ground truth), for a model of the width a single view hides.
+
 :func:`build_sim_dataset` writes the scenes as a dataset directory in :mod:`gpd.dataset`'s format
 (one shard per scene, the state index as the view, scenes held out whole for validation), so
 that ``gpd train --init MODEL --split object`` fine-tunes the LeNet on it. In these shards
@@ -55,6 +59,16 @@ SCENE_KINDS = ("pile", "packed", "mixed")
 #: (after 2 failures in a row, the VGN round's end, or when the planner has no grasp, a random
 #: object is taken away instead).
 ADVANCES = ("success", "planner")
+
+#: What a label says: "execution", whether the Panda sent to the hand's fitted pose lifted an
+#: object (:func:`gpd.sim.execute.execute_grasp`, from the saved state); "fit", whether the
+#: hand's target stays clear of the open pads, the width oracle's test
+#: (:func:`gpd.sim.execute.target_reaches_pad`: 1 when no part of the object between the open
+#: fingers reaches :data:`gpd.sim.execute.PAD_REACH` from the hand's axis). Fit labels execute
+#: nothing: they are the simulator's ground truth of the width the single view hides, for a
+#: model that estimates it from the hand's image (``gpd bench clutter --fit-model``). A "fit"
+#: scene's next state is reached by taking a random object away.
+LABELS = ("execution", "fit")
 
 #: The objects' physics in labelled scenes: pybullet's V-HACD defaults, the shapes the labels of
 #: the shipped ``models/gpd_lenet_15_sim.pt`` were made on (before the benchmark's default became
@@ -89,7 +103,7 @@ class SimLabelConfig:
     scoring :data:`gpd.sim.planners.PREFER_SCORE` or more) leaves no grasp on one search, the
     states the benchmark's lower tiers serve; the other states are passed through unlabelled
     (needs ``advance="planner"``); shapes: the objects' collision shapes (:data:`SHAPES`,
-    :meth:`physics`).
+    :meth:`physics`); label: what a label says (:data:`LABELS`).
     """
 
     scene: str = "mixed"
@@ -104,6 +118,7 @@ class SimLabelConfig:
     advance: str = "success"
     hard_only: bool = False
     shapes: str = "pybullet"
+    label: str = "execution"
 
     def __post_init__(self):
         if self.scene not in SCENE_KINDS:
@@ -122,6 +137,11 @@ class SimLabelConfig:
             raise GpdInputError(f"sim labels: advance must be one of {', '.join(ADVANCES)}, got {self.advance!r}")
         if self.shapes not in SHAPES:
             raise GpdInputError(f"sim labels: shapes must be one of {', '.join(SHAPES)}, got {self.shapes!r}")
+        if self.label not in LABELS:
+            raise GpdInputError(f"sim labels: label must be one of {', '.join(LABELS)}, got {self.label!r}")
+        if self.label == "fit" and (self.advance != "success" or self.hard_only or self.planner):
+            raise GpdInputError("sim labels: fit labels execute nothing, so they take neither advance 'planner', "
+                                "hard_only nor planner hands")
         if not isinstance(self.hard_only, bool):
             raise GpdInputError(f"sim labels: hard_only must be True or False, got {self.hard_only!r}")
         if self.hard_only and self.advance != "planner":
@@ -223,6 +243,31 @@ def _round(v, digits=5):
     return None if v is None else round(float(v), digits)
 
 
+def _fit_labels(world, f, picks, why, state_index: int, step: int, hard: bool, parts: dict, trials: list) -> None:
+    """Append the fit labels of hands ``picks`` of ``f`` to ``parts`` and ``trials`` (the world
+    as the cameras saw it: nothing is executed)."""
+    from .execute import PAD_REACH, target_indices
+    from .hand import panda_target_extent
+
+    meshes = world.meshes_in_world()
+    T = f.grasps.T_cloud_hand[picks]
+    target = target_indices(T, meshes)
+
+    for k, (i, reason) in enumerate(zip(picks, why)):
+        extent = panda_target_extent(T[k], meshes[int(target[k])]) if target[k] >= 0 else None
+        reach = None if extent is None else max(-extent[0], extent[1])
+        fits = reach is None or reach < PAD_REACH
+        parts["images"].append(f.images[i][None])
+        parts["labels"].append(np.array([int(fits)], np.int8))
+        parts["T"].append(f.grasps.T_cloud_hand[i][None])
+        parts["width"].append(np.array([f.grasps.width[i]]))
+        parts["state"].append(np.array([state_index], np.int16))
+        trials.append({"state": state_index, "step": step, "hard": hard, "picked_by": reason,
+                       "score": _round(f.grasps.score[i], 4), "success": bool(fits), "failure": None,
+                       "target": None if target[k] < 0 else world.objects[int(target[k])].name,
+                       "reach": _round(reach), "overlap": _round(f.overlap[i])})
+
+
 def label_scene(index: int, pool, config: SimLabelConfig, seed: int, model: str | None = None) -> SceneLabels:
     """Label the hands of scene ``index`` (see the module doc) with objects drawn from ``pool``
     ((name, trimesh) pairs, e.g. :func:`gpd.bench.clutter.object_pool`); everything random comes
@@ -267,6 +312,9 @@ def label_scene(index: int, pool, config: SimLabelConfig, seed: int, model: str 
                 picks, why = pick_hands(f, selectable(f, config.min_overlap), config.random, config.top, min_score,
                                         rng, f.rows(planned), config.planner)
                 label = len(cams_T) - 1  # the labelled state's index (the view in the shard)
+                if config.label == "fit":
+                    _fit_labels(world, f, picks, why, label, state, hard, parts, trials)
+                    picks, why = [], []
                 for i, reason in zip(picks, why):
                     world.restore(saved)
                     hand.park()
@@ -294,7 +342,7 @@ def label_scene(index: int, pool, config: SimLabelConfig, seed: int, model: str 
                 res = execute_grasp(world, hand, planned.T_cloud_hand[0])
                 planner.outcome(planned.T_cloud_hand[0], res.success)
                 failures = 0 if res.success else failures + 1
-            elif config.advance == "success" and succeeded:
+            elif config.advance == "success" and succeeded:  # never with fit labels (nothing executed)
                 execute_grasp(world, hand, f.grasps.T_cloud_hand[succeeded[int(rng.integers(len(succeeded)))]])
             else:
                 gone = world.objects[int(rng.integers(len(world.objects)))]
@@ -346,6 +394,7 @@ def _finished(path: str, settings: dict):
     stored = json.loads(stored)
     # shards written before SimLabelConfig.shapes existed were labelled on pybullet's shapes
     stored.get("sim_labels", {}).setdefault("shapes", "pybullet")
+    stored.get("sim_labels", {}).setdefault("label", "execution")  # and before fit labels existed
     stored.setdefault("physics", dataclasses.asdict(LABEL_PHYSICS))
     return shard if stored == settings else None
 
@@ -449,7 +498,7 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
     neg = sum(e["counts"]["negative"] for e in entries)
     pos = sum(e["counts"]["positive"] for e in entries)
     manifest = {"format": FORMAT, "version": VERSION, "code_version": code_version(), "code_versions": [code_version()],
-                **settings, "config": planner.config.to_dict(), "build": {"kind": "sim_labels", "scenes": scenes},
+                **settings, "config": planner.config.to_dict(), "build": {"kind": "sim_labels", "label": config.label, "scenes": scenes},
                 "channels": image.channels, "channel_names": list(channel_names(image.channels)),
                 "scene": {"mode": f"sim_{config.scene}", "objects_per_scene": config.objects},
                 "meshes": [os.path.abspath(p) for p in paths], "model": model,
@@ -460,5 +509,5 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
     return manifest
 
 
-__all__ = ["ADVANCES", "LABEL_PHYSICS", "SCENE_KINDS", "SHAPES", "SceneLabels", "SimLabelConfig", "build_sim_dataset", "label_scene", "pick_hands",
+__all__ = ["ADVANCES", "LABEL_PHYSICS", "LABELS", "SCENE_KINDS", "SHAPES", "SceneLabels", "SimLabelConfig", "build_sim_dataset", "label_scene", "pick_hands",
            "selectable"]

@@ -296,6 +296,12 @@ MIN_SPAN = None
 #: 88.4 +/- 3.0, higher on every seed; the paper's tray 92.4% against 91.2% (experiments/README.md).
 MAX_PAD_TILT = math.radians(38.7)
 
+#: Probability floor of the fit model (``GpdPlanner(fit_scorer=..., min_fit=...)``, ``gpd bench
+#: clutter --fit-model``): the hands whose target it gives less chance of staying clear of the
+#: open pads are dropped before selection, as the width oracle (experiments/sim_width_oracle.py)
+#: drops those whose target really reaches them. There is no fit model by default.
+MIN_FIT = 0.5
+
 #: Whether the planner scores each fitted, collision-free hand again at the pose the Panda will
 #: take (pushed in and centred) and ranks it by the mean of that score and the detector pose's
 #: (:class:`GpdPlanner` ``score_fitted``, ``gpd bench clutter --score-fitted``). On the first
@@ -489,6 +495,8 @@ class FeasibleHands:
         the Panda's push and centring), with ``feasible(keep_images=True)``; None otherwise.
     slide: (M,) metres each hand was slid along its hand axis to clear the Panda check
         (``feasible(slide=...)``, :func:`gpd.sim.hand.panda_axis_slide`); None without slides.
+    fit: (M,) the fit model's probability that each hand's target stays clear of the open pads
+        (:attr:`GpdPlanner.fit_scorer`, on the hand's scored image); None without a fit model.
     config: the config used (this observation's workspace; for ``strategy="random"`` no ranking).
     candidates: how many candidates the search found.
     funnel: where the candidates went (:data:`FUNNEL_STAGES`, counts over all of them whether or
@@ -497,8 +505,8 @@ class FeasibleHands:
         (``width``), then its approach cone (``approach``), then the score floor (``score``), and
         how many of those the Panda could reach collision-free once fitted (``panda_free``), and
         how many of those the limits on the cloud between the fingers kept (``shape_limits``: the
-        pad tilt, on by default, and the optional mirror span, view allowance, circle fit and span
-        floor; the hands the selection tiers then choose from); ``best_score``, the highest score
+        pad tilt, on by default, and the optional mirror span, view allowance, circle fit, span
+        floor and fit model; the hands the selection tiers then choose from); ``best_score``, the highest score
         among the hands within the width and approach limits (None when there were none). So an
         empty plan tells whether the search, the limits, the classifier, the Panda's fit or the
         shape limits left nothing.
@@ -518,6 +526,7 @@ class FeasibleHands:
     images: np.ndarray | None = None
     funnel: dict | None = None
     slide: np.ndarray | None = None
+    fit: np.ndarray | None = None
 
     def seen(self, max_unseen: float | None, max_face_unseen: float | None) -> np.ndarray:
         """(M,) bool: the hands whose fingers' way in is at most ``max_unseen`` unobserved and
@@ -552,7 +561,7 @@ class FeasibleHands:
                              self.candidates + other.candidates, both(self.face_unseen, other.face_unseen),
                              both(self.contact_depth, other.contact_depth), both(self.span, other.span),
                              both(self.tip_height, other.tip_height), both(self.images, other.images), funnel,
-                             both(self.slide, other.slide))
+                             both(self.slide, other.slide), both(self.fit, other.fit))
 
     def subset(self, keep: np.ndarray) -> "FeasibleHands":
         """These hands cut to those where ``keep`` ((M,) bool or indices) holds, every per-hand
@@ -563,7 +572,7 @@ class FeasibleHands:
         return dataclasses.replace(self, grasps=self.grasps[keep], overlap=self.overlap[keep], unseen=self.unseen[keep],
                                    face_unseen=cut(self.face_unseen), contact_depth=cut(self.contact_depth),
                                    span=cut(self.span), tip_height=cut(self.tip_height), images=cut(self.images),
-                                   slide=cut(self.slide))
+                                   slide=cut(self.slide), fit=cut(self.fit))
 
     def on_floor(self, max_tip_height: float) -> np.ndarray:
         """(M,) bool: the hands whose fingertips reach within ``max_tip_height`` metres of the
@@ -876,7 +885,8 @@ class GpdPlanner:
                  max_round_lean: float | None = MAX_ROUND_LEAN, min_span: float | None = MIN_SPAN,
                  max_pad_tilt: float | None = MAX_PAD_TILT,
                  score_fitted: bool = SCORE_FITTED, hidden_width: float | None = HIDDEN_WIDTH,
-                 round_width: bool = ROUND_WIDTH, rim: float | None = RIM):
+                 round_width: bool = ROUND_WIDTH, rim: float | None = RIM, fit_scorer=None,
+                 min_fit: float = MIN_FIT):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -953,6 +963,14 @@ class GpdPlanner:
         if max_pad_tilt is not None and not 0 < max_pad_tilt < math.pi / 2:
             raise ValueError(f"GpdPlanner: max_pad_tilt must lie within (0, pi/2) radians, got {max_pad_tilt}")
         self.max_pad_tilt = None if max_pad_tilt is None else float(max_pad_tilt)
+        if fit_scorer is not None and not getattr(fit_scorer, "needs_images", False):
+            raise ValueError("GpdPlanner: fit_scorer must score images (a LeNetScorer of a fit model)")
+        if fit_scorer is not None and not scorer.needs_images:
+            raise ValueError("GpdPlanner: fit_scorer reads the scored images, so it needs a scorer that scores images")
+        if not 0 <= min_fit < 1:
+            raise ValueError(f"GpdPlanner: min_fit must lie within [0, 1), got {min_fit}")
+        self.fit_scorer = fit_scorer
+        self.min_fit = float(min_fit)
         self.depth_every_tier = bool(depth_every_tier)
         if score_fitted and not scorer.needs_images:
             raise ValueError("GpdPlanner: score_fitted needs a scorer that scores images")
@@ -1041,7 +1059,8 @@ class GpdPlanner:
                                       "beyond_tips": round(float(fit.centre_x[0]) - tip, 5),
                                       "centre_y": round(float(fit.centre_y[0]), 5), "rms": round(float(fit.rms[0]), 5),
                                       "lean": round(float(fit.lean[0]), 4), "clearance": round(float(fit.clearance[0]), 5)},
-                                  "slide": None if f.slide is None else round(float(f.slide[i]), 5)}
+                                  "slide": None if f.slide is None else round(float(f.slide[i]), 5),
+                                  "fit": None if f.fit is None else round(float(f.fit[i]), 4)}
         return grasps
 
     def select(self, f: FeasibleHands, obs: Observation) -> tuple[Grasps, bool]:
@@ -1210,7 +1229,7 @@ class GpdPlanner:
         if obs.obstacles and len(grasps):
             grasps = grasps[~obstacle_between_fingers(grasps.T_cloud_hand, obs.obstacles, cfg.hand)]
         scored, images, _ = score_candidates(grasps, cand.cloud, cfg, self.scorer, tree=cand.tree,
-                                             keep_images=keep_images)
+                                             keep_images=keep_images or self.fit_scorer is not None)
         tests = pose_free_tests(scored, cfg.hand, cfg.selection)
         limits = tests["width"] & tests["approach"]
         kept_anywhere = limits & tests["score"]  # gpd.selection.kept_wherever
@@ -1269,6 +1288,10 @@ class GpdPlanner:
 
             square = panda_pad_tilt(scored.T_cloud_hand, above) <= self.max_pad_tilt
             scored, overlap, span, rows, slid = _masked(square, scored, overlap, span, rows, slid)
+        fit = None
+        if self.fit_scorer is not None:  # the width the view hides, as the fit model reads the image
+            fit = self.fit_scorer.probabilities(scored, images[rows]) if len(scored) else np.zeros(0)
+            scored, overlap, span, rows, slid, fit = _masked(fit >= self.min_fit, scored, overlap, span, rows, slid, fit)
         funnel["shape_limits"] = int(kept_anywhere[rows].sum())
         if self.score_fitted and len(scored):  # the pose the Panda will take, scored too
             again = score_candidates(scored, cand.cloud, cfg, self.scorer, tree=cand.tree)[0].score
@@ -1286,12 +1309,12 @@ class GpdPlanner:
         if self.floor_overlap is not None and cand.table_plane is not None:
             tips = panda_tip_height(scored.T_cloud_hand, cand.table_plane)
         kept = None
-        if images is not None:
+        if images is not None and keep_images:
             kept = images[rows]
         elif keep_images:
             kept = np.zeros((0, cfg.image.channels, cfg.image.size, cfg.image.size), np.uint8)
         return FeasibleHands(scored, overlap, unseen, cand.cloud, cand.table_plane, cfg, len(cand.grasps), face, depth,
-                             span, tips, kept, funnel, slid)
+                             span, tips, kept, funnel, slid, fit)
 
     def _preprocessed(self, cloud: Cloud, config):
         """Step 1 of Algorithm 1 (:func:`gpd.preprocess.preprocess`) on ``cloud`` with the
@@ -1411,13 +1434,16 @@ def far_slide(T_cloud_hand: np.ndarray, points: np.ndarray, camera: np.ndarray, 
 def planner_from_name(name: str, rng: np.random.Generator, model: str | None = None, threads: int = 1,
                       samples: int | None = None, base: Config = Config(), min_score: float = MIN_SCORE,
                       max_width: float = PANDA_MAX_WIDTH, search_floor: float | None = None,
-                      reflections: tuple[str, ...] = REFLECTIONS, cluster: bool = False, **options):
+                      reflections: tuple[str, ...] = REFLECTIONS, cluster: bool = False, fit_model: str | None = None,
+                      **options):
     """A :class:`GpdPlanner` by contingency name: "gpd" (the LeNet ``model``, default
     :func:`gpd.shipped.sim_model_path`, with selection), "random" (the same, no selection strategy),
     "antipodal" (no classification: the antipodal scorer with selection). ``options`` go to
     :class:`GpdPlanner` (e.g. ``max_advance``); ``min_score``, ``max_width``, ``search_floor``
     (metres) and ``cluster`` go to :func:`sim_config`; ``reflections`` (:data:`REFLECTIONS`) to the LeNet scorer
-    (:class:`gpd.scoring.scorers.LeNetScorer`; the antipodal scorer takes none)."""
+    (:class:`gpd.scoring.scorers.LeNetScorer`; the antipodal scorer takes none); ``fit_model``, a
+    checkpoint trained on fit labels (``gpd dataset sim --label fit``), becomes the planner's
+    ``fit_scorer``."""
     from ..config import ImageConfig
     from ..scoring.scorers import AntipodalScorer, LeNetScorer
 
@@ -1425,8 +1451,9 @@ def planner_from_name(name: str, rng: np.random.Generator, model: str | None = N
     if samples is not None:
         cfg = cfg.replace(search=dataclasses.replace(cfg.search, num_samples=int(samples)))
     if name == "antipodal":
-        if reflections:
-            raise ValueError("planner_from_name: the antipodal scorer scores no images, so it takes no reflections")
+        if reflections or fit_model is not None:
+            raise ValueError("planner_from_name: the antipodal scorer scores no images, so it takes no reflections "
+                             "and no fit model")
         return GpdPlanner(AntipodalScorer(), cfg, rng, **options)
     if name not in ("gpd", "random"):
         raise ValueError(f"unknown planner {name!r}: gpd, random or antipodal")
@@ -1434,7 +1461,12 @@ def planner_from_name(name: str, rng: np.random.Generator, model: str | None = N
     if cfg.image == ImageConfig():
         cfg = cfg.replace(image=scorer.image_config)
     scorer.check_compatible(cfg.image, cfg.hand)
-    return GpdPlanner(scorer, cfg, rng, strategy="select" if name == "gpd" else "random", **options)
+    fit_scorer = None
+    if fit_model is not None:
+        fit_scorer = LeNetScorer.from_path(fit_model, threads=threads)
+        fit_scorer.check_compatible(cfg.image, cfg.hand)
+    return GpdPlanner(scorer, cfg, rng, strategy="select" if name == "gpd" else "random", fit_scorer=fit_scorer,
+                      **options)
 
 
 def workspace_box(half: float, height: float) -> tuple[float, float, float, float, float, float]:
@@ -1443,4 +1475,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "HIDDEN_WIDTH", "view_cosine", "fits_the_view", "ROUND_WIDTH", "MAX_MIRROR_SPAN", "MAX_LEVER", "MAX_ROUND_LEAN", "MIN_SPAN", "MAX_PAD_TILT", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "RIM", "RIM_CLEARANCE", "rim_region", "THIN_LAST", "Observation", "SCORE_FITTED", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "HIDDEN_WIDTH", "view_cosine", "fits_the_view", "ROUND_WIDTH", "MAX_MIRROR_SPAN", "MAX_LEVER", "MAX_ROUND_LEAN", "MIN_SPAN", "MAX_PAD_TILT", "MIN_FIT", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "RIM", "RIM_CLEARANCE", "rim_region", "THIN_LAST", "Observation", "SCORE_FITTED", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
