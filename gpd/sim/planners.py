@@ -864,6 +864,13 @@ class GpdPlanner:
             obstacle, and the cloud is cropped this much wider too (:func:`rim_region`); the
             unobserved volume the tiers read (``max_unseen``) is built over that wider square
             as well, since space outside it counts as seen (:meth:`reach`).
+        fit_scorer: None (the default) or a scorer of images (a
+            :class:`gpd.scoring.scorers.LeNetScorer` of a checkpoint trained on fit labels,
+            ``gpd dataset sim --label fit``) whose ``probabilities(grasps, images)`` is each hand's
+            chance that its target stays clear of the open pads; asked about every hand the
+            shape limits leave, on the image the hand was scored on, it drops those under
+            ``min_fit`` (:data:`MIN_FIT`) before selection: the width oracle's rule
+            (experiments/sim_width_oracle.py) with an estimate in place of the truth.
     """
 
     def __init__(self, scorer, config: Config, rng: np.random.Generator, strategy: str = "select",
