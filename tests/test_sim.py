@@ -431,7 +431,7 @@ def test_gpd_planner_prefers_hands_whose_inner_faces_were_seen():
     assert planner.last["max_face_unseen"] == MAX_FACE_UNSEEN
     assert planner.last["first"] == {"overlap": 0.03, "unseen": 0.0, "face_unseen": 0.0, "contact_depth": None,
                                      "span": None, "tip_height": None, "tilt": 0.0, "mirror_span": 0.0, "view_cos": 0.0,
-                                     "lever": 0.0, "pad_tilt": 0.0, "round": None, "slide": None}
+                                     "lever": 0.0, "pad_tilt": 0.0, "round": None, "slide": None, "fit": None}
     off = _fixed_planner(g, overlap, unseen, face, max_face_unseen=None)
     np.testing.assert_allclose(off(obs).T_cloud_hand[0], T[0])
     assert off.last["first"]["face_unseen"] == 0.5
