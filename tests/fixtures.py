@@ -37,6 +37,25 @@ def cylinder_cloud(radius=0.03, height=0.16, n_around=120, n_along=60, axis=(0, 
     return Cloud.from_points(pts, camera_position=(0.5, 0, 0), normals=radial), axis
 
 
+def pad_reach_boxes():
+    """The width oracle's fixture (trimesh needed): boxes 40 and 78 mm across (y) standing on the
+    table at x = 0 and x = 0.3 m, and four top-down GPD hand poses (4, 4, 4), closing along y, base
+    7 cm up: centred on the narrow box (its sides 20 mm from the hand's axis), 10 mm off its middle
+    (a side 30 mm out), centred on the wide one (39 mm out, at the open Panda's pads), and over
+    nothing (x = 0.6 m). Returns ``(narrow, wide, T)``."""
+    import trimesh
+
+    narrow = trimesh.creation.box(extents=(0.03, 0.04, 0.05))
+    narrow.apply_translation((0.0, 0.0, 0.025))
+    wide = trimesh.creation.box(extents=(0.03, 0.078, 0.05))
+    wide.apply_translation((0.3, 0.0, 0.025))
+    a, b = np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0])
+    T = np.tile(np.eye(4), (4, 1, 1))
+    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2] = a, b, np.cross(a, b)
+    T[:, :3, 3] = [(0.0, 0.0, 0.07), (0.0, 0.01, 0.07), (0.3, 0.0, 0.07), (0.6, 0.0, 0.07)]
+    return narrow, wide, T
+
+
 def run_gpd(*args, cwd, timeout):
     """``python -m gpd.cli ARGS`` in ``cwd``, output captured as text, killed after ``timeout`` s."""
     return subprocess.run([sys.executable, "-m", "gpd.cli", *args], cwd=cwd, capture_output=True, text=True,

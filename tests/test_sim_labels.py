@@ -362,13 +362,6 @@ def test_shards_from_before_the_shapes_option_resume_as_pybullet_shapes(monkeypa
     assert _finished("x.h5", fine) is None
 
 
-def _top_grasp(x, y, z):
-    T = np.eye(4)
-    a, b = np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0])
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = a, b, np.cross(a, b), [x, y, z]
-    return T
-
-
 def test_fit_labels_say_whether_the_target_stays_clear_of_the_open_pads():
     """Boxes 40 and 78 mm across standing on the table (the width oracle's fixture): a top-down
     hand centred on the narrow one reaches 20 mm out, 10 mm off its middle 30 mm, both clear of the
@@ -377,17 +370,13 @@ def test_fit_labels_say_whether_the_target_stays_clear_of_the_open_pads():
     from types import SimpleNamespace
 
     from gpd.sim.execute import PAD_REACH
+    from fixtures import pad_reach_boxes
     from gpd.sim.labels import _fit_labels
     from gpd.types import Grasps
 
-    narrow = trimesh.creation.box(extents=(0.03, 0.04, 0.05))
-    narrow.apply_translation((0.0, 0.0, 0.025))
-    wide = trimesh.creation.box(extents=(0.03, 0.078, 0.05))
-    wide.apply_translation((0.3, 0.0, 0.025))
+    narrow, wide, T = pad_reach_boxes()
     world = SimpleNamespace(meshes_in_world=lambda: [narrow, wide],
                             objects=[SimpleNamespace(name="narrow"), SimpleNamespace(name="wide")])
-    T = np.stack([_top_grasp(0.0, 0.0, 0.07), _top_grasp(0.0, 0.01, 0.07), _top_grasp(0.3, 0.0, 0.07),
-                  _top_grasp(0.6, 0.0, 0.07)])
     grasps = Grasps(T_cloud_hand=T, width=np.array([0.04, 0.04, 0.078, 0.0]), score=np.array([0.9, 0.8, 0.7, 0.6]),
                     sample=T[:, :3, 3].copy(), antipodal=np.full(4, -1, np.int8))
     images = np.arange(4, dtype=np.uint8)[:, None, None, None] * np.ones((4, 15, 60, 60), np.uint8)
