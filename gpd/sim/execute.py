@@ -151,27 +151,36 @@ def target_object(world: SimWorld, T_world_hand: np.ndarray, hand: HandGeometry 
     return world.objects[i] if i >= 0 else None
 
 
-#: Metres from the hand's axis (along the closing direction) at which a target meets an open
-#: Panda pad on the way in: the pad's inner face sits at half the 0.08 m opening, less the 1.5 mm
-#: the recorded stops touched short of it (experiments/sim_width_oracle.py's default).
+#: Metres from the hand's axis along the closing direction: a target reaching this far between
+#: the open Panda's fingers meets a pad on the way in (the open pad's inner edge at the tip, where
+#: the recorded stops touched; experiments/sim_width_oracle.py's default).
 PAD_REACH = 0.0385
+
+
+def target_reach(T_world_hand: np.ndarray, meshes, hand: HandGeometry = HandGeometry()) -> tuple[np.ndarray, np.ndarray]:
+    """For each Panda pose ``T_world_hand`` (M, 4, 4, or one (4, 4); world frame, metres): its
+    target's index in ``meshes`` (world frame; :func:`target_indices`, -1 with none within 3 cm)
+    and how far that target's section between the open fingers reaches from the hand's axis on
+    either side (:func:`gpd.sim.hand.panda_target_extent`; metres, NaN with no target or none of
+    it between the fingers). Returns ``(target (M,) int64, reach (M,) float64)``: the simulator's
+    ground truth of the width the planner estimates from the cloud."""
+    T = np.asarray(T_world_hand, dtype=np.float64).reshape(-1, 4, 4)
+    reach = np.full(len(T), np.nan)
+    target = target_indices(T, meshes, hand)
+    for k in np.flatnonzero(target >= 0):
+        extent = panda_target_extent(T[k], meshes[int(target[k])])
+        if extent is not None:
+            reach[k] = max(-extent[0], extent[1])
+    return target, reach
 
 
 def target_reaches_pad(T_world_hand: np.ndarray, meshes, reach: float = PAD_REACH,
                        hand: HandGeometry = HandGeometry()) -> np.ndarray:
-    """(M,) bool: for each Panda pose ``T_world_hand`` (M, 4, 4, or one (4, 4); world frame,
-    metres), whether its target (:func:`target_indices` among ``meshes``, world frame) reaches
-    ``reach`` metres or more from the hand's axis on either side between the open fingers
-    (:func:`gpd.sim.hand.panda_target_extent`): an object the open fingers would meet on their way
-    in rather than close on. False with no target within 3 cm, or none of it between the fingers.
-    This is the simulator's ground truth of the width the planner estimates from the cloud."""
-    T = np.asarray(T_world_hand, dtype=np.float64).reshape(-1, 4, 4)
-    out = np.zeros(len(T), dtype=bool)
-    target = target_indices(T, meshes, hand)
-    for k in np.flatnonzero(target >= 0):
-        extent = panda_target_extent(T[k], meshes[int(target[k])])
-        out[k] = extent is not None and max(-extent[0], extent[1]) >= reach
-    return out
+    """(M,) bool: whether each pose's target reaches ``reach`` metres or more from the hand's axis
+    between the open fingers (:func:`target_reach`): an object the open fingers would meet on
+    their way in rather than close on. False with no target, or none of it between the fingers."""
+    extent = target_reach(T_world_hand, meshes, hand)[1]
+    return np.nan_to_num(extent, nan=-np.inf) >= reach
 
 
 def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
@@ -257,4 +266,4 @@ def execute_grasp(world: SimWorld, panda: PandaHand, T_world_hand: np.ndarray,
 
 
 __all__ = ["AttemptResult", "ExecutionParams", "EMPTY_OPENING", "FAILURES", "PAD_REACH", "SUCCESS_OPENING", "execute_grasp", "target_indices", "target_object",
-           "target_reaches_pad"]
+           "target_reach", "target_reaches_pad"]

@@ -246,26 +246,20 @@ def _round(v, digits=5):
 def _fit_labels(world, f, picks, why, state_index: int, step: int, hard: bool, parts: dict, trials: list) -> None:
     """Append the fit labels of hands ``picks`` of ``f`` to ``parts`` and ``trials`` (the world
     as the cameras saw it: nothing is executed)."""
-    from .execute import PAD_REACH, target_indices
-    from .hand import panda_target_extent
+    from .execute import PAD_REACH, target_reach
 
-    meshes = world.meshes_in_world()
-    T = f.grasps.T_cloud_hand[picks]
-    target = target_indices(T, meshes)
-
-    for k, (i, reason) in enumerate(zip(picks, why)):
-        extent = panda_target_extent(T[k], meshes[int(target[k])]) if target[k] >= 0 else None
-        reach = None if extent is None else max(-extent[0], extent[1])
-        fits = reach is None or reach < PAD_REACH
+    target, reach = target_reach(f.grasps.T_cloud_hand[picks], world.meshes_in_world())
+    for k, (i, why_k) in enumerate(zip(picks, why)):
+        fits = not reach[k] >= PAD_REACH  # NaN (no target, or none of it between the fingers) fits
         parts["images"].append(f.images[i][None])
         parts["labels"].append(np.array([int(fits)], np.int8))
         parts["T"].append(f.grasps.T_cloud_hand[i][None])
         parts["width"].append(np.array([f.grasps.width[i]]))
         parts["state"].append(np.array([state_index], np.int16))
-        trials.append({"state": state_index, "step": step, "hard": hard, "picked_by": reason,
+        trials.append({"state": state_index, "step": step, "hard": hard, "picked_by": why_k,
                        "score": _round(f.grasps.score[i], 4), "success": bool(fits), "failure": None,
                        "target": None if target[k] < 0 else world.objects[int(target[k])].name,
-                       "reach": _round(reach), "overlap": _round(f.overlap[i])})
+                       "reach": None if np.isnan(reach[k]) else _round(reach[k]), "overlap": _round(f.overlap[i])})
 
 
 def label_scene(index: int, pool, config: SimLabelConfig, seed: int, model: str | None = None) -> SceneLabels:
