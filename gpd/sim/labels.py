@@ -243,6 +243,16 @@ def _round(v, digits=5):
     return None if v is None else round(float(v), digits)
 
 
+def _keep_exemplar(parts: dict, f, i: int, label: bool, state_index: int) -> None:
+    """Append hand ``i`` of ``f`` (its scored image, fitted pose and width) with ``label`` and
+    the labelled state's index to ``parts``, the shard's arrays being built."""
+    parts["images"].append(f.images[i][None])
+    parts["labels"].append(np.array([int(label)], np.int8))
+    parts["T"].append(f.grasps.T_cloud_hand[i][None])
+    parts["width"].append(np.array([f.grasps.width[i]]))
+    parts["state"].append(np.array([state_index], np.int16))
+
+
 def _fit_labels(world, f, picks, why, state_index: int, step: int, hard: bool, parts: dict, trials: list) -> None:
     """Append the fit labels of hands ``picks`` of ``f`` to ``parts`` and ``trials`` (the world
     as the cameras saw it: nothing is executed)."""
@@ -251,11 +261,7 @@ def _fit_labels(world, f, picks, why, state_index: int, step: int, hard: bool, p
     target, reach = target_reach(f.grasps.T_cloud_hand[picks], world.meshes_in_world())
     for k, (i, why_k) in enumerate(zip(picks, why)):
         fits = not reach[k] >= PAD_REACH  # NaN (no target, or none of it between the fingers) fits
-        parts["images"].append(f.images[i][None])
-        parts["labels"].append(np.array([int(fits)], np.int8))
-        parts["T"].append(f.grasps.T_cloud_hand[i][None])
-        parts["width"].append(np.array([f.grasps.width[i]]))
-        parts["state"].append(np.array([state_index], np.int16))
+        _keep_exemplar(parts, f, i, fits, state_index)
         trials.append({"state": state_index, "step": step, "hard": hard, "picked_by": why_k,
                        "score": _round(f.grasps.score[i], 4), "success": bool(fits), "failure": None,
                        "target": None if target[k] < 0 else world.objects[int(target[k])].name,
@@ -308,25 +314,21 @@ def label_scene(index: int, pool, config: SimLabelConfig, seed: int, model: str 
                 label = len(cams_T) - 1  # the labelled state's index (the view in the shard)
                 if config.label == "fit":
                     _fit_labels(world, f, picks, why, label, state, hard, parts, trials)
-                    picks, why = [], []
-                for i, reason in zip(picks, why):
-                    world.restore(saved)
-                    hand.park()
-                    res = execute_grasp(world, hand, f.grasps.T_cloud_hand[i], remove=False)
-                    if res.success:
-                        succeeded.append(int(i))
-                    parts["images"].append(f.images[i][None])
-                    parts["labels"].append(np.array([int(res.success)], np.int8))
-                    parts["T"].append(f.grasps.T_cloud_hand[i][None])
-                    parts["width"].append(np.array([f.grasps.width[i]]))
-                    parts["state"].append(np.array([label], np.int16))
-                    trials.append({"state": label, "step": state, "hard": hard, "picked_by": reason,
-                                   "score": _round(f.grasps.score[i], 4),
-                                   "success": bool(res.success), "failure": res.failure, "target": res.target,
-                                   "overlap": _round(f.overlap[i]), "unseen": _round(f.unseen[i], 4),
-                                   "face_unseen": None if f.face_unseen is None else _round(f.face_unseen[i], 4),
-                                   "contact_depth": None if f.contact_depth is None else _round(f.contact_depth[i]),
-                                   "tip_height": None if f.tip_height is None else _round(f.tip_height[i])})
+                else:
+                    for i, reason in zip(picks, why):
+                        world.restore(saved)
+                        hand.park()
+                        res = execute_grasp(world, hand, f.grasps.T_cloud_hand[i], remove=False)
+                        if res.success:
+                            succeeded.append(int(i))
+                        _keep_exemplar(parts, f, i, res.success, label)
+                        trials.append({"state": label, "step": state, "hard": hard, "picked_by": reason,
+                                       "score": _round(f.grasps.score[i], 4),
+                                       "success": bool(res.success), "failure": res.failure, "target": res.target,
+                                       "overlap": _round(f.overlap[i]), "unseen": _round(f.unseen[i], 4),
+                                       "face_unseen": None if f.face_unseen is None else _round(f.face_unseen[i], 4),
+                                       "contact_depth": None if f.contact_depth is None else _round(f.contact_depth[i]),
+                                       "tip_height": None if f.tip_height is None else _round(f.tip_height[i])})
                 world.restore(saved)
                 hand.park()
             if state == config.states - 1:
