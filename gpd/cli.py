@@ -10,6 +10,7 @@ import dataclasses
 import logging
 import math
 import os
+import signal
 import sys
 import time
 
@@ -17,6 +18,7 @@ import numpy as np
 
 from .errors import GpdInputError
 from .io.atomic import check_output as _check_output_path
+from .parallel import Terminated, sigterm_interrupts
 from .shipped import shipped_model_path
 
 
@@ -449,10 +451,14 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
     try:
-        return args.func(args)
+        with sigterm_interrupts():  # a `kill` cleans up as Ctrl-C does: no half-written files, no orphaned workers
+            return args.func(args)
     except GpdInputError as e:
         print(f"gpd: error: {_one_line(str(e))}", file=sys.stderr)
         return 2
+    except Terminated:
+        print("gpd: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print("gpd: interrupted", file=sys.stderr)
         return 130

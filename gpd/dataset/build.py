@@ -329,9 +329,10 @@ def build_dataset(meshes: list[str], out: str, build: BuildConfig = BuildConfig(
     write_manifest(out, build, config, seed, entries, versions)
     runner = _run_ray if backend == "ray" else _run_local
     bar = _Progress(len(meshes), len(entries), enabled=progress)
+    pool = tuple(meshes) if build.scene == "pile" else ()
+    results = runner(todo, build, config, seed, workers, address, pool)
     try:
-        pool = tuple(meshes) if build.scene == "pile" else ()
-        for res in runner(todo, build, config, seed, workers, address, pool):
+        for res in results:
             if res.shard is not None:
                 write_shard(shard_path(out, res.name), res.shard)
             for w in res.warnings:
@@ -342,6 +343,7 @@ def build_dataset(meshes: list[str], out: str, build: BuildConfig = BuildConfig(
             write_manifest(out, build, config, seed, entries, versions)
             bar.update(0 if res.shard is None else len(res.shard))
     finally:
+        results.close()  # an error here stops the workers now, not when the generator is collected
         bar.close()
     return write_manifest(out, build, config, seed, entries, versions)
 
@@ -355,11 +357,11 @@ def _run_local(todo, build, config, seed, workers, address, pool=()):
         for path in todo:
             yield build_object(path, build, config, seed, pool)
         return
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import as_completed
 
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                             initializer=_worker_init) as executor:
+    from ..parallel import process_pool
+
+    with process_pool(workers, initializer=_worker_init) as executor:
         futures = [executor.submit(_task, (p, build, config, seed, pool)) for p in todo]
         for fut in as_completed(futures):
             yield fut.result()

@@ -477,12 +477,12 @@ def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], po
             if on_round is not None:
                 on_round(done[s, r])
     else:
-        import multiprocessing
-        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        from ..parallel import process_pool
 
         shared = (planner_factory, pool, protocol, physics, execution, on_attempt)
-        with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"),
-                                 initializer=_worker_setup, initargs=(worker_setup, *shared)) as ex:
+        with process_pool(min(workers, len(jobs)), initializer=_worker_setup, initargs=(worker_setup, *shared)) as ex:
             pending = {ex.submit(_worker_round, s, r): (s, r) for s, r in jobs}
             while pending:
                 finished, _ = wait(pending, return_when=FIRST_COMPLETED)

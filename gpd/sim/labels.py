@@ -424,8 +424,7 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
     each written whole or not at all; a rerun with the same settings keeps the finished scenes and
     labels the rest). ``workers`` processes label scenes in parallel. Returns the manifest."""
     import hashlib
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    import multiprocessing
+    from concurrent.futures import as_completed
 
     from ..bench.clutter import object_pool
     from ..dataset.build import code_version
@@ -433,6 +432,7 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
     from ..dataset.shards import shard_checksum, shard_path
     from ..encoding.layout import channel_names
     from ..io.atomic import write_atomic
+    from ..parallel import process_pool
     from ..shipped import sim_model_path
     from .planners import planner_from_name
 
@@ -480,7 +480,7 @@ def build_sim_dataset(meshes: list[str], out: str, scenes: int, config: SimLabel
         for job in jobs:
             report(_task(job))
     elif jobs:
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as ex:
+        with process_pool(workers) as ex:
             for fut in as_completed([ex.submit(_task, job) for job in jobs]):
                 report(fut.result())
     entries = []

@@ -1,0 +1,105 @@
+"""Worker processes that stop when their job does.
+
+``concurrent.futures.ProcessPoolExecutor`` used as a context manager waits, on the way out, for
+every job already submitted, and its workers outlive a parent killed by a signal: a benchmark
+whose first round raised went on to play all the others before the error was reported, and a
+``kill`` of ``gpd dataset sim`` left its two workers labelling scenes for minutes.
+
+:func:`process_pool` is that executor (``spawn`` start method, every worker one process) with
+both ends closed: leaving its block by an exception (a job's error, Ctrl-C, SIGTERM under
+:func:`sigterm_interrupts`) cancels the jobs not started and terminates the workers, and each
+worker exits by itself within :data:`PARENT_POLL` seconds once its parent is gone (a parent
+killed by SIGKILL runs no cleanup).
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import threading
+import time
+
+#: Seconds between a worker's checks that the process that started it is still its parent.
+PARENT_POLL = 1.0
+
+#: Seconds :func:`process_pool` waits for a terminated worker before it kills it.
+TERMINATE_GRACE = 5.0
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread by SIGTERM under :func:`sigterm_interrupts`: an interrupt, so
+    whatever cleans up after Ctrl-C (temporary files, worker processes) runs for it too."""
+
+
+@contextlib.contextmanager
+def sigterm_interrupts():
+    """Within the block, SIGTERM raises :class:`Terminated` in the main thread instead of ending
+    the process on the spot; the previous handler is restored after. Outside the main thread
+    (where Python cannot install handlers) the block runs unchanged."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise Terminated(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _watch_parent(parent: int, poll: float) -> None:
+    while True:
+        time.sleep(poll)
+        if os.getppid() != parent:
+            os._exit(1)
+
+
+def _start_worker(parent: int, poll: float, initializer, initargs) -> None:
+    threading.Thread(target=_watch_parent, args=(parent, poll), name="gpd-parent-watch", daemon=True).start()
+    if initializer is not None:
+        initializer(*initargs)
+
+
+def _stop(executor) -> None:
+    """Cancel the jobs not started and end the workers now (terminate, then kill after
+    :data:`TERMINATE_GRACE` seconds)."""
+    # The executor names its processes only privately before Python 3.14 (terminate_workers).
+    processes = list((getattr(executor, "_processes", None) or {}).values())
+    executor.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        if p.is_alive():
+            p.terminate()
+    deadline = time.monotonic() + TERMINATE_GRACE
+    for p in processes:
+        p.join(max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            p.kill()
+            p.join()
+
+
+@contextlib.contextmanager
+def process_pool(workers: int, initializer=None, initargs: tuple = (), poll: float = PARENT_POLL):
+    """A ``ProcessPoolExecutor`` of ``workers`` spawned processes, each running
+    ``initializer(*initargs)`` first. Leaving the block normally waits for the submitted jobs, as
+    the executor does; leaving it by any exception cancels the jobs not started, terminates the
+    workers and re-raises. Each worker also exits by itself within ``poll`` seconds of its
+    parent's death."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"process_pool: workers must be a positive integer, got {workers!r}")
+    executor = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker,
+                                   initargs=(os.getpid(), float(poll), initializer, tuple(initargs)))
+    try:
+        yield executor
+    except BaseException:
+        _stop(executor)
+        raise
+    executor.shutdown(wait=True)
+
+
+__all__ = ["PARENT_POLL", "TERMINATE_GRACE", "Terminated", "process_pool", "sigterm_interrupts"]
