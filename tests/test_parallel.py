@@ -153,7 +153,7 @@ def test_sigterm_interrupts_restores_the_handler():
 @needs_proc
 def test_cli_bench_clutter_killed_leaves_no_workers_and_no_json(tmp_path):
     """`kill` on `gpd bench clutter --workers 2` ends it with status 143 and a one-line message,
-    its worker processes with it, and writes no results file."""
+    its worker processes with it, and writes no results file (only the journal a rerun resumes from)."""
     kit = os.path.join(ROOT, "..", "shared", "data", "meshes", "kit")
     if not os.path.isdir(kit):
         pytest.skip("../shared/data is not beside the checkout")
@@ -176,3 +176,4 @@ def test_cli_bench_clutter_killed_leaves_no_workers_and_no_json(tmp_path):
     assert err.strip().splitlines()[-1] == "gpd: terminated"
     assert _wait_for(lambda: not any(_alive(k) for k in kids), 10), [k for k in kids if _alive(k)]
     assert not out.exists() and not [p for p in os.listdir(tmp_path) if p.startswith(".")]
+    assert os.path.exists(str(out) + ".rounds.jsonl")  # the rounds it finished, for a rerun to resume from

@@ -2106,6 +2106,64 @@ def test_cli_bench_clutter_workers_play_the_same_rounds(tmp_path):
     assert r.returncode != 0 and "--workers" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
+def test_cli_bench_clutter_killed_resumes_to_the_unbroken_run(tmp_path):
+    """With --json, each finished round goes to a journal beside it; a run killed part way and
+    started again plays only the rounds left, and its results are those of a run never stopped.
+    A journal of other settings is refused in one line and left alone; a last line cut short by
+    the kill is dropped; the journal is gone once the results are written."""
+    import signal
+    import time
+
+    from gpd.bench.clutter import journal_path
+
+    kit = os.path.join(ROOT, "..", "shared", "data", "meshes", "kit")
+    if not os.path.isdir(kit):
+        pytest.skip("../shared/data is not beside the checkout")
+    listing = tmp_path / "objects.txt"
+    listing.write_text("\n".join(os.path.join(kit, n) for n in ("Amicelli.obj", "BakingSoda.obj")) + "\n")
+
+    def cmd(out, samples="40"):
+        return [GPD, "bench", "clutter", "--objects", str(listing), "--rounds", "6", "--seeds", "1", "--objects-per-round", "1",
+                "--planner", "antipodal", "--samples", samples, "--scene", "packed", "--threads", "1", "--workers", "1",
+                "--json", str(out)]
+
+    whole = tmp_path / "whole.json"
+    r = subprocess.run(cmd(whole), capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert not os.path.exists(journal_path(str(whole)))
+    out = tmp_path / "res.json"
+    journal = journal_path(str(out))
+    proc = subprocess.Popen(cmd(out), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            if os.path.exists(journal) and open(journal).read().count("\n") >= 2:  # the header and a round
+                break
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        err = proc.communicate(timeout=60)[1]
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, err
+    assert not out.exists()
+    played = open(journal).read().count("\n") - 1
+    assert 1 <= played < 6
+    with open(journal, "a") as fh:
+        fh.write('{"seed": 0, "index": 5, "att')  # a line the kill cut short
+    before = open(journal).read()
+    r = subprocess.run(cmd(out, samples="41"), capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert journal in r.stderr and "samples" in r.stderr
+    assert open(journal).read() == before and not out.exists()
+    r = subprocess.run(cmd(out), capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert f"{played} of 6 rounds already played" in r.stderr
+    assert r.stderr.count(" round ") == 6 - played  # only the rounds left were played
+    assert not os.path.exists(journal)
+    one, two = json.loads(whole.read_text()), json.loads(out.read_text())
+    assert _untimed(one) == _untimed(two)
+
+
 def test_protocol_execution_is_each_protocols_success_test():
     from gpd.sim.execute import SUCCESS_OPENING
 

@@ -160,4 +160,96 @@ def merge_results(results: list[dict], names: list[str]) -> dict:
     return out
 
 
-__all__ = ["ADDED_KEYS", "CONTINGENCIES", "merge_results", "object_pool", "pool_width", "read_results", "RUN_KEYS"]
+#: What a journal's first line says it is (:class:`RoundJournal`).
+JOURNAL_KIND = "gpd bench clutter rounds"
+
+
+def journal_path(results_path: str) -> str:
+    """Where ``gpd bench clutter --json RESULTS`` keeps the rounds it has finished while it runs."""
+    return results_path + ".rounds.jsonl"
+
+
+class RoundJournal:
+    """The rounds a benchmark has finished, one JSON line each after a header line that holds
+    the benchmark's settings, appended as each round ends, so that a run that is killed (or
+    loses its machine) resumes where it stopped: a round is replayed from its seed and index
+    alone (:func:`gpd.sim.clutter.round_rng`), so a resumed run's rounds are those of an
+    unbroken one.
+
+    ``open()`` reads the rounds already there when the header's settings equal ``settings``
+    (GpdInputError naming the file and the first setting that differs otherwise), drops a last
+    line a kill cut short, and writes the header to a new file. ``append(log)`` adds a round;
+    ``remove()`` deletes the file once the results are written."""
+
+    def __init__(self, path: str, settings: dict):
+        import json
+
+        self.path = path
+        self.settings = json.loads(json.dumps(settings))  # as a file holds them: lists, not tuples
+        self._fh = None
+
+    def open(self) -> dict:
+        """The finished rounds, ``{(seed, index): round log}``, and the journal open for appending."""
+        import json
+        import os
+
+        from ..errors import GpdInputError
+
+        rounds, good = {}, 0
+        if os.path.exists(self.path):
+            with open(self.path, "rb") as fh:
+                lines = fh.read().split(b"\n")
+            for n, line in enumerate(lines[:-1]):  # each whole line ends in a newline; the rest was cut short
+                try:
+                    entry = json.loads(line)
+                except (json.JSONDecodeError, UnicodeDecodeError):
+                    raise GpdInputError(f"{self.path}: line {n + 1} is not JSON; not a journal of gpd bench clutter "
+                                        "(delete it to start over)") from None
+                if n == 0:
+                    self._check(entry)
+                elif not isinstance(entry, dict) or not isinstance(entry.get("seed"), int) or not isinstance(entry.get("index"), int):
+                    raise GpdInputError(f"{self.path}: line {n + 1} is not a round (no seed and index)")
+                else:
+                    rounds[entry["seed"], entry["index"]] = entry
+                good += len(line) + 1
+        if good == 0:
+            with open(self.path, "w") as fh:
+                fh.write(json.dumps({"journal": JOURNAL_KIND, "settings": self.settings}) + "\n")
+        else:
+            with open(self.path, "r+b") as fh:
+                fh.truncate(good)
+        self._fh = open(self.path, "a")
+        return rounds
+
+    def _check(self, header) -> None:
+        from ..errors import GpdInputError
+
+        if not isinstance(header, dict) or header.get("journal") != JOURNAL_KIND or not isinstance(header.get("settings"), dict):
+            raise GpdInputError(f"{self.path}: not a journal of gpd bench clutter (delete it to start over)")
+        stored = header["settings"]
+        for k in sorted(set(stored) | set(self.settings)):
+            if stored.get(k) != self.settings.get(k):
+                raise GpdInputError(f"{self.path}: holds rounds of another benchmark ({k}: {stored.get(k)!r} there, "
+                                    f"{self.settings.get(k)!r} now); delete it to start over, or write --json elsewhere")
+
+    def append(self, log: dict) -> None:
+        import json
+
+        self._fh.write(json.dumps(log) + "\n")
+        self._fh.flush()
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    def remove(self) -> None:
+        import os
+
+        self.close()
+        if os.path.exists(self.path):
+            os.unlink(self.path)
+
+
+__all__ = ["ADDED_KEYS", "CONTINGENCIES", "JOURNAL_KIND", "RoundJournal", "journal_path", "merge_results", "object_pool", "pool_width",
+           "read_results", "RUN_KEYS"]

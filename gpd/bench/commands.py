@@ -158,8 +158,9 @@ def _off_mm_words(metres: float | None) -> str:
 
 
 def cmd_bench_clutter(args) -> int:
+    from ..dataset.build import code_version
     from ..dataset.meshes import mesh_list
-    from .clutter import CONTINGENCIES, object_pool, pool_width
+    from .clutter import CONTINGENCIES, RoundJournal, journal_path, object_pool, pool_width
     from ..sim.clutter import SUCCESS_OPENINGS, paper_protocol, protocol_execution, run_benchmark, vgn_protocol
     from ..shipped import sim_model_path
     from ..sim.hand import PANDA_MAX_OPENING
@@ -302,10 +303,41 @@ def cmd_bench_clutter(args) -> int:
                                 hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster,
                                 max_lever=max_lever, rim=rim, fit_model=args.fit_model, min_fit=args.min_fit)
 
+    model = None if planner_name == "antipodal" else os.path.abspath(args.model or sim_model_path())
+    settings = dict(planner=planner_name, model=model, samples=args.samples, min_score=args.min_score,
+                    prefer_score=prefer_score,
+                    prefer_scope=args.prefer_scope if prefer_score is not None else None,  # no scope without a preference
+                    max_advance=max_advance, max_unseen=max_unseen,
+                    max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
+                    max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
+                    max_extra_span=max_extra_span, shadow_length=shadow_length, prefer_width=prefer_width,
+                    floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
+                    prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
+                    max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier, slide_when_empty=slide_when_empty,
+                    max_round_lean=max_round_lean, min_span=min_span, max_pad_tilt=max_pad_tilt,
+                    reflections=list(reflections), score_fitted=args.score_fitted,
+                    hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster, max_lever=max_lever,
+                    rim=rim, search_floor=search_floor,
+                    fit_model=None if args.fit_model is None else os.path.abspath(args.fit_model),
+                    min_fit=None if args.fit_model is None else args.min_fit,
+                    objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
+                    pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     total = args.rounds * args.seeds
-    done = [0]
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    journal, finished = None, {}
+    if args.json:  # a killed run resumes from the rounds it finished (the settings must be the same)
+        journal = RoundJournal(journal_path(args.json), {
+            **settings, "protocol": protocol.__dict__ | {"max_attempts": protocol.max_attempts}, "seeds": seeds,
+            "rounds_per_seed": args.rounds, "first_round": args.first_round, "code_version": code_version()})
+        finished = journal.open()
+        if finished:
+            print(f"{journal.path}: {len(finished)} of {total} rounds already played with these settings; resuming",
+                  file=sys.stderr)
+    done = [len(finished)]
 
     def on_round(d):
+        if journal is not None:
+            journal.append(d)
         done[0] += 1
         n_att = sum(1 for a in d["attempts"] if a["planned"])
         ok = sum(1 for a in d["attempts"] if a["success"])
@@ -316,31 +348,18 @@ def cmd_bench_clutter(args) -> int:
                   f"({d['seconds']:.0f} s)", file=sys.stderr, flush=True)
 
     on_attempt = SnapshotWriter(args.video, HandGeometry()) if args.video else None
-    seeds = list(range(args.seed, args.seed + args.seeds))
-    res = run_benchmark(factory, pool, protocol, args.rounds, seeds, physics=physics, execution=execution, on_round=on_round,
-                        on_attempt=on_attempt, first_round=args.first_round, workers=args.workers,
-                        worker_setup=functools.partial(_torch_threads, args.threads or 1))
-    model = None if planner_name == "antipodal" else os.path.abspath(args.model or sim_model_path())
-    res.update(planner=planner_name, model=model, samples=args.samples, min_score=args.min_score,
-               prefer_score=prefer_score,
-               prefer_scope=args.prefer_scope if prefer_score is not None else None,  # no scope without a preference
-               max_advance=max_advance, max_unseen=max_unseen,
-               max_face_unseen=max_face_unseen, min_contact_depth=min_contact_depth, fallback_unseen=fallback_unseen,
-               max_searches=args.max_searches, avoid_radius=avoid_radius, seen_only=args.seen_only, seen_first=args.seen_first,
-               max_extra_span=max_extra_span, shadow_length=shadow_length, prefer_width=prefer_width,
-               floor_overlap=floor_overlap, max_width=max_width, prefer_level=prefer_level,
-               prefer_face_unseen=prefer_face_unseen, thin_last=thin_last, far_shift=far_shift,
-               max_mirror_span=max_mirror_span, depth_every_tier=args.depth_every_tier, slide_when_empty=slide_when_empty,
-               max_round_lean=max_round_lean, min_span=min_span, max_pad_tilt=max_pad_tilt,
-               reflections=list(reflections), score_fitted=args.score_fitted,
-               hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster, max_lever=max_lever,
-               rim=rim, search_floor=search_floor,
-               fit_model=None if args.fit_model is None else os.path.abspath(args.fit_model),
-               min_fit=None if args.fit_model is None else args.min_fit,
-               objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
-               pool=[n for n, _ in pool], skipped_meshes=skipped, label=label, workers=args.workers)
+    try:
+            res = run_benchmark(factory, pool, protocol, args.rounds, seeds, physics=physics, execution=execution,
+                            on_round=on_round, on_attempt=on_attempt, first_round=args.first_round, workers=args.workers,
+                            worker_setup=functools.partial(_torch_threads, args.threads or 1), finished=finished)
+    finally:
+        if journal is not None:
+            journal.close()
+    res.update(settings, workers=args.workers)
     _print_clutter(res, label)
     write_results(args.json, res)
+    if journal is not None:
+        journal.remove()  # the results hold every round now
     return 0
 
 

@@ -439,7 +439,7 @@ def _worker_round(seed: int, index: int) -> dict:
 def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], pool: Sequence, protocol: Protocol,
                   rounds: int, seeds: Sequence[int], physics=None, execution: ExecutionParams | None = None,
                   on_round: Callable | None = None, on_attempt: Callable | None = None, first_round: int = 0,
-                  workers: int = 1, worker_setup: Callable | None = None) -> dict:
+                  workers: int = 1, worker_setup: Callable | None = None, finished: dict | None = None) -> dict:
     """``rounds`` rounds per seed, from round ``first_round``; ``planner_factory(rng)`` makes the
     planner for a round.
 
@@ -457,6 +457,10 @@ def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], po
     depends on nothing before it, the rounds are those of one process, and the results list them
     in the same order; ``on_round`` is then called in this process in the order rounds finish.
 
+    ``finished``: ``{(seed, round): round log}`` of rounds already played (a resumed run's, e.g.
+    :class:`gpd.bench.clutter.RoundJournal`); they are not played again, ``on_round`` is not
+    called for them, and the results hold them where they belong.
+
     Returns a JSON-ready dict: ``protocol``, ``per_seed`` (each seed's :func:`summarise` and its
     rounds), and ``overall``: the totals over every round plus the mean and standard deviation
     over the seeds of the success rate (GSR) and the cleared rate (DR).
@@ -467,16 +471,17 @@ def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], po
         raise ValueError("run_benchmark: no objects")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"run_benchmark: workers must be a positive integer, got {workers!r}")
-    jobs = [(int(s), r) for s in seeds for r in range(first_round, first_round + rounds)]
-    done: dict[tuple[int, int], dict] = {}
-    if workers == 1 or len(jobs) == 1:
+    wanted = [(int(s), r) for s in seeds for r in range(first_round, first_round + rounds)]
+    done: dict[tuple[int, int], dict] = {k: finished[k] for k in wanted if finished and k in finished}
+    jobs = [k for k in wanted if k not in done]
+    if len(jobs) == 1 or (jobs and workers == 1):
         if worker_setup is not None:
             worker_setup()
         for s, r in jobs:
             done[s, r] = play_round(planner_factory, pool, protocol, s, r, physics, execution, on_attempt)
             if on_round is not None:
                 on_round(done[s, r])
-    else:
+    elif jobs:
         from concurrent.futures import FIRST_COMPLETED, wait
 
         from ..parallel import process_pool
@@ -485,8 +490,8 @@ def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], po
         with process_pool(min(workers, len(jobs)), initializer=_worker_setup, initargs=(worker_setup, *shared)) as ex:
             pending = {ex.submit(_worker_round, s, r): (s, r) for s, r in jobs}
             while pending:
-                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in finished:
+                ready, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in ready:
                     key = pending.pop(fut)
                     done[key] = fut.result()
                     if on_round is not None:
