@@ -36,10 +36,11 @@ def test_sim_label_config_alternates_scenes_and_holds_out_both_kinds():
                 {"min_overlap": -0.001}, {"object_scale": (0.9, 0.8)}, {"val_every": 1.5}, {"planner": -1},
                 {"advance": "random"}, {"hard_only": 1, "advance": "planner"}, {"hard_only": True},
                 {"random": 0, "top": 0, "planner": 0}, {"shapes": "coarse"}, {"label": "width"},
-                {"label": "fit", "advance": "planner"}, {"label": "fit", "planner": 2}):
+                {"label": "fit", "advance": "planner"}, {"label": "fit", "advance": "planner", "hard_only": True}):
         with pytest.raises(GpdInputError):
             SimLabelConfig(**bad)
     assert SimLabelConfig(random=0, top=0, planner=2, advance="planner", hard_only=True).hard_only
+    assert SimLabelConfig(random=0, top=0, planner=2, label="fit").planner == 2  # the planner's own hands, not executed
 
 
 def _twin(planner, **options):
@@ -395,9 +396,9 @@ def test_fit_labels_say_whether_the_target_stays_clear_of_the_open_pads():
 
 
 def test_fit_label_scenes_execute_nothing(monkeypatch):
-    """A scene with ``label="fit"``: no hand is executed (the world is only looked at), every
-    exemplar's label is its trial's reach test, and each state after the first has one object
-    fewer (taken away at random)."""
+    """A scene with ``label="fit"``: no hand is executed (the world is only looked at, the
+    planner's own hands included), every exemplar's label is its trial's reach test, and each
+    state after the first has one object fewer (taken away at random)."""
     import gpd.sim.execute as execute
     from gpd.sim.execute import PAD_REACH
     from gpd.sim.labels import label_scene
@@ -407,9 +408,35 @@ def test_fit_label_scenes_execute_nothing(monkeypatch):
 
     monkeypatch.setattr(execute, "execute_grasp", refuse)
     boxes = [(f"box{i}", trimesh.creation.box(extents=(0.03, 0.035 + 0.01 * i, 0.05))) for i in range(5)]
-    res = label_scene(0, boxes, SimLabelConfig(scene="packed", objects=3, states=2, random=6, top=2, label="fit"), seed=1)
+    res = label_scene(0, boxes, SimLabelConfig(scene="packed", objects=3, states=2, random=6, top=2, planner=3, label="fit"),
+                      seed=1)
     assert len(res.labels) == len(res.trials) > 0
+    assert {t["picked_by"] for t in res.trials} == {"random", "top", "planner"}
     reach = [t["reach"] for t in res.trials]
     assert [bool(v) for v in res.labels] == [r is None or r < PAD_REACH for r in reach]
     assert [t["success"] for t in res.trials] == [bool(v) for v in res.labels]
     assert set(res.state.tolist()) <= {0, 1} and len(res.T_world_camera) == len(set(res.state.tolist()))
+
+
+def test_planner_hands_beyond_the_planners_top_k_extend_its_order():
+    """Asked for more of the planner's own hands than the 10 it ranks by default, a scene gets
+    them, and the first ones are those a smaller request gets, in the same order (the planner's
+    first grasp, and every random draw, unchanged)."""
+    from gpd.sim.labels import label_scene
+
+    boxes = [(f"box{i}", trimesh.creation.box(extents=(0.03, 0.035 + 0.01 * i, 0.05))) for i in range(5)]
+    few, many = (label_scene(0, boxes, SimLabelConfig(scene="packed", objects=3, states=2, random=0, top=0, planner=k,
+                                                      label="fit"), seed=1) for k in (3, 30))
+
+    def planned(res):
+        by_state = {}
+        for t, T in zip(res.trials, res.T_world_hand):
+            by_state.setdefault(t["state"], []).append(T)
+        return by_state
+
+    a, b = planned(few), planned(many)
+    assert sorted(a) == sorted(b)
+    assert max(len(v) for v in b.values()) > 10
+    for state in a:
+        assert len(a[state]) == min(3, len(b[state]))
+        np.testing.assert_array_equal(np.array(a[state]), np.array(b[state][:3]))

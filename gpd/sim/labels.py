@@ -93,7 +93,8 @@ class SimLabelConfig:
     states: states per scene (one object leaves between two); random: hands drawn uniformly per
     state; top: further hands per state, best utility first among those with score at least
     the planner's floor; planner: further hands per state, the planner's own grasps in the
-    order it would send them (:meth:`gpd.sim.planners.GpdPlanner.select`); min_overlap: metres
+    order it would send them (:meth:`gpd.sim.planners.GpdPlanner.select`, which then ranks this
+    many rather than its config's ``top_k``, 10, if more; its first grasp is the same); min_overlap: metres
     the Panda's fingers must overlap the object along the approach for a hand to be executed
     (the planner's lowest tier, :data:`gpd.sim.planners.FLOOR_OVERLAP`); object_scale: (low,
     high) or None for the protocol's (:data:`gpd.sim.clutter.VGN_OBJECT_SCALE`); val_every:
@@ -139,9 +140,9 @@ class SimLabelConfig:
             raise GpdInputError(f"sim labels: shapes must be one of {', '.join(SHAPES)}, got {self.shapes!r}")
         if self.label not in LABELS:
             raise GpdInputError(f"sim labels: label must be one of {', '.join(LABELS)}, got {self.label!r}")
-        if self.label == "fit" and (self.advance != "success" or self.hard_only or self.planner):
-            raise GpdInputError("sim labels: fit labels execute nothing, so they take neither advance 'planner', "
-                                "hard_only nor planner hands")
+        if self.label == "fit" and (self.advance != "success" or self.hard_only):
+            raise GpdInputError("sim labels: fit labels execute nothing, so they take neither advance 'planner' "
+                                "nor hard_only")
         if not isinstance(self.hard_only, bool):
             raise GpdInputError(f"sim labels: hard_only must be True or False, got {self.hard_only!r}")
         if self.hard_only and self.advance != "planner":
@@ -284,6 +285,8 @@ def label_scene(index: int, pool, config: SimLabelConfig, seed: int, model: str 
     rng = np.random.default_rng([int(seed), int(index)])
     protocol = vgn_protocol(config.scene_kind(index), objects=config.objects, object_scale=config.object_scale)
     planner = planner_from_name("gpd", rng, model=model)
+    if config.planner > planner.config.selection.top_k:  # more of its own hands than it ranks by default; the same first
+        planner.config = planner.config.replace(selection=dataclasses.replace(planner.config.selection, top_k=config.planner))
     min_score = planner.config.selection.min_score
     chosen = draw_objects(pool, protocol.objects, rng)
     c, s = planner.config.image.channels, planner.config.image.size
