@@ -31,23 +31,51 @@ class Terminated(KeyboardInterrupt):
     whatever cleans up after Ctrl-C (temporary files, worker processes) runs for it too."""
 
 
+#: Interrupts that arrived inside :func:`_uninterrupted` sections, raised when the outermost ends.
+_held: list = []
+_depth = [0]
+
+
 @contextlib.contextmanager
 def sigterm_interrupts():
     """Within the block, SIGTERM raises :class:`Terminated` in the main thread instead of ending
-    the process on the spot; the previous handler is restored after. Outside the main thread
+    the process on the spot, and SIGINT raises KeyboardInterrupt as usual; either waits until a
+    worker being started has been handed all it needs (:func:`process_pool`), since an
+    exception in the middle of that leaves the new process a cut-short start-up message and a
+    traceback on stderr. The previous handlers are restored after. Outside the main thread
     (where Python cannot install handlers) the block runs unchanged."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def handler(signum, frame):
-        raise Terminated(f"signal {signum}")
+        exc = Terminated(f"signal {signum}") if signum == signal.SIGTERM else KeyboardInterrupt()
+        if _depth[0]:
+            _held.append(exc)
+            return
+        raise exc
 
-    previous = signal.signal(signal.SIGTERM, handler)
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+@contextlib.contextmanager
+def _uninterrupted():
+    """Hold the interrupts :func:`sigterm_interrupts` turns into exceptions until the block
+    ends, then raise the first of them."""
+    _depth[0] += 1
+    try:
+        yield
+    finally:
+        _depth[0] -= 1
+        if not _depth[0] and _held:
+            exc = _held[0]
+            _held.clear()
+            raise exc
 
 
 def _watch_parent(parent: int, poll: float) -> None:
@@ -80,6 +108,19 @@ def _stop(executor) -> None:
             p.join()
 
 
+def _executor_class():
+    from concurrent.futures import ProcessPoolExecutor
+
+    class Executor(ProcessPoolExecutor):
+        """``submit`` starts a worker when one is missing; it runs uninterrupted (:func:`_uninterrupted`)."""
+
+        def submit(self, fn, /, *args, **kwargs):
+            with _uninterrupted():
+                return super().submit(fn, *args, **kwargs)
+
+    return Executor
+
+
 @contextlib.contextmanager
 def process_pool(workers: int, initializer=None, initargs: tuple = (), poll: float = PARENT_POLL):
     """A ``ProcessPoolExecutor`` of ``workers`` spawned processes, each running
@@ -88,12 +129,12 @@ def process_pool(workers: int, initializer=None, initargs: tuple = (), poll: flo
     workers and re-raises. Each worker also exits by itself within ``poll`` seconds of its
     parent's death."""
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
 
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"process_pool: workers must be a positive integer, got {workers!r}")
-    executor = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker,
-                                   initargs=(os.getpid(), float(poll), initializer, tuple(initargs)))
+    with _uninterrupted():
+        executor = _executor_class()(workers, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker,
+                                     initargs=(os.getpid(), float(poll), initializer, tuple(initargs)))
     try:
         yield executor
     except BaseException:

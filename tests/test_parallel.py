@@ -140,14 +140,36 @@ def test_workers_exit_when_their_parent_is_killed(tmp_path):
     assert not os.path.exists(started + ".done")
 
 
-def test_sigterm_interrupts_restores_the_handler():
-    before = signal.getsignal(signal.SIGTERM)
+def test_sigterm_interrupts_restores_the_handlers():
+    before = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
     with pytest.raises(Terminated):
         with sigterm_interrupts():
             os.kill(os.getpid(), signal.SIGTERM)
             time.sleep(5)  # the handler raises at the next bytecode after the signal
-    assert signal.getsignal(signal.SIGTERM) is before
+    assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
     assert issubclass(Terminated, KeyboardInterrupt)  # whatever cleans up after Ctrl-C runs for it
+
+
+def test_an_interrupt_waits_for_a_worker_start_to_finish():
+    """Inside the section that starts a worker, SIGTERM and SIGINT are held and raised as the
+    section ends (the first of them), so a new worker never gets a cut-short start-up message."""
+    from gpd.parallel import _uninterrupted
+
+    reached = []
+    with pytest.raises(Terminated):
+        with sigterm_interrupts():
+            with _uninterrupted():
+                os.kill(os.getpid(), signal.SIGTERM)
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.5)
+                reached.append("end of section")
+    assert reached == ["end of section"]
+    with pytest.raises(KeyboardInterrupt) as info:
+        with sigterm_interrupts():
+            with _uninterrupted():
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.5)
+    assert type(info.value) is KeyboardInterrupt
 
 
 @needs_proc
@@ -173,7 +195,7 @@ def test_cli_bench_clutter_killed_leaves_no_workers_and_no_json(tmp_path):
     finally:
         proc.kill()
     assert proc.returncode == 143, err
-    assert err.strip().splitlines()[-1] == "gpd: terminated"
+    assert err.strip().splitlines()[-1] == "gpd: terminated", err
     assert _wait_for(lambda: not any(_alive(k) for k in kids), 10), [k for k in kids if _alive(k)]
     assert not out.exists() and not [p for p in os.listdir(tmp_path) if p.startswith(".")]
     assert os.path.exists(str(out) + ".rounds.jsonl")  # the rounds it finished, for a rerun to resume from

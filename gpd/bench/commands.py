@@ -349,7 +349,7 @@ def cmd_bench_clutter(args) -> int:
 
     on_attempt = SnapshotWriter(args.video, HandGeometry()) if args.video else None
     try:
-            res = run_benchmark(factory, pool, protocol, args.rounds, seeds, physics=physics, execution=execution,
+        res = run_benchmark(factory, pool, protocol, args.rounds, seeds, physics=physics, execution=execution,
                             on_round=on_round, on_attempt=on_attempt, first_round=args.first_round, workers=args.workers,
                             worker_setup=functools.partial(_torch_threads, args.threads or 1), finished=finished)
     finally:
