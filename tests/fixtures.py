@@ -77,6 +77,16 @@ def write_mesh_list(path: Path, names, collection: str = "kit", header: str | No
     return path
 
 
+def kit_listing(tmp_path: Path, names=("Amicelli", "BakingSoda")) -> Path:
+    """``tmp_path/objects.txt`` listing the shared KIT meshes ``names`` (:func:`write_mesh_list`);
+    the test is skipped when ``../shared/data`` is not beside the checkout."""
+    import pytest
+
+    if not (SHARED_MESHES / "kit").is_dir():
+        pytest.skip("../shared/data is not beside the checkout")
+    return write_mesh_list(tmp_path / "objects.txt", names)
+
+
 def load_experiment(name: str):
     """The module of ``experiments/<name>.py``, loaded from its file (experiments/ is not a
     package), so that a test can call the script's functions without running it."""

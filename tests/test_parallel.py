@@ -14,6 +14,7 @@ import pytest
 sys.path.insert(0, os.path.dirname(__file__))
 
 import parallel_jobs  # noqa: E402
+from fixtures import kit_listing  # noqa: E402
 
 from gpd.parallel import process_pool, sigterm_interrupts, Terminated  # noqa: E402
 
@@ -176,11 +177,7 @@ def test_an_interrupt_waits_for_a_worker_start_to_finish():
 def test_cli_bench_clutter_killed_leaves_no_workers_and_no_json(tmp_path):
     """`kill` on `gpd bench clutter --workers 2` ends it with status 143 and a one-line message,
     its worker processes with it, and writes no results file (only the journal a rerun resumes from)."""
-    kit = os.path.join(ROOT, "..", "shared", "data", "meshes", "kit")
-    if not os.path.isdir(kit):
-        pytest.skip("../shared/data is not beside the checkout")
-    listing = tmp_path / "objects.txt"
-    listing.write_text("\n".join(os.path.join(kit, n) for n in ("Amicelli.obj", "BakingSoda.obj")) + "\n")
+    listing = kit_listing(tmp_path)
     out = tmp_path / "res.json"
     proc = subprocess.Popen([GPD, "bench", "clutter", "--objects", str(listing), "--rounds", "40", "--seeds", "2",
                              "--objects-per-round", "1", "--planner", "antipodal", "--samples", "40", "--scene", "packed",

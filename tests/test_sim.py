@@ -14,6 +14,7 @@ import pytest
 pytest.importorskip("pybullet", reason="the sim extra is part of the test install (pip install -e '.[test]')")
 trimesh = pytest.importorskip("trimesh")
 
+from fixtures import kit_listing  # noqa: E402
 from gpd.sim import clutter  # noqa: E402
 from gpd.sim.execute import EMPTY_OPENING, ExecutionParams, execute_grasp, target_object  # noqa: E402
 from gpd.sim.hand import FINGER_JOINT_Z, FINGER_LENGTH, PALM_Z, PandaHand, T_hand_panda  # noqa: E402
@@ -2031,11 +2032,7 @@ def test_benchmark_gives_each_round_its_own_planner_generator():
 
 
 def test_cli_bench_clutter_tiny_round(tmp_path):
-    kit = os.path.join(ROOT, "..", "shared", "data", "meshes", "kit")
-    if not os.path.isdir(kit):
-        pytest.skip("../shared/data is not beside the checkout")
-    listing = tmp_path / "objects.txt"
-    listing.write_text("\n".join(os.path.join(kit, n) for n in ("Amicelli.obj", "BakingSoda.obj")) + "\n")
+    listing = kit_listing(tmp_path)
     out = tmp_path / "res.json"
     vid = tmp_path / "vid"
     r = subprocess.run([GPD, "bench", "clutter", "--objects", str(listing), "--rounds", "1",
@@ -2077,11 +2074,7 @@ def test_cli_bench_clutter_workers_play_the_same_rounds(tmp_path):
     """Two rounds of two seeds spread over two worker processes are the rounds one process plays,
     listed in the same order, with the same totals, and the workers write the snapshots;
     --workers is recorded and checked, and so is --max-pad-tilt-deg 0 (the default limit off)."""
-    kit = os.path.join(ROOT, "..", "shared", "data", "meshes", "kit")
-    if not os.path.isdir(kit):
-        pytest.skip("../shared/data is not beside the checkout")
-    listing = tmp_path / "objects.txt"
-    listing.write_text("\n".join(os.path.join(kit, n) for n in ("Amicelli.obj", "BakingSoda.obj")) + "\n")
+    listing = kit_listing(tmp_path)
     runs = {}
     for workers in ("1", "2"):
         out = tmp_path / f"res{workers}.json"
@@ -2116,11 +2109,7 @@ def test_cli_bench_clutter_killed_resumes_to_the_unbroken_run(tmp_path):
 
     from gpd.bench.clutter import journal_path
 
-    kit = os.path.join(ROOT, "..", "shared", "data", "meshes", "kit")
-    if not os.path.isdir(kit):
-        pytest.skip("../shared/data is not beside the checkout")
-    listing = tmp_path / "objects.txt"
-    listing.write_text("\n".join(os.path.join(kit, n) for n in ("Amicelli.obj", "BakingSoda.obj")) + "\n")
+    listing = kit_listing(tmp_path)
 
     def cmd(out, samples="40"):
         return [GPD, "bench", "clutter", "--objects", str(listing), "--rounds", "6", "--seeds", "1", "--objects-per-round", "1",
@@ -2180,11 +2169,7 @@ def test_protocol_execution_is_each_protocols_success_test():
 def test_cli_bench_clutter_paper_round_counts_any_object_held(tmp_path):
     """The paper's protocol end to end on a one-object tray: its success test is an object held
     after the retreat (no opening threshold) unless --success-opening-mm says otherwise."""
-    kit = os.path.join(ROOT, "..", "shared", "data", "meshes", "kit")
-    if not os.path.isdir(kit):
-        pytest.skip("../shared/data is not beside the checkout")
-    listing = tmp_path / "objects.txt"
-    listing.write_text(os.path.join(kit, "BakingSoda.obj") + "\n")
+    listing = kit_listing(tmp_path, ("BakingSoda",))
     runs = {}
     for extra in ([], ["--success-opening-mm", "8"]):
         out = tmp_path / f"res{len(runs)}.json"
