@@ -14,6 +14,7 @@ killed by SIGKILL runs no cleanup).
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import signal
 import threading
@@ -108,7 +109,9 @@ def _stop(executor) -> None:
             p.join()
 
 
+@functools.lru_cache(maxsize=None)
 def _executor_class():
+    """The executor class, made on first use (importing multiprocessing is no work for import time)."""
     from concurrent.futures import ProcessPoolExecutor
 
     class Executor(ProcessPoolExecutor):
