@@ -8,6 +8,8 @@ single side view or VGN's six views; GSR and DR over rounds and seeds) and ``--p
 """
 from __future__ import annotations
 
+import numpy as np
+
 from ..sim.hand import PANDA_MAX_OPENING
 
 #: the paper's contingencies: (planner, cameras)
@@ -160,6 +162,94 @@ def merge_results(results: list[dict], names: list[str]) -> dict:
     return out
 
 
+def _round_counts(r: dict) -> tuple[int, int, int, int]:
+    """(attempts, successes, removed, objects) of one round log (as :func:`gpd.sim.clutter.summarise` counts them)."""
+    attempts = [a for a in r["attempts"] if a.get("planned", True)]
+    return len(attempts), sum(1 for a in attempts if a["success"]), len(r["removed"]), len(r["objects"])
+
+
+def _round_play(r: dict) -> list:
+    """What a round did, to tell whether two runs played it alike: each planned attempt's pose
+    (to 0.1 mm and 1e-4) and outcome, and the round's ending."""
+    return [[[round(float(v), 4) for row in a["T_world_hand"] for v in row], bool(a["success"])]
+            for a in r["attempts"] if a.get("planned", True)] + [r["end"]]
+
+
+def compare_results(base: dict, other: dict, names: tuple[str, str] = ("base", "other"), resamples: int = 10_000,
+                    rng: np.random.Generator | None = None) -> dict:
+    """Two runs of ``gpd bench clutter`` on the same seeds and rounds (results dicts, e.g.
+    :func:`read_results`, from the files ``names``), compared round by round: each run's pooled
+    success rate (successes / attempts) and cleared rate (removed / objects); how many rounds
+    the two played differently (:func:`_round_play`) and, in those, each run's attempts,
+    successes and removed objects; and a paired bootstrap over the rounds (``resamples``
+    draws of the rounds with replacement, the same draw for both runs, from ``rng``, default
+    ``default_rng(0)``) of the difference other - base in either rate, with its 2.5 and 97.5
+    percentiles (``gsr_diff_ci``, ``dr_diff_ci``, fractions) and the share of draws in which
+    ``other`` was not better (``p_gsr_not_better``). GpdInputError naming the file when
+    the two do not hold the same (seed, round) pairs."""
+    from ..errors import GpdInputError
+
+    if isinstance(resamples, bool) or not isinstance(resamples, int) or resamples < 1:
+        raise ValueError(f"compare_results: resamples must be a positive integer, got {resamples!r}")
+    rng = np.random.default_rng(0) if rng is None else rng
+    runs = []
+    for res, name in zip((base, other), names):
+        rounds = {}
+        for p in res["per_seed"]:
+            for r in p["rounds"]:
+                rounds[int(p["seed"]), int(r["index"])] = r
+        runs.append(rounds)
+    if set(runs[0]) != set(runs[1]):
+        only = sorted(set(runs[0]) ^ set(runs[1]))[:3]
+        raise GpdInputError(f"{names[1]}: holds other rounds than {names[0]} (seed, round) {only}...; "
+                            "compare runs of the same seeds and rounds")
+    keys = sorted(runs[0])
+    counts = np.array([[_round_counts(run[k]) for k in keys] for run in runs], dtype=np.int64)  # (2, R, 4)
+    changed = np.array([_round_play(runs[0][k]) != _round_play(runs[1][k]) for k in keys])
+
+    def rates(t):  # totals (..., 4) -> (gsr, dr) (...,)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return t[..., 1] / t[..., 0], t[..., 2] / t[..., 3]
+
+    gsr, dr = rates(counts.sum(axis=1))
+    n = len(keys)
+    times = rng.multinomial(n, np.full(n, 1.0 / n), size=resamples)  # (resamples, R): how often each round is drawn
+    boot_gsr, boot_dr = rates(np.einsum("br,krc->kbc", times, counts))  # (2, resamples) each
+    d_gsr, d_dr = boot_gsr[1] - boot_gsr[0], boot_dr[1] - boot_dr[0]
+
+    def ci(d):
+        d = d[np.isfinite(d)]
+        return [float(np.percentile(d, 2.5)), float(np.percentile(d, 97.5))] if len(d) else [None, None]
+
+    def totals(c):
+        t = c.sum(axis=0)
+        return {"attempts": int(t[0]), "successes": int(t[1]), "removed": int(t[2]), "objects": int(t[3])}
+
+    return {"base": names[0], "other": names[1], "rounds": len(keys), "rounds_changed": int(changed.sum()),
+            "gsr": [float(gsr[0]), float(gsr[1])], "dr": [float(dr[0]), float(dr[1])],
+            "gsr_diff": float(gsr[1] - gsr[0]), "dr_diff": float(dr[1] - dr[0]),
+            "gsr_diff_ci": ci(d_gsr), "dr_diff_ci": ci(d_dr),
+            "p_gsr_not_better": float(np.mean(d_gsr[np.isfinite(d_gsr)] <= 0)) if np.isfinite(d_gsr).any() else None,
+            "in_changed_rounds": [totals(counts[0][changed]), totals(counts[1][changed])],
+            "resamples": resamples}
+
+
+def format_comparison(c: dict) -> str:
+    """:func:`compare_results` as a few lines of text (percentages)."""
+    def pct(v):
+        return "-" if v is None or not np.isfinite(v) else f"{100 * v:.1f}"
+
+    a, b = c["in_changed_rounds"]
+    return "\n".join([
+        f"{c['rounds']} rounds, {c['rounds_changed']} played differently",
+        f"GSR (pooled): {c['base']} {pct(c['gsr'][0])}, {c['other']} {pct(c['gsr'][1])}; difference {pct(c['gsr_diff'])} points, "
+        f"95% paired bootstrap interval {pct(c['gsr_diff_ci'][0])} to {pct(c['gsr_diff_ci'][1])}",
+        f"DR (pooled): {c['base']} {pct(c['dr'][0])}, {c['other']} {pct(c['dr'][1])}; difference {pct(c['dr_diff'])} points, "
+        f"interval {pct(c['dr_diff_ci'][0])} to {pct(c['dr_diff_ci'][1])}",
+        f"in the rounds played differently: {c['base']} lifted {a['successes']} of {a['attempts']} ({a['removed']} of "
+        f"{a['objects']} removed), {c['other']} {b['successes']} of {b['attempts']} ({b['removed']} of {b['objects']})"])
+
+
 #: What a journal's first line says it is (:class:`RoundJournal`).
 JOURNAL_KIND = "gpd bench clutter rounds"
 
@@ -251,5 +341,5 @@ class RoundJournal:
             os.unlink(self.path)
 
 
-__all__ = ["ADDED_KEYS", "CONTINGENCIES", "JOURNAL_KIND", "RoundJournal", "journal_path", "merge_results", "object_pool", "pool_width",
-           "read_results", "RUN_KEYS"]
+__all__ = ["ADDED_KEYS", "CONTINGENCIES", "JOURNAL_KIND", "RoundJournal", "compare_results", "format_comparison", "journal_path",
+           "merge_results", "object_pool", "pool_width", "read_results", "RUN_KEYS"]

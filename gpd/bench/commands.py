@@ -393,6 +393,21 @@ def cmd_bench_merge(args) -> int:
     return 0
 
 
+def cmd_bench_compare(args) -> int:
+    import numpy as np
+
+    from .clutter import compare_results, format_comparison, read_results
+
+    check_output("--json", args.json)
+    if args.resamples < 1:
+        raise GpdInputError(f"--resamples: must be >= 1, got {args.resamples}")
+    res = compare_results(read_results(args.base), read_results(args.other), (args.base, args.other),
+                          resamples=args.resamples, rng=np.random.default_rng(args.seed))
+    print(format_comparison(res))
+    write_results(args.json, res)
+    return 0
+
+
 def _add_bench_clutter_parser(bsub) -> None:
     from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
@@ -605,10 +620,19 @@ def _add_bench_clutter_parser(bsub) -> None:
     m.add_argument("results", nargs="+", metavar="RESULTS_JSON", help="files written by gpd bench clutter --json")
     m.add_argument("--json", metavar="FILE", help="write the merged results here")
     m.set_defaults(func=cmd_bench_merge)
+    k = bsub.add_parser("compare", help="two gpd bench clutter runs of the same seeds and rounds, round by round: "
+                                        "rounds played differently, and a paired bootstrap interval on the GSR and DR "
+                                        "differences")
+    k.add_argument("base", metavar="BASE_JSON", help="results of gpd bench clutter --json (e.g. the default planner)")
+    k.add_argument("other", metavar="OTHER_JSON", help="results of the run compared with it (same seeds and rounds)")
+    k.add_argument("--resamples", type=int, default=10_000, help="bootstrap draws of the rounds (default 10000)")
+    k.add_argument("--seed", type=int, default=0, help="the bootstrap's random seed (default 0)")
+    k.add_argument("--json", metavar="FILE", help="write the comparison here")
+    k.set_defaults(func=cmd_bench_compare)
 
 
 def add_bench_parser(sub) -> None:
-    p = sub.add_parser("bench", help="benchmarks: recall (classifier PR), detect (precision on rendered scenes), clutter (simulated clutter removal), merge (clutter runs on disjoint seeds or rounds), circles (GraspCNN)")
+    p = sub.add_parser("bench", help="benchmarks: recall (classifier PR), detect (precision on rendered scenes), clutter (simulated clutter removal), merge (clutter runs on disjoint seeds or rounds), compare (two clutter runs, round by round), circles (GraspCNN)")
     bsub = p.add_subparsers(dest="bench_command", required=True)
     r = bsub.add_parser("recall", help="precision-recall of a LeNet model on a labelled dataset (RA99P)")
     r.add_argument("--dataset", required=True, metavar="DIR", help="a dataset made by `gpd dataset build`")
