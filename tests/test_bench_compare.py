@@ -96,6 +96,8 @@ def test_runs_of_other_rounds_are_refused():
     other["per_seed"][1]["rounds"][1]["index"] = 2
     with pytest.raises(GpdInputError, match="B.json: holds other rounds than A.json"):
         compare_results(_base(), other, ("A.json", "B.json"))
+    with pytest.raises(GpdInputError, match="no rounds"):
+        compare_results(_result({0: []}), _result({0: []}))
     with pytest.raises(ValueError, match="resamples"):
         compare_results(_base(), _base(), resamples=0)
 

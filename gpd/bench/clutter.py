@@ -204,6 +204,8 @@ def compare_results(base: dict, other: dict, names: tuple[str, str] = ("base", "
         raise GpdInputError(f"{names[1]}: holds other rounds than {names[0]} (seed, round) {only}...; "
                             "compare runs of the same seeds and rounds")
     keys = sorted(runs[0])
+    if not keys:
+        raise GpdInputError(f"{names[0]}, {names[1]}: no rounds to compare")
     counts = np.array([[_round_counts(run[k]) for k in keys] for run in runs], dtype=np.int64)  # (2, R, 4)
     changed = np.array([_round_play(runs[0][k]) != _round_play(runs[1][k]) for k in keys])
 
