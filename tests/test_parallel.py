@@ -98,47 +98,46 @@ def test_an_error_stops_the_running_and_waiting_jobs(tmp_path):
     assert lingering.done()
 
 
-@needs_proc
-def test_sigterm_ends_the_workers_too(tmp_path):
-    """Under sigterm_interrupts, SIGTERM to the parent raises Terminated there, and the pool's
-    workers are terminated before the parent exits."""
+def _end_a_lingering_parent(tmp_path, body: str, end) -> None:
+    """Run ``body`` in a fresh Python process (``parallel_jobs`` and ``gpd.parallel``'s names
+    imported; ``path`` is where its lingering job writes its pid), call ``end(proc)`` once its
+    worker has started, and check that the worker is gone within 10 s, never having finished."""
     started = str(tmp_path / "lingering")
     script = ("import sys; sys.path.insert(0, sys.argv[2])\n"
               "import parallel_jobs\n"
               "from gpd.parallel import Terminated, process_pool, sigterm_interrupts\n"
-              "try:\n"
-              "    with sigterm_interrupts(), process_pool(1) as ex:\n"
-              "        ex.submit(parallel_jobs.linger, sys.argv[1]).result()\n"
-              "except Terminated:\n"
-              "    sys.exit(143)\n")
+              "path = sys.argv[1]\n" + body)
     proc = subprocess.Popen([sys.executable, "-c", script, started, os.path.dirname(__file__)], cwd=ROOT)
     try:
         pid = _read_pid(started)
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=30) == 143
-    finally:
-        proc.kill()
-    assert _wait_for(lambda: not _alive(pid), 10)
-    assert not os.path.exists(started + ".done")
-
-
-@needs_proc
-def test_workers_exit_when_their_parent_is_killed(tmp_path):
-    """A parent killed by SIGKILL runs no cleanup; its worker notices within the poll and exits."""
-    started = str(tmp_path / "lingering")
-    script = ("import sys, time; sys.path.insert(0, sys.argv[2])\n"
-              "import parallel_jobs\n"
-              "from gpd.parallel import process_pool\n"
-              "with process_pool(1, poll=0.2) as ex:\n"
-              "    ex.submit(parallel_jobs.linger, sys.argv[1]).result()\n")
-    proc = subprocess.Popen([sys.executable, "-c", script, started, os.path.dirname(__file__)], cwd=ROOT)
-    try:
-        pid = _read_pid(started)
+        end(proc)
     finally:
         proc.kill()
         proc.wait(timeout=30)
     assert _wait_for(lambda: not _alive(pid), 10)
     assert not os.path.exists(started + ".done")
+
+
+@needs_proc
+def test_sigterm_ends_the_workers_too(tmp_path):
+    """Under sigterm_interrupts, SIGTERM to the parent raises Terminated there, and the pool's
+    workers are terminated before the parent exits."""
+    def end(proc):
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 143
+
+    _end_a_lingering_parent(tmp_path, "try:\n"
+                                      "    with sigterm_interrupts(), process_pool(1) as ex:\n"
+                                      "        ex.submit(parallel_jobs.linger, path).result()\n"
+                                      "except Terminated:\n"
+                                      "    sys.exit(143)\n", end)
+
+
+@needs_proc
+def test_workers_exit_when_their_parent_is_killed(tmp_path):
+    """A parent killed by SIGKILL runs no cleanup; its worker notices within the poll and exits."""
+    _end_a_lingering_parent(tmp_path, "with process_pool(1, poll=0.2) as ex:\n"
+                                      "    ex.submit(parallel_jobs.linger, path).result()\n", lambda proc: proc.kill())
 
 
 def test_sigterm_interrupts_restores_the_handlers():
