@@ -20,14 +20,15 @@ GPD = os.path.join(os.path.dirname(sys.executable), "gpd")
 def _attempt(ok: bool, x: float = 0.0) -> dict:
     T = np.eye(4)
     T[0, 3] = x
-    return {"planned": True, "success": ok, "T_world_hand": T.tolist()}
+    return {"planned": True, "success": ok, "failure": None if ok else "slipped", "T_world_hand": T.tolist()}
 
 
 def _round(index: int, outcomes, objects: int = 5, x: float = 0.0, end: str = "cleared") -> dict:
     attempts = [_attempt(ok, x + 0.01 * i) for i, ok in enumerate(outcomes)]
     attempts.append({"planned": False, "success": False})  # an empty plan: not an attempt
     return {"index": index, "objects": [f"o{i}" for i in range(objects)], "attempts": attempts,
-            "removed": [f"o{i}" for i, ok in enumerate(o for o in outcomes if o)], "end": end}
+            "removed": [f"o{i}" for i, ok in enumerate(o for o in outcomes if o)], "fell_out": [], "end": end,
+            "seconds": 1.0}
 
 
 def _result(rounds_by_seed: dict) -> dict:

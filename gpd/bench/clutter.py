@@ -163,9 +163,11 @@ def merge_results(results: list[dict], names: list[str]) -> dict:
 
 
 def _round_counts(r: dict) -> tuple[int, int, int, int]:
-    """(attempts, successes, removed, objects) of one round log (as :func:`gpd.sim.clutter.summarise` counts them)."""
-    attempts = [a for a in r["attempts"] if a.get("planned", True)]
-    return len(attempts), sum(1 for a in attempts if a["success"]), len(r["removed"]), len(r["objects"])
+    """(attempts, successes, removed, objects) of one round log, as :func:`gpd.sim.clutter.summarise` counts them."""
+    from ..sim.clutter import summarise
+
+    s = summarise([r])
+    return s["attempts"], s["successes"], s["removed"], s["objects"]
 
 
 def _round_play(r: dict) -> list:

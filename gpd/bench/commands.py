@@ -327,7 +327,7 @@ def cmd_bench_clutter(args) -> int:
     journal, finished = None, {}
     if args.json:  # a killed run resumes from the rounds it finished (the settings must be the same)
         journal = RoundJournal(journal_path(args.json), {
-            **settings, "protocol": protocol.__dict__ | {"max_attempts": protocol.max_attempts}, "seeds": seeds,
+            **settings, "protocol": protocol.to_dict(), "seeds": seeds,
             "rounds_per_seed": args.rounds, "first_round": args.first_round, "code_version": code_version()})
         finished = journal.open()
         if finished:

@@ -65,6 +65,10 @@ class Protocol:
     def max_attempts(self) -> int:
         return 3 * self.objects + 5
 
+    def to_dict(self) -> dict:
+        """The fields and ``max_attempts``, as a results file records the protocol."""
+        return self.__dict__ | {"max_attempts": self.max_attempts}
+
 
 #: The VGN protocol's object scaling, by scene: VGN's ``ClutterRemovalSim`` (which GIGA's
 #: benchmark reuses) loads each object with a scale drawn uniformly from 0.8-1.0 in piles and
@@ -500,7 +504,7 @@ def run_benchmark(planner_factory: Callable[[np.random.Generator], Callable], po
     for s in seeds:
         logs = [done[int(s), r] for r in range(first_round, first_round + rounds)]
         per_seed.append({"seed": int(s), "summary": summarise(logs), "rounds": logs})
-    return {"protocol": protocol.__dict__ | {"max_attempts": protocol.max_attempts}, "seeds": [int(s) for s in seeds],
+    return {"protocol": protocol.to_dict(), "seeds": [int(s) for s in seeds],
             "rounds_per_seed": rounds, "first_round": int(first_round), "per_seed": per_seed,
             "overall": overall_summary(per_seed)}
 
