@@ -361,11 +361,13 @@ def test_panda_round_fit_predicts_the_pads_lean_and_the_far_fingers_room():
 
 
 def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_depth=None, span=None, tip_height=None,
-                   points=None, **options):
+                   points=None, fit=None, **options):
     """A GpdPlanner (the antipodal scorer, sim_config without clustering) whose ``feasible()``
     returns the given hands (those indexed by ``keep``, default all), so that selection's tiers
-    can be tested on them, in a cloud of ``points`` (default one point far below). The score
-    preference is off unless ``options`` set it, so that each test sees the tiers alone."""
+    can be tested on them, in a cloud of ``points`` (default one point far below); with ``fit``,
+    the fit model's probabilities of the hands (the planner then has a stand-in fit model, and
+    its scorer passes for one of images, as a fit model needs: neither is asked anything). The
+    score preference is off unless ``options`` set it, so that each test sees the tiers alone."""
     import dataclasses
 
     from gpd.config import Config
@@ -383,9 +385,16 @@ def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_dept
             return FeasibleHands(g[k], overlap[k], unseen[k], cloud, None,
                                  cfg, len(g), None if face_unseen is None else face_unseen[k],
                                  None if contact_depth is None else contact_depth[k], None if span is None else span[k],
-                                 None if tip_height is None else tip_height[k])
+                                 None if tip_height is None else tip_height[k], fit=None if fit is None else fit[k])
 
-    return Fixed(AntipodalScorer(), cfg, np.random.default_rng(0), **{"prefer_score": None, **options})
+    scorer = AntipodalScorer()
+    if fit is not None:
+        class Unasked:
+            needs_images = True
+
+        scorer.needs_images = True
+        options = {"fit_scorer": Unasked(), "min_fit": 0.0, **options}
+    return Fixed(scorer, cfg, np.random.default_rng(0), **{"prefer_score": None, **options})
 
 
 def _fixed_observation() -> Observation:
@@ -539,6 +548,38 @@ def test_gpd_planner_level_preference_orders_hands_within_a_pass():
     assert first(prefer_level=np.radians(31.0))[0] == slanted  # both within the limit: the score decides
     with pytest.raises(ValueError, match="prefer_level"):
         _fixed_planner(g, overlap, unseen, prefer_level=np.pi / 2)
+
+
+def test_gpd_planner_fit_preference_orders_hands_within_a_pass():
+    """With ``prefer_fit`` the hand the fit model rates at least that likely to fit comes before
+    a better-scored one it rates less likely, in the same tier only; both over it, or none, the
+    score decides; nothing is dropped, the sent hand records its probability, and the preference
+    needs a fit model and a probability in (0, 1)."""
+    T = np.stack([_leaning_grasp(x, 0.0, 0.0) for x in (-0.1, -0.05, 0.0, 0.05)])
+    g = Grasps(T, [0.03] * 4, [0.99, 0.9, 0.8, 0.95], T[:, :3, 3] + 0.03 * T[:, :3, 0], [0] * 4)
+    overlap, face = np.full(4, 0.03), np.zeros(4)
+    unsure, likely, likelier, hidden = range(4)
+    fit = np.array([0.6, 0.95, 0.97, 0.99])
+    unseen = np.array([0.0, 0.0, 0.0, 0.3])  # the last: out of the first tier
+    obs = _fixed_observation()
+
+    def first(keep=range(4), **options):
+        planner = _fixed_planner(g, overlap, unseen, face, keep=keep, fit=fit, max_searches=3, **options)
+        out = planner(obs)
+        return int(np.flatnonzero(np.all(np.isclose(T, out.T_cloud_hand[0]), axis=(1, 2)))[0]), planner.last
+
+    got, last = first(prefer_fit=0.9)
+    assert got == likely and last["first"]["fit"] == 0.95 and last["searches"] == 1
+    assert first()[0] == unsure  # off: the score decides
+    assert first(prefer_fit=0.5)[0] == unsure  # all over it: the score decides
+    assert first(keep=(unsure,), prefer_fit=0.9)[0] == unsure  # none over it: nothing dropped
+    got, last = first(keep=(unsure, hidden), prefer_fit=0.9)  # the first tier before the fit preference
+    assert got == unsure and last["max_unseen"] is not None and last["searches"] == 1
+    for bad in (0.0, 1.0):
+        with pytest.raises(ValueError, match="prefer_fit"):
+            _fixed_planner(g, overlap, unseen, face, fit=fit, prefer_fit=bad)
+    with pytest.raises(ValueError, match="prefer_fit needs a fit_scorer"):
+        _fixed_planner(g, overlap, unseen, face, prefer_fit=0.9)
 
 
 def test_gpd_planner_face_preference_orders_hands_within_a_pass_before_the_level_one():
@@ -2205,7 +2246,7 @@ def test_cli_bench_clutter_errors(tmp_path):
                         ("--prefer-face-unseen", "-0.5"), ("--prefer-face-unseen", "2"),
                         ("--pool-width-mm", "0"), ("--pool-width-mm", "81"),
                         ("--search-floor-mm", "-1"), ("--search-floor-mm", "25"), ("--thin-last-mm", "-1"), ("--thin-last-mm", "81"), ("--far-shift-mm", "-1"), ("--far-shift-mm", "41"), ("--max-mirror-span-mm", "-1"), ("--max-mirror-span-mm", "81"), ("--slide-when-empty-mm", "1"), ("--slide-when-empty-mm", "41"), ("--max-round-lean-deg", "-1"), ("--max-round-lean-deg", "90"), ("--max-pad-tilt-deg", "-1"), ("--max-pad-tilt-deg", "90"), ("--min-span-mm", "-1"), ("--min-span-mm", "81"), ("--rim-mm", "-1"), ("--rim-mm", "101"), ("--success-opening-mm", "-1"), ("--success-opening-mm", "80"), ("--first-round", "-1"), ("--vhacd-concavity", "0"), ("--vhacd-resolution", "5000"), ("--reflect", "approach"), ("--reflect", "axis,axis"), ("--min-fit", "1"), ("--min-fit", "-0.1"),
-                        ("--fit-model", "no-such.pt")):
+                        ("--fit-model", "no-such.pt"), ("--prefer-fit", "0.9")):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", flag, value], capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag in r.stderr and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
     for extra in (["--object-scale", "0.9", "0.8"], ["--object-scale", "0", "1"],
@@ -2217,6 +2258,9 @@ def test_cli_bench_clutter_errors(tmp_path):
         r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", "--planner", "antipodal", *flag],
                            capture_output=True, text=True, cwd=ROOT)
         assert r.returncode != 0 and flag[0] in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", "--fit-model", "README.md", "--prefer-fit", "1"],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode != 0 and "--prefer-fit" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     r = subprocess.run([GPD, "bench", "clutter", "--objects", ".", "--prefer-face-unseen", "0", "--max-face-unseen", "1"],
                        capture_output=True, text=True, cwd=ROOT)  # the preference without the faces' shares
     assert r.returncode != 0 and "--prefer-face-unseen" in r.stderr and len(r.stderr.strip().splitlines()) == 1

@@ -76,7 +76,7 @@ RUN_KEYS = ("per_seed", "overall", "seeds", "objects", "skipped_meshes", "model"
 #: benchmark begun before the key existed still merges with the seeds run after.
 #: ``pool_width``: every earlier pool took what the Panda's opening spans; ``search_floor``: off;
 #: ``first_round``: every earlier run began at round 0; ``thin_last``, ``far_shift``, ``max_mirror_span``,
-#: ``depth_every_tier``, ``slide_when_empty``, ``max_round_lean`` and ``min_span``: off; ``reflections``: none; ``score_fitted``, ``hidden_width``, ``round_width``, ``cluster``, ``max_lever``, ``max_pad_tilt``, ``rim`` and the fit model (``fit_model``, ``min_fit``): off;
+#: ``depth_every_tier``, ``slide_when_empty``, ``max_round_lean`` and ``min_span``: off; ``reflections``: none; ``score_fitted``, ``hidden_width``, ``round_width``, ``cluster``, ``max_lever``, ``max_pad_tilt``, ``rim`` and the fit model (``fit_model``, ``min_fit``, ``prefer_fit``): off;
 #: ``success_opening``: VGN's 8 mm; ``physics``: the objects' physics every
 #: earlier run had (:class:`gpd.sim.world.ObjectPhysics` as it was then, written out here so that a
 #: later change of its defaults does not change what an old file is taken to hold).
@@ -84,6 +84,7 @@ ADDED_KEYS = {"pool_width": PANDA_MAX_OPENING, "search_floor": None, "first_roun
               "max_mirror_span": None, "depth_every_tier": False, "slide_when_empty": None, "max_round_lean": None, "min_span": None,
               "reflections": [], "score_fitted": False, "success_opening": 0.008, "hidden_width": None, "round_width": False,
               "cluster": False, "max_lever": None, "max_pad_tilt": None, "rim": None, "fit_model": None, "min_fit": None,
+              "prefer_fit": None,
               "physics": {"mass": 0.1, "lateral_friction": 0.8, "rolling_friction": 0.005, "spinning_friction": 0.005,
                           "restitution": 0.0, "collision": "auto", "convex_fill": 0.9, "vhacd_resolution": 100_000,
                           "vhacd_concavity": 0.0025}}

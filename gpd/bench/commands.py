@@ -267,6 +267,11 @@ def cmd_bench_clutter(args) -> int:
             raise GpdInputError(f"--fit-model {args.fit_model}: no such file")
     if not 0 <= args.min_fit < 1:
         raise GpdInputError(f"--min-fit: must be within [0, 1), got {args.min_fit:g}")
+    if args.prefer_fit is not None:
+        if args.fit_model is None:
+            raise GpdInputError("--prefer-fit: needs --fit-model (the probabilities it orders the grasps by)")
+        if not 0 < args.prefer_fit < 1:
+            raise GpdInputError(f"--prefer-fit: must be within (0, 1), got {args.prefer_fit:g}")
     if args.pool_width_mm is None:
         widest = pool_width(args.protocol, max_width)
     else:
@@ -301,7 +306,8 @@ def cmd_bench_clutter(args) -> int:
                                 max_pad_tilt=max_pad_tilt,
                                 min_span=min_span, reflections=reflections, score_fitted=args.score_fitted,
                                 hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster,
-                                max_lever=max_lever, rim=rim, fit_model=args.fit_model, min_fit=args.min_fit)
+                                max_lever=max_lever, rim=rim, fit_model=args.fit_model, min_fit=args.min_fit,
+                                prefer_fit=args.prefer_fit)
 
     model = None if planner_name == "antipodal" else os.path.abspath(args.model or sim_model_path())
     settings = dict(planner=planner_name, model=model, samples=args.samples, min_score=args.min_score,
@@ -319,7 +325,7 @@ def cmd_bench_clutter(args) -> int:
                     hidden_width=hidden_width, round_width=args.round_width, cluster=args.cluster, max_lever=max_lever,
                     rim=rim, search_floor=search_floor,
                     fit_model=None if args.fit_model is None else os.path.abspath(args.fit_model),
-                    min_fit=None if args.fit_model is None else args.min_fit,
+                    min_fit=None if args.fit_model is None else args.min_fit, prefer_fit=args.prefer_fit,
                     objects=args.objects, pool_width=widest, physics=dataclasses.asdict(physics), success_opening=success_opening,
                     pool=[n for n, _ in pool], skipped_meshes=skipped, label=label)
     total = args.rounds * args.seeds
@@ -413,7 +419,7 @@ def _add_bench_clutter_parser(bsub) -> None:
                                 MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
                                 PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, HIDDEN_WIDTH, ROUND_WIDTH, MAX_MIRROR_SPAN,
                                 DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN, MIN_SPAN, REFLECTIONS, SCORE_FITTED, MAX_LEVER,
-                                MAX_PAD_TILT, MIN_FIT, RIM, RIM_CLEARANCE)
+                                MAX_PAD_TILT, MIN_FIT, PREFER_FIT, RIM, RIM_CLEARANCE)
     from ..sim.execute import SUCCESS_OPENING
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics
@@ -577,6 +583,10 @@ def _add_bench_clutter_parser(bsub) -> None:
                         "single view hides (default none)")
     c.add_argument("--min-fit", type=float, default=MIN_FIT,
                    help=f"the fit model's probability floor (default {MIN_FIT:g}; only with --fit-model)")
+    c.add_argument("--prefer-fit", type=float, default=PREFER_FIT, metavar="P",
+                   help="with --fit-model, within each selection pass first the grasps it gives at least P chance "
+                        "of staying clear of the open pads, then the rest (default " +
+                        ("none" if PREFER_FIT is None else f"{PREFER_FIT:g}") + ")")
     c.add_argument("--round-width", action=argparse.BooleanOptionalAction, default=ROUND_WIDTH,
                    help="drop the grasps whose closing plane's fitted circle (a ball, a fruit, a lying cup) is wider "
                         "across than the width limit, whatever part of it the view saw (default "

@@ -302,6 +302,11 @@ MAX_PAD_TILT = math.radians(38.7)
 #: drops those whose target really reaches them. There is no fit model by default.
 MIN_FIT = 0.5
 
+#: The fit model's preference (``GpdPlanner(fit_scorer=..., prefer_fit=...)``, ``gpd bench
+#: clutter --prefer-fit``): within each selection pass, the hands it gives at least this chance
+#: of staying clear of the pads first. Off (None): there is no fit model by default.
+PREFER_FIT = None
+
 #: Whether the planner scores each fitted, collision-free hand again at the pose the Panda will
 #: take (pushed in and centred) and ranks it by the mean of that score and the detector pose's
 #: (:class:`GpdPlanner` ``score_fitted``, ``gpd bench clutter --score-fitted``). On the first
@@ -595,6 +600,13 @@ class FeasibleHands:
             return np.ones(len(self.overlap), dtype=bool)
         return closing_tilt(self.grasps.T_cloud_hand, self.table_plane) <= max_tilt
 
+    def fitting(self, min_fit: float | None) -> np.ndarray:
+        """(M,) bool: the hands the fit model gives at least ``min_fit`` chance that their target
+        stays clear of the open pads (None, or no fit model: all)."""
+        if self.fit is None or min_fit is None:
+            return np.ones(len(self.overlap), dtype=bool)
+        return self.fit >= min_fit
+
     def lever(self, rows=None) -> np.ndarray:
         """(M,) metres, or one per index of ``rows``: each hand's lever (:func:`gpd.sim.hand.panda_lever`
         on the points over the table plane, gravity along the config's ``up_direction`` reversed)."""
@@ -871,6 +883,11 @@ class GpdPlanner:
             shape limits leave, on the image the hand was scored on, it drops those under
             ``min_fit`` (:data:`MIN_FIT`) before selection: the width oracle's rule
             (experiments/sim_width_oracle.py) with an estimate in place of the truth.
+        prefer_fit: a probability in (0, 1) or None (:data:`PREFER_FIT`); with ``fit_scorer``,
+            within each of the :meth:`passes` the hands the fit model gives at least this chance
+            of staying clear of the pads (:meth:`FeasibleHands.fitting`) come first, before the
+            ``prefer_face_unseen`` order. It orders hands within a pass, drops none and does
+            not make the planner search again.
     """
 
     def __init__(self, scorer, config: Config, rng: np.random.Generator, strategy: str = "select",
@@ -893,7 +910,7 @@ class GpdPlanner:
                  max_pad_tilt: float | None = MAX_PAD_TILT,
                  score_fitted: bool = SCORE_FITTED, hidden_width: float | None = HIDDEN_WIDTH,
                  round_width: bool = ROUND_WIDTH, rim: float | None = RIM, fit_scorer=None,
-                 min_fit: float = MIN_FIT):
+                 min_fit: float = MIN_FIT, prefer_fit: float | None = PREFER_FIT):
         if strategy not in ("select", "random"):
             raise ValueError(f"GpdPlanner: strategy must be 'select' or 'random', got {strategy!r}")
         self.scorer, self.config, self.rng = scorer, config, rng
@@ -976,8 +993,13 @@ class GpdPlanner:
             raise ValueError("GpdPlanner: fit_scorer reads the scored images, so it needs a scorer that scores images")
         if not 0 <= min_fit < 1:
             raise ValueError(f"GpdPlanner: min_fit must lie within [0, 1), got {min_fit}")
+        if prefer_fit is not None and not 0 < prefer_fit < 1:
+            raise ValueError(f"GpdPlanner: prefer_fit must lie within (0, 1), got {prefer_fit}")
+        if prefer_fit is not None and fit_scorer is None:
+            raise ValueError("GpdPlanner: prefer_fit needs a fit_scorer (the fit model's probabilities)")
         self.fit_scorer = fit_scorer
         self.min_fit = float(min_fit)
+        self.prefer_fit = None if prefer_fit is None else float(prefer_fit)
         self.depth_every_tier = bool(depth_every_tier)
         if score_fitted and not scorer.needs_images:
             raise ValueError("GpdPlanner: score_fitted needs a scorer that scores images")
@@ -1134,12 +1156,14 @@ class GpdPlanner:
 
     def _orders(self, f: FeasibleHands) -> list[np.ndarray]:
         """The groups (each (M,) bool) that each selection pass tries in turn: with
-        ``prefer_face_unseen``, the hands whose inner faces are at most that share unseen, then
+        ``prefer_fit``, the hands the fit model gives at least that chance, then the rest; within
+        each, with ``prefer_face_unseen``, the hands whose inner faces are at most that share unseen, then
         the rest; within each, with ``prefer_level``, the level hands, then the rest; within each,
         with ``max_lever``, the hands with a short lever, then the rest. One group of all the
         hands without any of these preferences."""
         groups = [np.ones(len(f.grasps), dtype=bool)]
-        prefs = [f.seen(None, self.prefer_face_unseen) if self.prefer_face_unseen is not None else None,
+        prefs = [f.fitting(self.prefer_fit) if self.prefer_fit is not None else None,
+                 f.seen(None, self.prefer_face_unseen) if self.prefer_face_unseen is not None else None,
                  f.level(self.prefer_level) if self.prefer_level is not None else None,
                  f.short_lever(self.max_lever) if self.max_lever is not None and len(f.grasps) else None]
         for mask in prefs:
@@ -1482,4 +1506,4 @@ def workspace_box(half: float, height: float) -> tuple[float, float, float, floa
     return (-half, half, -half, half, 0.0, height)
 
 
-__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "HIDDEN_WIDTH", "view_cosine", "fits_the_view", "ROUND_WIDTH", "MAX_MIRROR_SPAN", "MAX_LEVER", "MAX_ROUND_LEAN", "MIN_SPAN", "MAX_PAD_TILT", "MIN_FIT", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "RIM", "RIM_CLEARANCE", "rim_region", "THIN_LAST", "Observation", "SCORE_FITTED", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
+__all__ = ["above_table", "AVOID_RADIUS", "closing_tilt", "effective_prefer_score", "FeasibleHands", "GpdPlanner", "FALLBACK_UNSEEN", "FAR_CLEARANCE", "FAR_SHIFT", "HIDDEN_WIDTH", "view_cosine", "fits_the_view", "ROUND_WIDTH", "MAX_MIRROR_SPAN", "MAX_LEVER", "MAX_ROUND_LEAN", "MIN_SPAN", "MAX_PAD_TILT", "MIN_FIT", "PREFER_FIT", "ROUND_CLEARANCE", "ROUND_FIT_SEED", "DEPTH_EVERY_TIER", "far_slide", "FLOOR_OVERLAP", "FLOOR_REACH", "FUNNEL_STAGES", "MAX_FACE_UNSEEN", "MAX_SEARCHES", "MAX_UNSEEN", "MIN_CONTACT_DEPTH", "MAX_EXTRA_SPAN", "MIN_SCORE", "PREFER_FACE_UNSEEN", "PREFER_LEVEL", "PREFER_SCOPE", "PREFER_SCOPES", "PREFER_SCORE", "PREFER_WIDTH", "REFLECTIONS", "RIM", "RIM_CLEARANCE", "rim_region", "THIN_LAST", "Observation", "SCORE_FITTED", "SEEN_FIRST", "SHADOW_LENGTH", "SLIDE_STEP", "SLIDE_WHEN_EMPTY", "obstacle_between_fingers", "PANDA_MAX_WIDTH", "planner_from_name", "TABLE_CLEARANCE", "sim_config", "workspace_box", "workspace_unobserved"]
