@@ -5,12 +5,12 @@ each attempt whose hand stopped more than ``--short`` metres before its pose, lo
 contact (``stop_contact`` of :class:`gpd.sim.execute.AttemptResult`): the hand's part (palm, the
 +y or the -y finger), where on it (hand frame), what it touched (the target, another object, the
 table), how far that point is from the nearest point of the cloud the planner saw, and whether it
-lies in the unobserved volume (:func:`gpd.sim.planners.workspace_unobserved`), and how far behind
+lies in the unobserved volume (:func:`gpd.sim.feasible.workspace_unobserved`), and how far behind
 the first surface the camera saw along its ray it lies (``behind_surface``: the contact's range
 from the first camera less the nearest range of the observed points within ``RAY_CONE_DEG`` of
 that ray). A contact far from every observed point and in unobserved space is an object the
 camera did not see; one next to observed points is the planner's own geometry (its boxes, its
-margins) being wrong; one more than the shadow length (:data:`gpd.sim.planners.SHADOW_LENGTH`)
+margins) being wrong; one more than the shadow length (:data:`gpd.sim.planner_defaults.SHADOW_LENGTH`)
 behind the surface is in space the planner counted as seen.
 
     .venv/bin/python experiments/sim_contact_study.py /tmp/test_meshes.txt --scene pile --rounds 10 --seed 0 --json out.json
@@ -47,7 +47,7 @@ def contact_row(entry: dict, obs, short: float) -> dict | None:
     more than ``short`` metres short and touched something; None for the others."""
     from scipy.spatial import cKDTree
 
-    from gpd.sim.planners import workspace_unobserved
+    from gpd.sim.feasible import workspace_unobserved
 
     stop = entry.get("stop_contact")
     if not entry.get("planned") or entry["shortfall"] <= short or not stop:
@@ -83,7 +83,7 @@ def summary(rows: list[dict], attempts: list[dict], short: float) -> str:
                  f"in the unobserved volume: {sum(r['in_unobserved'] for r in rows)}")
     behind = np.array([r["behind_surface"] for r in rows if r["behind_surface"] is not None])
     if len(behind):
-        from gpd.sim.planners import SHADOW_LENGTH
+        from gpd.sim.planner_defaults import SHADOW_LENGTH
 
         lines.append(f"  behind the first observed surface on the camera ray: median {1000 * np.median(behind):.0f} mm, "
                      f"range {1000 * behind.min():.0f}-{1000 * behind.max():.0f} mm; beyond the planner's "

@@ -27,7 +27,8 @@ def main() -> None:
     from gpd.sim.clutter import camera_poses, draw_objects, failure_counts
     from gpd.sim.execute import execute_grasp
     from gpd.sim.hand import PandaHand, PandaParams
-    from gpd.sim.planners import PANDA_MAX_WIDTH, sim_config
+    from gpd.sim.planner_defaults import PANDA_MAX_WIDTH
+    from gpd.sim.planners import sim_config
     from gpd.sim.scenes import SCENES
     from gpd.sim.world import ObjectPhysics, SimWorld
     import dataclasses

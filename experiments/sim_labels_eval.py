@@ -4,7 +4,7 @@
 For each model: the ROC AUC of its score against success, the accuracy at 0.5, and, per state
 (one view of one scene), the success of the executed hand it scores highest ("top-1"): what
 ranking by score alone would have sent; and how many hands it scores at least the clutter
-planner's preferred score (:data:`gpd.sim.planners.PREFER_SCORE`, 0.9) and how many of those
+planner's preferred score (:data:`gpd.sim.planner_defaults.PREFER_SCORE`, 0.9) and how many of those
 succeeded. The rows are split by scene kind (pile, packed; "all" only when both are there).
 
     .venv/bin/python experiments/sim_labels_eval.py SIMDATA models/gpd_lenet_15.pt models/gpd_lenet_15_sim.pt
@@ -55,7 +55,7 @@ def held_out(dataset: str, part: str):
 
 def main() -> None:
     from gpd.scoring.scorers import LeNetScorer
-    from gpd.sim.planners import PREFER_SCORE
+    from gpd.sim.planner_defaults import PREFER_SCORE
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("dataset")

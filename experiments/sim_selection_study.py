@@ -36,7 +36,7 @@ from collections import Counter
 
 import numpy as np
 
-from gpd.sim.planners import MAX_FACE_UNSEEN, MAX_UNSEEN, MIN_CONTACT_DEPTH
+from gpd.sim.planner_defaults import MAX_FACE_UNSEEN, MAX_UNSEEN, MIN_CONTACT_DEPTH
 
 
 def candidate_features(planner, obs, world, rng):
@@ -61,7 +61,7 @@ def candidate_features(planner, obs, world, rng):
     up = up_direction(cloud, table_plane, sel.up_direction)
     angle = np.degrees(np.arccos(np.clip(g.approach @ np.array([0.0, 0.0, -1.0]), -1, 1)))
     from gpd.sim.hand import panda_contact_depth, panda_face_unseen, panda_gap_unseen, panda_grip, panda_unseen
-    from gpd.sim.planners import above_table, workspace_unobserved
+    from gpd.sim.feasible import above_table, workspace_unobserved
 
     count, overlap, offset, _, _ = panda_grip(g.T_cloud_hand, cloud.points)
     above = cloud.points[above_table(cloud.points, table_plane)]
@@ -92,7 +92,7 @@ DEPTH_BANDS = ((0.003, 0.005), (0.005, 0.01), (0.01, 1.0))
 
 def _planner_rule(min_score=0.5, max_extra_span=None, long_shadow=False, thin_last=None):
     """The planner's first tier, then any hand (both at 20 mm of overlap), by utility, with a
-    score floor, a span check (:meth:`gpd.sim.planners.FeasibleHands.fits_as_scored`), the
+    score floor, a span check (:meth:`gpd.sim.feasible.FeasibleHands.fits_as_scored`), the
     unseen shares from :data:`LONG_SHADOW` shadows and, with ``thin_last`` (metres), the hands
     narrower than that after all others (``GpdPlanner(thin_last=...)``) as options."""
     def rule(f):

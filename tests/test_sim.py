@@ -82,7 +82,7 @@ def test_panda_boxes_hold_the_collision_hulls_of_the_open_hand():
     one's front box is thinner than the flange, and a point 1 mm past its side is outside it."""
     from gpd.sampling.collision import points_in_boxes
     from gpd.sim.hand import FINGER_JOINT_Z, panda_boxes, panda_mesh_dir
-    from gpd.sim.planners import _surface_grid
+    from gpd.sim.feasible import _surface_grid
 
     d = panda_mesh_dir()
     palm, finger = (trimesh.load(os.path.join(d, f), force="mesh").convex_hull for f in ("hand.obj", "finger.obj"))
@@ -372,7 +372,8 @@ def _fixed_planner(g, overlap, unseen, face_unseen=None, keep=None, contact_dept
 
     from gpd.config import Config
     from gpd.scoring.scorers import AntipodalScorer
-    from gpd.sim.planners import FeasibleHands, GpdPlanner, sim_config
+    from gpd.sim.feasible import FeasibleHands
+    from gpd.sim.planners import GpdPlanner, sim_config
     from gpd.types import Cloud
 
     cfg = sim_config(Config())
@@ -428,7 +429,7 @@ def test_gpd_planner_max_lever_sends_the_hand_nearer_the_objects_middle_first():
 def test_gpd_planner_prefers_hands_whose_inner_faces_were_seen():
     """Within the seen tier a hand must also have at most MAX_FACE_UNSEEN of its fingers' inner
     faces unobserved; the planner records the first hand's shares."""
-    from gpd.sim.planners import MAX_FACE_UNSEEN
+    from gpd.sim.planner_defaults import MAX_FACE_UNSEEN
 
     T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
     g = Grasps(T, [0.03] * 3, [0.99, 0.9, 0.8], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
@@ -453,7 +454,7 @@ def test_gpd_planner_prefers_hands_whose_pads_meet_the_object_inside_the_tips():
     """Within the seen tier a hand must also meet the object at least MIN_CONTACT_DEPTH inside its
     fingertips; a shallower one drops to the next tier with the unseen hands. The planner records
     the limit and the first hand's depth; with ``min_contact_depth=None`` depth sets no limit."""
-    from gpd.sim.planners import MIN_CONTACT_DEPTH
+    from gpd.sim.planner_defaults import MIN_CONTACT_DEPTH
 
     T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
     g = Grasps(T, [0.03] * 3, [0.99, 0.9, 0.8], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
@@ -499,7 +500,7 @@ def _leaning_grasp(x: float, lean: float, spin: float) -> np.ndarray:
 def test_closing_tilt_on_analytic_hands_and_under_rigid_motions():
     """The closing direction's angle out of the table plane: exact on constructed hands, the same
     for the hand's mirror turn, and unchanged when hands and plane move together."""
-    from gpd.sim.planners import closing_tilt
+    from gpd.sim.feasible import closing_tilt
 
     lean = np.radians(30.0)
     T = np.stack([_leaning_grasp(0.0, lean, s) for s in (0.0, np.pi / 2, -np.pi / 2, np.pi / 6)]
@@ -643,7 +644,7 @@ def test_gpd_planner_searches_again_while_the_first_tier_is_empty():
     again after an empty first search."""
     import dataclasses
 
-    from gpd.sim.planners import FeasibleHands
+    from gpd.sim.feasible import FeasibleHands
 
     T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
     g = Grasps(T, [0.03] * 3, [0.99, 0.9, 0.8], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
@@ -739,7 +740,7 @@ def test_panda_axis_slide_clears_a_wall_beside_the_fingers():
 
 
 def test_feasible_hands_subset_cuts_every_per_hand_array_together():
-    from gpd.sim.planners import FeasibleHands
+    from gpd.sim.feasible import FeasibleHands
 
     T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
     g = Grasps(T, [0.01, 0.02, 0.03], [0.9, 0.8, 0.7], T[:, :3, 3], [0] * 3)
@@ -761,7 +762,7 @@ def test_gpd_planner_slides_hands_only_when_the_searches_leave_nothing():
     """``slide_when_empty``: after the searches found no grasp, one more search with slides
     (``feasible(slide=...)``), whose hand is sent and recorded; never when a search found one,
     and not at all when off."""
-    from gpd.sim.planners import FeasibleHands
+    from gpd.sim.feasible import FeasibleHands
 
     T = top_grasp(0.0, 0.0, 0.1)[None]
     g = Grasps(T, [0.03], [0.95], T[:, :3, 3] + [0.0, 0.0, -0.03], [0])
@@ -875,7 +876,7 @@ def test_gpd_planner_floor_tier_takes_flat_objects_only_with_the_tips_on_the_tab
     """No hand overlaps the object by 10 mm: the floor tier takes a 7 mm one whose fingertips reach
     the table (within FLOOR_REACH) over a better-scored one held 30 mm up; without tip heights,
     or with the tier off, the planner finds nothing; the tier must lie below the other overlaps."""
-    from gpd.sim.planners import FLOOR_OVERLAP, FLOOR_REACH
+    from gpd.sim.planner_defaults import FLOOR_OVERLAP, FLOOR_REACH
 
     T = np.stack([top_grasp(x, 0.0, 0.1) for x in (-0.05, 0.0, 0.05)])
     g = Grasps(T, [0.03] * 3, [0.99, 0.9, 0.8], T[:, :3, 3] + [0.0, 0.0, -0.03], [0] * 3)
@@ -1097,7 +1098,8 @@ def test_workspace_unobserved_reaches_the_shadow_length_behind_the_surface():
     refuses a shadow length that is not positive."""
     from gpd.config import Config
     from gpd.scoring.scorers import AntipodalScorer
-    from gpd.sim.planners import GpdPlanner, workspace_unobserved
+    from gpd.sim.feasible import workspace_unobserved
+    from gpd.sim.planners import GpdPlanner
     from gpd.types import Cloud
 
     ys, zs = np.meshgrid(np.arange(-0.05, 0.0501, 0.002), np.arange(-0.05, 0.0501, 0.002), indexing="ij")
@@ -1323,7 +1325,9 @@ def test_gpd_planner_max_pad_tilt_drops_exactly_the_hands_on_turned_faces():
     from gpd.sim.cameras import capture_world
     from gpd.sim.clutter import camera_poses
     from gpd.sim.hand import panda_pad_tilt
-    from gpd.sim.planners import MAX_PAD_TILT, above_table, planner_from_name
+    from gpd.sim.feasible import above_table
+    from gpd.sim.planner_defaults import MAX_PAD_TILT
+    from gpd.sim.planners import planner_from_name
 
     with SimWorld() as world:
         T = np.eye(4)
@@ -1360,7 +1364,8 @@ def test_gpd_planner_fit_scorer_drops_the_hands_it_scores_under_min_fit():
     records its probability, and a floor outside [0, 1) or a scorer without images is refused."""
     from gpd.sim.cameras import capture_world
     from gpd.sim.clutter import camera_poses
-    from gpd.sim.planners import MIN_FIT, GpdPlanner, planner_from_name
+    from gpd.sim.planner_defaults import MIN_FIT
+    from gpd.sim.planners import GpdPlanner, planner_from_name
 
     class ImageMean:
         """P(fit): the mean of the image's first channel, over 255; remembers its inputs."""
@@ -1634,7 +1639,8 @@ def test_gpd_planner_view_width_drops_from_a_single_view_only_the_hands_over_the
     since the filter draws nothing; with two cameras it drops none."""
     import dataclasses
 
-    from gpd.sim.planners import fits_the_view, planner_from_name, view_cosine
+    from gpd.sim.feasible import fits_the_view, view_cosine
+    from gpd.sim.planners import planner_from_name
 
     meshes, names = _meshes(2)
     with SimWorld() as world:
@@ -1661,7 +1667,9 @@ def test_gpd_planner_round_width_drops_the_hands_on_circles_wider_than_the_limit
     fit draws from a generator of its own. The slab's circles measure this ball 64-70 mm across
     (a section off its middle, from one side), so some of its hands go and some stay."""
     from gpd.sim.hand import panda_round_fit
-    from gpd.sim.planners import ROUND_FIT_SEED, above_table, planner_from_name
+    from gpd.sim.feasible import above_table
+    from gpd.sim.planner_defaults import ROUND_FIT_SEED
+    from gpd.sim.planners import planner_from_name
 
     ball = trimesh.creation.icosphere(subdivisions=4, radius=0.04)
     box = trimesh.creation.box(extents=(0.04, 0.05, 0.08))
@@ -1814,7 +1822,7 @@ def test_summarise_hand_made_log():
     # a file without shape_limits (made before it was counted) passes over it: "tiers", as then
     assert [clutter.empty_plan_stage(a) for a in rounds[1]["attempts"][1:]] == ["unknown", "score", "panda_free", "tiers",
                                                                               "candidates", "shape_limits", "tiers"]
-    from gpd.sim.planners import FUNNEL_STAGES
+    from gpd.sim.feasible import FUNNEL_STAGES
 
     assert clutter.EMPTY_PLAN_STAGES == FUNNEL_STAGES + ("tiers", "unknown")
     s = clutter.summarise(rounds)
@@ -2270,7 +2278,8 @@ def test_planner_from_name_passes_the_score_floor_to_selection():
     """``min_score`` reaches the selection config of the LeNet and the antipodal contingencies,
     and a hand under it is dropped before the Panda's fit (kept_wherever)."""
     from gpd.selection import kept_wherever
-    from gpd.sim.planners import MIN_SCORE, planner_from_name
+    from gpd.sim.planner_defaults import MIN_SCORE
+    from gpd.sim.planners import planner_from_name
 
     assert planner_from_name("antipodal", np.random.default_rng(0)).config.selection.min_score == MIN_SCORE
     assert planner_from_name("gpd", np.random.default_rng(0), min_score=0.7).config.selection.min_score == 0.7
@@ -2306,7 +2315,8 @@ def test_planner_from_name_passes_the_width_limit_to_search_and_selection():
     wider than it is dropped before the Panda's fit (kept_wherever); the default is
     :data:`PANDA_MAX_WIDTH`."""
     from gpd.selection import kept_wherever
-    from gpd.sim.planners import PANDA_MAX_WIDTH, planner_from_name
+    from gpd.sim.planner_defaults import PANDA_MAX_WIDTH
+    from gpd.sim.planners import planner_from_name
 
     plain = planner_from_name("antipodal", np.random.default_rng(0))
     assert plain.config.selection.max_width == PANDA_MAX_WIDTH == plain.config.search.max_aperture
@@ -2330,7 +2340,8 @@ def test_gpd_planner_with_its_default_model_respects_the_panda_limits():
     from gpd.sim.cameras import capture_world
     from gpd.sim.clutter import camera_poses
     from gpd.sim.hand import panda_collision_free
-    from gpd.sim.planners import PANDA_MAX_WIDTH, planner_from_name
+    from gpd.sim.planner_defaults import PANDA_MAX_WIDTH
+    from gpd.sim.planners import planner_from_name
     from gpd.sim.scenes import packed_scene
     from gpd.selection import kept_wherever
 
@@ -2362,7 +2373,7 @@ def test_gpd_planner_with_its_default_model_respects_the_panda_limits():
     np.testing.assert_array_equal(pruned.overlap, full.overlap[kept])
     np.testing.assert_array_equal(pruned.contact_depth, full.contact_depth[kept])
     # the funnel counts every candidate whether or not feasible() pruned; its last stage is the pruned hands
-    from gpd.sim.planners import FUNNEL_STAGES
+    from gpd.sim.feasible import FUNNEL_STAGES
 
     assert full.funnel == pruned.funnel and full.funnel["candidates"] == full.candidates
     counts = [pruned.funnel[k] for k in FUNNEL_STAGES]
@@ -2377,7 +2388,7 @@ def test_gpd_planner_with_its_default_model_respects_the_panda_limits():
     # the mirror span of the hand sent is recorded, never under its seen span; with a limit, the
     # same search keeps exactly the fitted hands whose mirror span is within it
     from gpd.sim.hand import panda_mirror_span
-    from gpd.sim.planners import above_table
+    from gpd.sim.feasible import above_table
 
     first = planner.last["first"]
     assert first["mirror_span"] >= first["span"] - 1e-5
@@ -2408,7 +2419,9 @@ def test_round_lean_span_floor_and_fitted_rescoring_on_a_can_and_a_ball():
     from gpd.sim.cameras import capture_world
     from gpd.sim.clutter import camera_poses
     from gpd.sim.hand import panda_round_fit
-    from gpd.sim.planners import ROUND_CLEARANCE, ROUND_FIT_SEED, above_table, planner_from_name
+    from gpd.sim.feasible import above_table
+    from gpd.sim.planner_defaults import ROUND_CLEARANCE, ROUND_FIT_SEED
+    from gpd.sim.planners import planner_from_name
     from gpd.sim.scenes import pile_scene
 
     meshes = [trimesh.creation.cylinder(radius=0.03, height=0.1, sections=64), trimesh.creation.icosphere(3, radius=0.032)]
@@ -2520,7 +2533,7 @@ def test_sim_modules_and_the_parser_load_neither_pybullet_nor_torch():
 
 
 def test_closing_region_holding_a_wall_is_detected():
-    from gpd.sim.planners import obstacle_between_fingers
+    from gpd.sim.feasible import obstacle_between_fingers
 
     wall = trimesh.creation.box(extents=(0.01, 0.3, 0.04), transform=np.array(
         [[1, 0, 0, 0.155], [0, 1, 0, 0], [0, 0, 1, 0.02], [0, 0, 0, 1.0]]))
@@ -2536,7 +2549,9 @@ def test_rim_region_reaches_past_the_workspace_and_keeps_off_the_walls():
     from the wall's face and one on its top are judged by the grown box and the 1 cm clearance;
     the same points with no obstacle, by the box alone. A planner refuses a rim that is not
     positive metres."""
-    from gpd.sim.planners import RIM, RIM_CLEARANCE, planner_from_name, rim_region
+    from gpd.sim.feasible import rim_region
+    from gpd.sim.planner_defaults import RIM, RIM_CLEARANCE
+    from gpd.sim.planners import planner_from_name
 
     assert RIM is None and RIM_CLEARANCE == 0.01
     wall = trimesh.creation.box(extents=(0.01, 0.32, 0.04), transform=np.array(
@@ -2704,7 +2719,8 @@ def test_view_cosine_and_the_view_width_limit_on_analytic_hands():
     hidden is over a 65 mm limit, across it is not; the planner refuses a negative allowance."""
     from gpd.config import Config
     from gpd.scoring.scorers import AntipodalScorer
-    from gpd.sim.planners import GpdPlanner, fits_the_view, view_cosine
+    from gpd.sim.feasible import fits_the_view, view_cosine
+    from gpd.sim.planners import GpdPlanner
 
     camera = np.array([0.0, -0.52, 0.35])
     turn = np.pi / 3
@@ -2734,7 +2750,9 @@ def test_far_slide_moves_hands_towards_the_unseen_side_within_the_opening():
     cosine scales it in between; the planner refuses a non-positive shift."""
     from gpd.config import Config
     from gpd.scoring.scorers import AntipodalScorer
-    from gpd.sim.planners import FAR_CLEARANCE, GpdPlanner, far_slide
+    from gpd.sim.feasible import far_slide
+    from gpd.sim.planner_defaults import FAR_CLEARANCE
+    from gpd.sim.planners import GpdPlanner
 
     T = np.eye(4)
     T[:3, :3] = np.column_stack([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # approach, closing, axis

@@ -164,7 +164,8 @@ def cmd_bench_clutter(args) -> int:
     from ..sim.clutter import SUCCESS_OPENINGS, paper_protocol, protocol_execution, run_benchmark, vgn_protocol
     from ..shipped import sim_model_path
     from ..sim.hand import PANDA_MAX_OPENING
-    from ..sim.planners import SLIDE_STEP, effective_prefer_score, planner_from_name
+    from ..sim.planner_defaults import SLIDE_STEP
+    from ..sim.planners import effective_prefer_score, planner_from_name
     from ..sim.world import ObjectPhysics
     from ..scoring.scorers import parse_reflections
     from ..types import HandGeometry
@@ -415,11 +416,14 @@ def cmd_bench_compare(args) -> int:
 
 
 def _add_bench_clutter_parser(bsub) -> None:
-    from ..sim.planners import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN, MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN,
-                                MIN_CONTACT_DEPTH, MIN_SCORE, PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE, PREFER_SCOPES, PREFER_SCORE,
-                                PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH, THIN_LAST, FAR_SHIFT, HIDDEN_WIDTH, ROUND_WIDTH, MAX_MIRROR_SPAN,
-                                DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN, MIN_SPAN, REFLECTIONS, SCORE_FITTED, MAX_LEVER,
-                                MAX_PAD_TILT, MIN_FIT, PREFER_FIT, RIM, RIM_CLEARANCE)
+    from ..sim.planner_defaults import (AVOID_RADIUS, FALLBACK_UNSEEN, FLOOR_OVERLAP, FLOOR_REACH, MAX_EXTRA_SPAN,
+                                        MAX_FACE_UNSEEN, MAX_SEARCHES, MAX_UNSEEN, MIN_CONTACT_DEPTH, MIN_SCORE,
+                                        PANDA_MAX_WIDTH, PREFER_FACE_UNSEEN, PREFER_LEVEL, PREFER_SCOPE,
+                                        PREFER_SCOPES, PREFER_SCORE, PREFER_WIDTH, SEEN_FIRST, SHADOW_LENGTH,
+                                        THIN_LAST, FAR_SHIFT, HIDDEN_WIDTH, ROUND_WIDTH, MAX_MIRROR_SPAN,
+                                        DEPTH_EVERY_TIER, SLIDE_WHEN_EMPTY, MAX_ROUND_LEAN, MIN_SPAN, REFLECTIONS,
+                                        SCORE_FITTED, MAX_LEVER, MAX_PAD_TILT, MIN_FIT, PREFER_FIT, RIM,
+                                        RIM_CLEARANCE)
     from ..sim.execute import SUCCESS_OPENING
     from ..sim.hand import PANDA_MAX_OPENING
     from ..sim.world import VHACD_DEFAULT_CONCAVITY, VHACD_DEFAULT_RESOLUTION, ObjectPhysics

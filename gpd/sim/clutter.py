@@ -323,13 +323,13 @@ EMPTY_PLAN_STAGES = ("candidates", "clear_of_obstacles", "width", "approach", "s
 
 def empty_plan_stage(attempt: dict) -> str:
     """Where an empty plan (an attempt entry with ``"planned": False``) lost its last hand: the
-    first stage of the planner's funnel (:attr:`gpd.sim.planners.FeasibleHands.funnel`,
+    first stage of the planner's funnel (:attr:`gpd.sim.feasible.FeasibleHands.funnel`,
     ``attempt["planner"]["funnel"]``) that counted none, e.g. ``"score"`` when hands within the
     width and approach limits were found but none scored at the floor; ``"tiers"`` when the
     Panda could reach some but none met a selection tier; ``"unknown"`` when the planner kept
     no funnel (another planner, or a results file made before the funnel was recorded). A stage
     the file did not record (``shape_limits``, before it was counted) is passed over."""
-    from .planners import FUNNEL_STAGES
+    from .feasible import FUNNEL_STAGES
 
     funnel = (attempt.get("planner") or {}).get("funnel")
     if not isinstance(funnel, dict):

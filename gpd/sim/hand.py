@@ -145,7 +145,7 @@ def panda_finger_faces(pregrasp: float = 0.0, front: float = 0.002, depth: float
     covering the way in from ``pregrasp`` metres back. This is the part of a finger that meets an
     object wider than it looked: in the VGN benchmark's single-view rounds, 28 of 30 hands that
     stopped short on the way in had first touched an object with a fingertip's inner face, 2-18 mm
-    from the nearest observed point (:data:`gpd.sim.planners.MAX_FACE_UNSEEN`)."""
+    from the nearest observed point (:data:`gpd.sim.planner_defaults.MAX_FACE_UNSEEN`)."""
     out = []
     for lo, hi in panda_finger_boxes(pregrasp):  # fresh arrays, changed in place here
         if hi[1] > 0:  # the +y finger: its pad's face is its box's low y
@@ -613,7 +613,7 @@ def panda_contact_depth(T_cloud_hand: np.ndarray, points: np.ndarray, max_openin
     A box between the pads is met along its whole side (depth about half the overlap). A ball
     whose widest section lies beyond the fingertips is met at the tips themselves (depth near 0):
     held on its near shoulder, it is squeezed out past the tips, and in the simulator such grasps
-    slip (:data:`gpd.sim.planners.MIN_CONTACT_DEPTH`).
+    slip (:data:`gpd.sim.planner_defaults.MIN_CONTACT_DEPTH`).
     """
     from ..neighbours import points_in_hand_box
 

@@ -19,7 +19,7 @@ succeeded, a random object is taken away, and the next state is captured.
 
 Those states are mostly easy ones: in nearly all of them some hand lifts something. The
 benchmark's hard states are elsewhere: after a failure, and where the planner's first pass (a
-first-tier hand scoring :data:`gpd.sim.planners.PREFER_SCORE` or more) is empty, so that its
+first-tier hand scoring :data:`gpd.sim.planner_defaults.PREFER_SCORE` or more) is empty, so that its
 lower tiers choose. With ``advance="planner"`` the next state is reached as the benchmark
 reaches it (the planner's first grasp executed, failures remembered), with ``planner`` hands
 per state from the planner's own order, and with ``hard_only`` only the states whose first
@@ -96,12 +96,12 @@ class SimLabelConfig:
     order it would send them (:meth:`gpd.sim.planners.GpdPlanner.select`, which then ranks this
     many rather than its config's ``top_k``, 10, if more; its first grasp is the same); min_overlap: metres
     the Panda's fingers must overlap the object along the approach for a hand to be executed
-    (the planner's lowest tier, :data:`gpd.sim.planners.FLOOR_OVERLAP`); object_scale: (low,
+    (the planner's lowest tier, :data:`gpd.sim.planner_defaults.FLOOR_OVERLAP`); object_scale: (low,
     high) or None for the protocol's (:data:`gpd.sim.clutter.VGN_OBJECT_SCALE`); val_every:
     every this-many-th scene (pair of scenes with "mixed") is held out for validation (0: none;
     :meth:`is_val`); advance: how the next state is reached (:data:`ADVANCES`); hard_only:
     label only the hard states, those where the planner's first pass (a first-tier hand
-    scoring :data:`gpd.sim.planners.PREFER_SCORE` or more) leaves no grasp on one search, the
+    scoring :data:`gpd.sim.planner_defaults.PREFER_SCORE` or more) leaves no grasp on one search, the
     states the benchmark's lower tiers serve; the other states are passed through unlabelled
     (needs ``advance="planner"``); shapes: the objects' collision shapes (:data:`SHAPES`,
     :meth:`physics`); label: what a label says (:data:`LABELS`).
@@ -197,7 +197,7 @@ class SceneLabels:
 
 
 def selectable(f, min_overlap: float) -> np.ndarray:
-    """(M,) bool: the feasible hands (:class:`gpd.sim.planners.FeasibleHands`) that selection
+    """(M,) bool: the feasible hands (:class:`gpd.sim.feasible.FeasibleHands`) that selection
     could choose whatever their score: width and approach within the config's limits, no cloud
     point in the hand (the selection's margin), fingers overlapping the object by
     ``min_overlap`` metres."""
