@@ -19,6 +19,7 @@ from .planner_defaults import FAR_CLEARANCE, RIM_CLEARANCE, TABLE_CLEARANCE
 #: The counted stages of :attr:`FeasibleHands.funnel`, in order (each at most the one before).
 FUNNEL_STAGES = ("candidates", "clear_of_obstacles", "width", "approach", "score", "panda_free", "shape_limits")
 
+
 def up_direction(config: Config) -> np.ndarray:
     """(3,) the config's selection ``up_direction`` (world +z when it has none), as float64."""
     up = config.selection.up_direction
@@ -47,7 +48,7 @@ def closing_tilt(T_cloud_hand: np.ndarray, table_plane: np.ndarray | None) -> np
 
 @dataclass(frozen=True, eq=False)
 class FeasibleHands:
-    """What :meth:`GpdPlanner.feasible` found in one observation, before selection.
+    """What :meth:`~gpd.sim.planners.GpdPlanner.feasible` found in one observation, before selection.
 
     grasps: the scored hands the Panda can reach (world frame), fitted to it.
     overlap: (M,) metres the Panda's fingers overlap the object along the approach
@@ -71,7 +72,7 @@ class FeasibleHands:
     slide: (M,) metres each hand was slid along its hand axis to clear the Panda check
         (``feasible(slide=...)``, :func:`gpd.sim.hand.panda_axis_slide`); None without slides.
     fit: (M,) the fit model's probability that each hand's target stays clear of the open pads
-        (:attr:`GpdPlanner.fit_scorer`, on the hand's scored image); None without a fit model.
+        (:attr:`~gpd.sim.planners.GpdPlanner.fit_scorer`, on the hand's scored image); None without a fit model.
     config: the config used (this observation's workspace; for ``strategy="random"`` no ranking).
     candidates: how many candidates the search found.
     funnel: where the candidates went (:data:`FUNNEL_STAGES`, counts over all of them whether or
@@ -291,7 +292,7 @@ def fits_the_view(T_cloud_hand: np.ndarray, span: np.ndarray, camera: np.ndarray
                   max_width: float, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     """(M,) bool: the hands ``T_cloud_hand`` (M, 4, 4) whose ``span`` (M,), metres, between the
     fingers on the cloud plus ``hidden_width`` metres times their :func:`view_cosine` from
-    ``camera`` (3,) about ``up`` is at most ``max_width`` metres (:class:`GpdPlanner`
+    ``camera`` (3,) about ``up`` is at most ``max_width`` metres (:class:`~gpd.sim.planners.GpdPlanner`
     ``hidden_width``)."""
     span = np.asarray(span, dtype=np.float64).reshape(-1)
     return span + float(hidden_width) * view_cosine(T_cloud_hand, camera, up) <= float(max_width)

@@ -54,7 +54,7 @@ MAX_FACE_UNSEEN = 0.02
 MIN_CONTACT_DEPTH = 0.003
 
 #: Whether every selection tier, not only the first, asks that the pads meet the object at least
-#: :data:`MIN_CONTACT_DEPTH` inside the fingertips (:class:`GpdPlanner` ``depth_every_tier``), so
+#: :data:`MIN_CONTACT_DEPTH` inside the fingertips (:class:`~gpd.sim.planners.GpdPlanner` ``depth_every_tier``), so
 #: that an object the planner finds only tip grasps on ends in an empty plan rather than in failed
 #: attempts. Off: on the paper's tray (active cloud, YCB test objects, seeds 0-4 x 5 rounds) it
 #: gave 85.2% success and 90.7% cleared against 82.5% and 92.9% (14 fewer attempts, 5 fewer objects
@@ -73,7 +73,7 @@ DEPTH_EVERY_TIER = False
 #: experiments/README.md). Kept as an option (``gpd bench clutter --fallback-unseen``).
 FALLBACK_UNSEEN = None
 
-#: How many candidate searches a planner call may run (:class:`GpdPlanner` ``max_searches``):
+#: How many candidate searches a planner call may run (:class:`~gpd.sim.planners.GpdPlanner` ``max_searches``):
 #: while no hand is in the first selection tier, the detector samples again and pools the hands.
 #: On the YCB test objects (5 x 10 VGN rounds, single side view, the same scenes) 3 searches
 #: against 1: piles GSR 76.6 +/- 5.9 against 75.1 +/- 4.3 and DR 67.8 +/- 9.0 against 64.7 +/-
@@ -85,7 +85,7 @@ FALLBACK_UNSEEN = None
 MAX_SEARCHES = 3
 
 #: Metres; after a failed grasp, the planner's hands closing within this distance of it come
-#: after the others in each tier, until a grasp succeeds (:class:`GpdPlanner` ``avoid_radius``;
+#: after the others in each tier, until a grasp succeeds (:class:`~gpd.sim.planners.GpdPlanner` ``avoid_radius``;
 #: None: off). Off: with 0.05 on the YCB test objects (5 x 10 VGN rounds, 3 searches) piles gave
 #: GSR 76.6 +/- 6.9 and DR 68.2 against 76.6 and 67.8 without, packed 85.0 +/- 11.3 and 68.5
 #: against 83.4 and 67.3. The 0.05 came from the retries on the same object in earlier runs:
@@ -97,14 +97,14 @@ AVOID_RADIUS = None
 
 #: Whether the selection tiers put the first tier's conditions (seen, inner faces seen, pads
 #: inside the tips) at the fallback overlap before any hand at the full overlap
-#: (:class:`GpdPlanner` ``seen_first``). Off: the order is by overlap first. On the YCB test
+#: (:class:`~gpd.sim.planners.GpdPlanner` ``seen_first``). Off: the order is by overlap first. On the YCB test
 #: objects (5 x 10 VGN rounds, the S runs' scenes) it moved few attempts between tiers and left
 #: the GSR within the runs' noise: piles 74.0 +/- 7.0 against 76.6 +/- 5.9, packed 84.3 +/- 8.3
 #: against 83.4 +/- 12.7 (experiments/README.md).
 SEEN_FIRST = False
 
 #: Metres, or None (off): a hand whose Panda fingers, once pushed and centred, would close on
-#: more than this beyond the width it was scored on is dropped (:class:`GpdPlanner`
+#: more than this beyond the width it was scored on is dropped (:class:`~gpd.sim.planners.GpdPlanner`
 #: ``max_extra_span``; :meth:`FeasibleHands.fits_as_scored`). Off: with 0.01 and a 0.7 score
 #: floor together (5 x 10 VGN rounds, YCB test objects) no executed hand had 10 mm or more of
 #: extra span; piles GSR 75.3 +/- 4.4 and DR 59.7 against 76.6 and 67.8 without, packed 86.3 +/-
@@ -113,7 +113,7 @@ SEEN_FIRST = False
 MAX_EXTRA_SPAN = None
 
 #: Metres: how far behind each observed point the planner's unobserved volume reaches along the
-#: camera's ray (:func:`workspace_unobserved` ``length``; :class:`GpdPlanner` ``shadow_length``).
+#: camera's ray (:func:`workspace_unobserved` ``length``; :class:`~gpd.sim.planners.GpdPlanner` ``shadow_length``).
 #: 0.30 on the YCB test piles (5 x 10 VGN rounds) repeated 42 of the 50 rounds attempt for
 #: attempt: GSR 77.2 +/- 5.1 against 76.6 +/- 5.9, so 0.10 stays.
 SHADOW_LENGTH = 0.10
@@ -122,7 +122,7 @@ SHADOW_LENGTH = 0.10
 #: and ``fallback_overlap``, for objects lying too flat for those: it admits only hands whose
 #: fingertips reach within :data:`FLOOR_REACH` of the table plane, so that the fingers hold
 #: all there is of the object above the table, overlapping it by at least this much
-#: (:class:`GpdPlanner` ``floor_overlap``). Why: with the VGN protocol's object scaling, 27 of
+#: (:class:`~gpd.sim.planners.GpdPlanner` ``floor_overlap``). Why: with the VGN protocol's object scaling, 27 of
 #: 50 packed rounds on the YCB test objects ended with no grasp while flat objects were left (a
 #: marker, spoons, knives, scissors, a wrench, dice, a sponge); the fingertips stop 3 mm over the
 #: table, so a 12 mm object lying there overlaps them by 9 mm. On 16 packed scenes of one such
@@ -256,7 +256,7 @@ PREFER_FIT = None
 
 #: Whether the planner scores each fitted, collision-free hand again at the pose the Panda will
 #: take (pushed in and centred) and ranks it by the mean of that score and the detector pose's
-#: (:class:`GpdPlanner` ``score_fitted``, ``gpd bench clutter --score-fitted``). On the first
+#: (:class:`~gpd.sim.planners.GpdPlanner` ``score_fitted``, ``gpd bench clutter --score-fitted``). On the first
 #: states of 31 train-object piles (410 executed hands) the mean ranked them at AUC 0.769 against
 #: 0.735 for either pose's score alone, each state's top hand succeeding 29 of 31 times with the
 #: mean as with the detector's score; on 5 x 10 test piles it gave GSR 78.2 +/- 7.9 and DR 75.2 against the default's 80.7
@@ -326,7 +326,7 @@ MIN_SCORE = 0.5
 
 #: A score in (0, 1), or None (off): selection runs its :meth:`GpdPlanner.tiers` on the hands
 #: scoring at least this first, and on all the hands over the config's ``min_score`` only when
-#: none of those leaves a grasp; where, is :data:`PREFER_SCOPE` (:class:`GpdPlanner`
+#: none of those leaves a grasp; where, is :data:`PREFER_SCOPE` (:class:`~gpd.sim.planners.GpdPlanner`
 #: ``prefer_score``). With the sim-tuned model's stage 1, 0.9 and the scope "seen" (5 x 10 VGN rounds,
 #: single side view, YCB test objects) gave piles GSR 76.3 +/- 9.7 and DR 76.5 +/- 12.7 against
 #: 69.7 and 71.1 without (GSR up on 4 of the 5 seeds), and packed GSR 88.4 +/- 3.4 and DR 86.1
@@ -342,7 +342,7 @@ PREFER_SCORE = 0.9
 #: Where the score preference (:data:`PREFER_SCORE`) acts: ``"all"``, every tier on the preferred
 #: hands before any tier on the rest; or ``"seen"``, the first tier's (seen, inner faces seen,
 #: pads inside the tips) at every overlap on the preferred hands, then the first tier's on the
-#: rest, and only then the other tiers, the preferred hands first again (:class:`GpdPlanner`
+#: rest, and only then the other tiers, the preferred hands first again (:class:`~gpd.sim.planners.GpdPlanner`
 #: ``prefer_scope``). "all" with 0.9 gave piles GSR 72.9 +/- 11.1 and DR 72.8 on the runs above:
 #: the hands it sent from the any-hand tier at 20 mm (the fingers' way in partly unseen) scoring
 #: 0.9 or more lifted 19 of 49; "seen" sent first-tier hands under 0.9 there instead, which lifted
@@ -351,7 +351,7 @@ PREFER_SCOPES = ("all", "seen")
 PREFER_SCOPE = "seen"
 
 #: Radians, or None (off): within each selection pass, the hands whose closing direction lies
-#: within this angle of the table plane come before the others (:class:`GpdPlanner`
+#: within this angle of the table plane come before the others (:class:`~gpd.sim.planners.GpdPlanner`
 #: ``prefer_level``; :func:`closing_tilt`). Why: a pad that meets an object on a slant pushes it
 #: along the slope while the other is still on its way. In the single-view VGN piles on the YCB
 #: test objects (the R and S runs of experiments/README.md, 5 x 10 rounds each, two models), the
@@ -367,7 +367,7 @@ PREFER_LEVEL = None
 
 #: Metres, or None (off): within each selection pass, the hands whose lever (the moment arm of
 #: the held object's weight about the line between the pads, estimated from the cloud:
-#: :func:`gpd.sim.hand.panda_lever`) is at most this come before the others (:class:`GpdPlanner`
+#: :func:`gpd.sim.hand.panda_lever`) is at most this come before the others (:class:`~gpd.sim.planners.GpdPlanner`
 #: ``max_lever``), after the level preference. Why: in pybullet two pads hold a curved object at
 #: a point each and resist little torque about their line; in 5 x 10 single-view test piles
 #: (R5 of experiments/README.md) the hands whose target's true centre of mass hung 60 mm or more
@@ -379,7 +379,7 @@ MAX_LEVER = None
 
 #: A share in [0, 1], or None (off): within each selection pass, the hands with at most this share
 #: of their fingers' inner faces' way in unobserved (:func:`gpd.sim.hand.panda_face_unseen`) come
-#: before the others, ahead of the level preference (:class:`GpdPlanner` ``prefer_face_unseen``).
+#: before the others, ahead of the level preference (:class:`~gpd.sim.planners.GpdPlanner` ``prefer_face_unseen``).
 #: Why: in the single-view VGN piles on the YCB test objects (the R and S runs of
 #: experiments/README.md, 5 x 10 rounds each), the first tier's hands with a face share of 0
 #: lifted 184 of 205 times at a score of 0.9 or more against 73 of 89 above 0, and 50 of 68 under
