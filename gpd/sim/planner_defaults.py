@@ -105,7 +105,7 @@ SEEN_FIRST = False
 
 #: Metres, or None (off): a hand whose Panda fingers, once pushed and centred, would close on
 #: more than this beyond the width it was scored on is dropped (:class:`~gpd.sim.planners.GpdPlanner`
-#: ``max_extra_span``; :meth:`FeasibleHands.fits_as_scored`). Off: with 0.01 and a 0.7 score
+#: ``max_extra_span``; :meth:`~gpd.sim.feasible.FeasibleHands.fits_as_scored`). Off: with 0.01 and a 0.7 score
 #: floor together (5 x 10 VGN rounds, YCB test objects) no executed hand had 10 mm or more of
 #: extra span; piles GSR 75.3 +/- 4.4 and DR 59.7 against 76.6 and 67.8 without, packed 86.3 +/-
 #: 6.3 and 62.4 against 83.4 and 67.3. With 0.005 alone: piles 78.2 +/- 5.8 and 68.2, packed 84.4
@@ -113,7 +113,7 @@ SEEN_FIRST = False
 MAX_EXTRA_SPAN = None
 
 #: Metres: how far behind each observed point the planner's unobserved volume reaches along the
-#: camera's ray (:func:`workspace_unobserved` ``length``; :class:`~gpd.sim.planners.GpdPlanner` ``shadow_length``).
+#: camera's ray (:func:`~gpd.sim.feasible.workspace_unobserved` ``length``; :class:`~gpd.sim.planners.GpdPlanner` ``shadow_length``).
 #: 0.30 on the YCB test piles (5 x 10 VGN rounds) repeated 42 of the 50 rounds attempt for
 #: attempt: GSR 77.2 +/- 5.1 against 76.6 +/- 5.9, so 0.10 stays.
 SHADOW_LENGTH = 0.10
@@ -177,7 +177,7 @@ FAR_CLEARANCE = 0.005
 #: Metres or None (off): the width limit made to depend on the view (``hidden_width``): from a
 #: single view, a fitted hand is dropped when the span between its fingers on the cloud plus
 #: this much times the cosine between its closing direction and the camera's ray to it, both
-#: level (:func:`view_cosine`), exceeds the width limit (:data:`PANDA_MAX_WIDTH`). A view sees
+#: level (:func:`~gpd.sim.feasible.view_cosine`), exceeds the width limit (:data:`PANDA_MAX_WIDTH`). A view sees
 #: the near side of what it closes on and hides the far side: the simulator's record of where
 #: the target lay between the fingers (``target_extent``, :func:`gpd.sim.hand.panda_target_extent`)
 #: put the far side a median 7.5 mm beyond the cloud's for hands closing along the view (cosine
@@ -319,12 +319,12 @@ RIM = None
 RIM_CLEARANCE = 0.01
 
 #: The score under which the simulated planners drop a scored hand before selection
-#: (:func:`sim_config` ``min_score``; the LeNet's output is a probability). 0.7 (with a 10 mm
+#: (:func:`~gpd.sim.planners.sim_config` ``min_score``; the LeNet's output is a probability). 0.7 (with a 10 mm
 #: span check, :data:`MAX_EXTRA_SPAN`) left the first tier's success where it was (piles 86.4%
 #: against 86.3%) and ended more rounds with no grasp, so 0.5 stays.
 MIN_SCORE = 0.5
 
-#: A score in (0, 1), or None (off): selection runs its :meth:`GpdPlanner.tiers` on the hands
+#: A score in (0, 1), or None (off): selection runs its :meth:`~gpd.sim.planners.GpdPlanner.tiers` on the hands
 #: scoring at least this first, and on all the hands over the config's ``min_score`` only when
 #: none of those leaves a grasp; where, is :data:`PREFER_SCOPE` (:class:`~gpd.sim.planners.GpdPlanner`
 #: ``prefer_score``). With the sim-tuned model's stage 1, 0.9 and the scope "seen" (5 x 10 VGN rounds,
@@ -352,7 +352,7 @@ PREFER_SCOPE = "seen"
 
 #: Radians, or None (off): within each selection pass, the hands whose closing direction lies
 #: within this angle of the table plane come before the others (:class:`~gpd.sim.planners.GpdPlanner`
-#: ``prefer_level``; :func:`closing_tilt`). Why: a pad that meets an object on a slant pushes it
+#: ``prefer_level``; :func:`~gpd.sim.feasible.closing_tilt`). Why: a pad that meets an object on a slant pushes it
 #: along the slope while the other is still on its way. In the single-view VGN piles on the YCB
 #: test objects (the R and S runs of experiments/README.md, 5 x 10 rounds each, two models), the
 #: first tier's hands under the 0.9 preference lifted 59 of 80 times with the closing direction
